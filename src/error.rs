@@ -1,0 +1,122 @@
+//! Error types, one per boundary, each naming the file and the place in it.
+//!
+//! Display formats are `"{path}: {place}: {message}"`; the crate [`Error`] wraps them all and tells
+//! the binary which exit code fits ([`Error::exit_code`]: 2 = bad input, 1 = processing failed).
+
+use std::path::{Path, PathBuf};
+
+/// Formats an optional place as `": place"`.
+fn place_sep(place: &str) -> String {
+    if place.is_empty() {
+        String::new()
+    } else {
+        format!(": {place}")
+    }
+}
+
+macro_rules! file_error {
+    ($(#[$meta:meta])* $name:ident) => {
+        $(#[$meta])*
+        #[derive(Debug, thiserror::Error)]
+        #[non_exhaustive]
+        pub enum $name {
+            /// The file could not be read.
+            #[error("{}: {source}", path.display())]
+            Io {
+                /// The file.
+                path: PathBuf,
+                /// The underlying error.
+                source: std::io::Error,
+            },
+            /// The file was read but its content is wrong.
+            #[error("{}{}: {message}", path.display(), place_sep(place))]
+            Format {
+                /// The file.
+                path: PathBuf,
+                /// Where in the file (line, frame, marker, field); may be empty.
+                place: String,
+                /// What is wrong.
+                message: String,
+            },
+        }
+
+        impl $name {
+            /// An I/O error while reading `path`.
+            pub fn io(path: &Path, source: std::io::Error) -> Self {
+                Self::Io { path: path.to_path_buf(), source }
+            }
+
+            /// A content error at `place` in `path`.
+            pub fn format(path: &Path, place: impl Into<String>, message: impl Into<String>) -> Self {
+                Self::Format { path: path.to_path_buf(), place: place.into(), message: message.into() }
+            }
+        }
+    };
+}
+
+file_error!(
+    /// Reading a PLY file failed.
+    PlyError
+);
+file_error!(
+    /// Reading a C3D file failed.
+    C3dError
+);
+file_error!(
+    /// A TOML configuration (calibration, rig, segments, marker set, training) is invalid.
+    ConfigError
+);
+file_error!(
+    /// A capture folder is incomplete or inconsistent (scans, timestamps, views).
+    CaptureError
+);
+
+/// Writing an output file failed (the partial file has been removed).
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write {}: {source}", path.display())]
+pub struct WriteError {
+    /// The output that could not be written.
+    pub path: PathBuf,
+    /// The underlying error.
+    pub source: std::io::Error,
+}
+
+/// Any error of the library.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// See [`PlyError`].
+    #[error(transparent)]
+    Ply(#[from] PlyError),
+    /// See [`C3dError`].
+    #[error(transparent)]
+    C3d(#[from] C3dError),
+    /// See [`ConfigError`].
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// See [`CaptureError`].
+    #[error(transparent)]
+    Capture(#[from] CaptureError),
+    /// See [`WriteError`].
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    /// Bad arguments that clap could not check (a value out of range, an unknown name).
+    #[error("{0}")]
+    Usage(String),
+    /// Processing failed on valid input.
+    #[error("{0}")]
+    Processing(String),
+}
+
+impl Error {
+    /// The process exit code for this error: 2 for bad input or usage, 1 for a failed run.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Error::Write(_) | Error::Processing(_) => 1,
+            _ => 2,
+        }
+    }
+}
+
+/// Result alias of the library.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

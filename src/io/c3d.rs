@@ -1,0 +1,930 @@
+//! C3D motion-capture files: marker trajectories in metres.
+//!
+//! The reader is our own (the format is small, and real files from many vendors break in ways a
+//! reader must survive): Intel, DEC (VAX floats) and SGI/MIPS processors, integer and float
+//! storage, labels split over `POINT:LABELS`, `LABELS2`, … Input checks follow the files the rigs
+//! actually write:
+//!
+//! - coordinates are converted to metres from `POINT:UNITS` (`mm`, `cm`, `m`); without it, mm is
+//!   assumed and a warning says so;
+//! - a sample is missing when its residual word is negative, and also when it is exactly (0, 0, 0)
+//!   with residual 0 (how Qualisys writes gaps); a missing sample never becomes a coordinate;
+//! - labels are trimmed, subject prefixes (`Male:RKNE`) stripped, duplicates renamed `LABEL#2`, …
+//!   and reported; unlabelled `*NN` points are kept and flagged;
+//! - where the header and the parameters disagree (point count, rate, scale, frame count), the value
+//!   that is consistent with the size of the data block wins and a warning says so; where that
+//!   cannot be decided the read fails with an error naming the file and both values.
+//!
+//! Sample `k` (0-based in the file) is at `(first_frame − 1 + k) / rate_hz` on the C3D clock.
+//! Writing goes through c3dio (see `synth`), which is also this reader's test oracle.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::error::C3dError;
+use crate::warnings::Warnings;
+
+/// CPU that wrote the file (decides byte order and float format).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Processor {
+    /// Little-endian integers, IEEE floats.
+    Intel,
+    /// Little-endian integers, VAX F floats.
+    Dec,
+    /// Big-endian integers and IEEE floats.
+    Mips,
+}
+
+impl Processor {
+    fn u16(self, b: [u8; 2]) -> u16 {
+        match self {
+            Processor::Mips => u16::from_be_bytes(b),
+            _ => u16::from_le_bytes(b),
+        }
+    }
+
+    fn i16(self, b: [u8; 2]) -> i16 {
+        self.u16(b) as i16
+    }
+
+    fn f32(self, b: [u8; 4]) -> f32 {
+        match self {
+            Processor::Intel => f32::from_le_bytes(b),
+            Processor::Mips => f32::from_be_bytes(b),
+            Processor::Dec => {
+                // VAX F: two little-endian 16-bit words, high word first; exponent bias 128 and
+                // mantissa in [0.5, 1): the IEEE reading of the swapped words is 4x the value.
+                if b[1] & 0x7f == 0 && b[0] & 0x80 == 0 {
+                    return 0.0;
+                }
+                f32::from_le_bytes([b[2], b[3], b[0], b[1]]) / 4.0
+            }
+        }
+    }
+}
+
+/// One parameter as stored: type, dimensions, raw bytes.
+#[derive(Debug, Clone)]
+struct Param {
+    ty: i8,
+    dims: Vec<usize>,
+    data: Vec<u8>,
+}
+
+impl Param {
+    fn ints(&self, p: Processor) -> Vec<i64> {
+        match self.ty {
+            1 => self.data.iter().map(|&b| b as i8 as i64).collect(),
+            2 => self
+                .data
+                .chunks_exact(2)
+                .map(|c| p.i16([c[0], c[1]]) as i64)
+                .collect(),
+            4 => self
+                .data
+                .chunks_exact(4)
+                .map(|c| p.f32([c[0], c[1], c[2], c[3]]) as i64)
+                .collect(),
+            _ => Vec::new(),
+        }
+    }
+
+    fn floats(&self, p: Processor) -> Vec<f64> {
+        match self.ty {
+            4 => self
+                .data
+                .chunks_exact(4)
+                .map(|c| p.f32([c[0], c[1], c[2], c[3]]) as f64)
+                .collect(),
+            _ => self.ints(p).into_iter().map(|v| v as f64).collect(),
+        }
+    }
+
+    fn first_float(&self, p: Processor) -> Option<f64> {
+        self.floats(p).first().copied()
+    }
+
+    /// Character data as strings: dims [len, count, ...] (or [len] for one string).
+    fn strings(&self) -> Vec<String> {
+        if self.ty != -1 {
+            return Vec::new();
+        }
+        let len = self.dims.first().copied().unwrap_or(self.data.len()).max(1);
+        self.data
+            .chunks(len)
+            .map(|c| {
+                String::from_utf8_lossy(c)
+                    .trim_matches(|ch: char| ch == '\0' || ch.is_whitespace())
+                    .to_string()
+            })
+            .collect()
+    }
+}
+
+/// What kind of entry a C3D point is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PointKind {
+    /// A labelled marker (or a virtual point the vendor computed from markers).
+    Marker,
+    /// An unlabelled trajectory (`*NN` or empty label).
+    Unlabelled,
+    /// A model output stored as a point (listed in POINT:ANGLES/FORCES/MOMENTS/POWERS/…).
+    ModelOutput,
+}
+
+/// Marker trajectories read from a C3D file, in metres, on the C3D clock.
+#[derive(Debug, Clone)]
+pub struct MarkerData {
+    /// The file read.
+    pub path: PathBuf,
+    /// Frames per second.
+    pub rate_hz: f64,
+    /// Header first frame number (often not 1).
+    pub first_frame: u32,
+    /// Number of frames read.
+    pub num_frames: usize,
+    /// Unique labels, one per point (after trimming, prefix stripping and disambiguation).
+    pub labels: Vec<String>,
+    /// Labels as stored (trimmed), one per point.
+    pub raw_labels: Vec<String>,
+    /// Kind of each point.
+    pub kinds: Vec<PointKind>,
+    /// Positions (m), frame-major: `positions_m[frame * num_points + point]`; zero where missing.
+    pub positions_m: Vec<[f32; 3]>,
+    /// Whether each sample is present, same layout.
+    pub valid: Vec<bool>,
+    /// `POINT:UNITS` as stored (or `mm (assumed)`).
+    pub units: String,
+    /// Processor that wrote the file.
+    pub processor: Processor,
+    /// `integer` or `float`.
+    pub storage: &'static str,
+    /// MANUFACTURER:COMPANY, when present.
+    pub manufacturer: Option<String>,
+    /// MANUFACTURER:SOFTWARE (with VERSION_LABEL/VERSION), when present.
+    pub software: Option<String>,
+    /// SUBJECTS:NAMES, when present.
+    pub subjects: Vec<String>,
+    /// What the read had to guess, skip or repair.
+    pub warnings: Warnings,
+}
+
+impl MarkerData {
+    /// Number of points per frame.
+    pub fn num_points(&self) -> usize {
+        self.labels.len()
+    }
+
+    /// Position of `point` at `frame`, `None` when missing or out of range.
+    pub fn position(&self, frame: usize, point: usize) -> Option<[f32; 3]> {
+        let n = self.num_points();
+        if point >= n || frame >= self.num_frames {
+            return None;
+        }
+        let i = frame * n + point;
+        self.valid[i].then(|| self.positions_m[i])
+    }
+
+    /// Time of `frame` on the C3D clock (s).
+    pub fn time_s(&self, frame: usize) -> f64 {
+        (self.first_frame as f64 - 1.0 + frame as f64) / self.rate_hz
+    }
+
+    /// Index of the point with this (unique) label.
+    pub fn index_of(&self, label: &str) -> Option<usize> {
+        self.labels.iter().position(|l| l == label)
+    }
+
+    /// Fraction of missing samples over all points and frames (0 when there are none).
+    pub fn missing_fraction(&self) -> f64 {
+        if self.valid.is_empty() {
+            return 0.0;
+        }
+        self.valid.iter().filter(|v| !**v).count() as f64 / self.valid.len() as f64
+    }
+
+    /// Fraction of missing samples of one point.
+    pub fn missing_fraction_of(&self, point: usize) -> f64 {
+        let n = self.num_points();
+        if self.num_frames == 0 || point >= n {
+            return 0.0;
+        }
+        let missing = (0..self.num_frames)
+            .filter(|f| !self.valid[f * n + point])
+            .count();
+        missing as f64 / self.num_frames as f64
+    }
+}
+
+struct Reader<'a> {
+    bytes: &'a [u8],
+    path: &'a Path,
+}
+
+impl Reader<'_> {
+    fn err(&self, place: impl Into<String>, msg: impl Into<String>) -> C3dError {
+        C3dError::format(self.path, place, msg)
+    }
+
+    fn get<const N: usize>(&self, at: usize, place: &str) -> Result<[u8; N], C3dError> {
+        self.bytes
+            .get(at..at + N)
+            .and_then(|s| s.try_into().ok())
+            .ok_or_else(|| {
+                self.err(
+                    place,
+                    format!(
+                        "file ends at byte {} (needs byte {})",
+                        self.bytes.len(),
+                        at + N
+                    ),
+                )
+            })
+    }
+}
+
+/// Reads a C3D file.
+///
+/// # Errors
+/// [`C3dError`] naming the file and the header word, parameter or frame that is wrong.
+pub fn read_c3d(path: &Path) -> Result<MarkerData, C3dError> {
+    let bytes = std::fs::read(path).map_err(|e| C3dError::io(path, e))?;
+    parse_c3d(&bytes, path)
+}
+
+type Params = BTreeMap<(String, String), Param>;
+
+/// Parses C3D bytes; `path` is used in messages only.
+///
+/// # Errors
+/// As [`read_c3d`].
+pub fn parse_c3d(bytes: &[u8], path: &Path) -> Result<MarkerData, C3dError> {
+    let r = Reader { bytes, path };
+    let mut warnings = Warnings::new();
+    let src = path.display().to_string();
+    if bytes.is_empty() {
+        return Err(r.err(
+            "",
+            "file is empty (0 bytes); a C3D file starts with a 512-byte header",
+        ));
+    }
+    if bytes.len() < 512 {
+        return Err(r.err(
+            "header",
+            format!(
+                "file is {} bytes, shorter than the 512-byte header",
+                bytes.len()
+            ),
+        ));
+    }
+    if bytes[1] != 0x50 {
+        return Err(r.err(
+            "header",
+            format!(
+                "not a C3D file: header byte 2 is 0x{:02x}, expected 0x50",
+                bytes[1]
+            ),
+        ));
+    }
+    let param_block = bytes[0] as usize;
+    if param_block < 2 {
+        return Err(r.err(
+            "header",
+            format!("parameter section starts at block {param_block}; it must be 2 or later"),
+        ));
+    }
+    let pstart = (param_block - 1) * 512;
+    let phead: [u8; 4] = r.get(pstart, "parameter section")?;
+    let processor = match phead[3] {
+        84 => Processor::Intel,
+        85 => Processor::Dec,
+        86 => Processor::Mips,
+        other => {
+            return Err(r.err(
+                "parameter section",
+                format!("unknown processor type {other} (expected 84, 85 or 86)"),
+            ));
+        }
+    };
+    let p = processor;
+    let w = |word: usize| -> Result<u16, C3dError> {
+        Ok(p.u16(r.get((word - 1) * 2, &format!("header word {word}"))?))
+    };
+    let h_points = w(2)? as usize;
+    let h_analog_total = w(3)? as usize;
+    let h_first = w(4)? as u32;
+    let h_last = w(5)? as u32;
+    let h_scale = p.f32(r.get(12, "header scale")?) as f64;
+    let h_data_start = w(9)? as usize;
+    let h_rate = p.f32(r.get(20, "header rate")?) as f64;
+
+    // Parameter section.
+    let num_blocks = phead[2] as usize;
+    // The parameters end where the data starts (the block count in the parameter header is
+    // wrong in some files); without a valid data start, trust the block count.
+    let pend = if h_data_start > param_block {
+        (h_data_start - 1) * 512
+    } else {
+        pstart + num_blocks.max(1) * 512
+    };
+    let pend = pend.min(bytes.len());
+    let params = parse_params(&r, p, pstart + 4, pend, &mut warnings)?;
+    let get = |g: &str, n: &str| params.get(&(g.to_string(), n.to_string()));
+
+    // Storage and scale.
+    let param_scale = get("POINT", "SCALE").and_then(|x| x.first_float(p));
+    let is_float = h_scale < 0.0;
+    if let Some(ps) = param_scale
+        && (ps < 0.0) != is_float
+        && ps != 0.0
+    {
+        warnings.push(
+                &src,
+                format!("header scale {h_scale} and POINT:SCALE {ps} disagree in sign; the header's {} storage is used", if is_float { "float" } else { "integer" }),
+            );
+    }
+    let scale = match param_scale {
+        Some(ps) if (ps.abs() - h_scale.abs()).abs() > 1e-6 * h_scale.abs().max(1e-12) => {
+            if !is_float {
+                return Err(r.err(
+                    "POINT:SCALE",
+                    format!("header scale factor {:.6} disagrees with POINT:SCALE {:.6}; integer coordinates cannot be scaled reliably", h_scale.abs(), ps.abs()),
+                ));
+            }
+            warnings.push(
+                &src,
+                format!(
+                    "header scale {} disagrees with POINT:SCALE {}; only residuals use it",
+                    h_scale.abs(),
+                    ps.abs()
+                ),
+            );
+            ps.abs()
+        }
+        Some(ps) => ps.abs(),
+        None => h_scale.abs(),
+    };
+    let word_size = if is_float { 4 } else { 2 };
+
+    // Rate.
+    let param_rate = get("POINT", "RATE").and_then(|x| x.first_float(p));
+    let rate_hz = match param_rate {
+        Some(pr) if pr.is_finite() && pr > 0.0 => {
+            if (pr - h_rate).abs() > 1e-3 * pr {
+                warnings.push(&src, format!("header rate {h_rate} Hz disagrees with POINT:RATE {pr} Hz; POINT:RATE is used"));
+            }
+            pr
+        }
+        _ if h_rate.is_finite() && h_rate > 0.0 => h_rate,
+        _ => {
+            return Err(r.err(
+                "POINT:RATE",
+                "no valid frame rate in the header or the parameters",
+            ));
+        }
+    };
+
+    // Data block.
+    let data_start_block = if h_data_start > param_block {
+        h_data_start
+    } else {
+        match get("POINT", "DATA_START").and_then(|x| x.ints(p).first().copied()) {
+            Some(v) if v as usize > param_block => {
+                warnings.push(&src, format!("header data start block {h_data_start} is invalid; POINT:DATA_START {v} is used"));
+                v as u16 as usize
+            }
+            _ => {
+                return Err(r.err(
+                    "header word 9",
+                    format!("data start block {h_data_start} is invalid"),
+                ));
+            }
+        }
+    };
+    if let Some(v) = get("POINT", "DATA_START").and_then(|x| x.ints(p).first().copied())
+        && v as u16 as usize != data_start_block
+    {
+        warnings.push(&src, format!("POINT:DATA_START {v} disagrees with the header's data start block {data_start_block}; the header is used"));
+    }
+    let dstart = (data_start_block - 1) * 512;
+    if dstart > bytes.len() {
+        return Err(r.err(
+            "header word 9",
+            format!("data starts at block {data_start_block}, past the end of the file"),
+        ));
+    }
+    let data_len = bytes.len() - dstart;
+
+    // Frame count.
+    let header_frames = if h_last >= h_first {
+        (h_last - h_first + 1) as usize
+    } else {
+        0
+    };
+    let mut first_frame = h_first;
+    let mut num_frames = header_frames;
+    let field = |n: &str| {
+        get("TRIAL", n)
+            .map(|x| x.ints(p))
+            .filter(|v| v.len() == 2)
+            .map(|v| (v[0] as u16 as usize) + ((v[1] as u16 as usize) << 16))
+    };
+    if let (Some(s), Some(e)) = (field("ACTUAL_START_FIELD"), field("ACTUAL_END_FIELD")) {
+        if e >= s && e - s + 1 != header_frames {
+            num_frames = e - s + 1;
+            first_frame = s as u32;
+        }
+    } else if let Some(lf) = get("POINT", "LONG_FRAMES").and_then(|x| x.first_float(p))
+        && lf > header_frames as f64
+        && lf.is_finite()
+    {
+        num_frames = lf as usize;
+    }
+
+    // Point count: header vs POINT:USED.
+    let used = get("POINT", "USED").and_then(|x| x.ints(p).first().map(|v| *v as u16 as usize));
+    let mut labels_raw = Vec::new();
+    for key in std::iter::once("LABELS".to_string()).chain((2..100).map(|i| format!("LABELS{i}"))) {
+        match get("POINT", &key) {
+            Some(x) => labels_raw.extend(x.strings()),
+            None if key != "LABELS" => break,
+            None => {}
+        }
+    }
+    let analog_total = h_analog_total;
+    let bpf = |n: usize| (n * 4 + analog_total) * word_size;
+    let fits = |n: usize| {
+        if bpf(n) == 0 {
+            usize::MAX
+        } else {
+            data_len / bpf(n)
+        }
+    };
+    let num_points = match used {
+        Some(u) if u == h_points => u,
+        Some(u) => {
+            let cands = [u, h_points];
+            let consistent: Vec<usize> = cands
+                .iter()
+                .copied()
+                .filter(|&n| n > 0 && fits(n) >= num_frames)
+                .collect();
+            let chosen = if consistent.len() == 1 {
+                consistent[0]
+            } else if let Some(&c) = consistent.iter().find(|&&n| n == labels_raw.len()) {
+                c
+            } else if u > 0 {
+                u
+            } else {
+                h_points
+            };
+            warnings.push(
+                &src,
+                format!("header declares {h_points} points but POINT:USED says {u}; {chosen} is used (consistent with the data block size and {} labels)", labels_raw.len()),
+            );
+            chosen
+        }
+        None => {
+            if h_points > 0 {
+                warnings.push(
+                    &src,
+                    format!("no POINT:USED parameter; the header's {h_points} points are read"),
+                );
+            }
+            h_points
+        }
+    };
+    if num_points == 0 {
+        if header_frames > 0 {
+            return Err(r.err(
+                "POINT:USED",
+                "the file holds no 3D points (POINT:USED and the header both say 0)",
+            ));
+        }
+        return Err(r.err("POINT:USED", "the file holds no 3D points and no frames"));
+    }
+    if num_frames == 0 {
+        return Err(r.err(
+            "header words 4-5",
+            format!("no frames (first frame {h_first}, last frame {h_last})"),
+        ));
+    }
+    let available = fits(num_points);
+    if available < num_frames {
+        if available == 0 {
+            return Err(r.err(
+                "data",
+                format!(
+                    "the data block holds no complete frame ({} bytes, {} per frame)",
+                    data_len,
+                    bpf(num_points)
+                ),
+            ));
+        }
+        warnings.push(&src, format!("the data block holds only {available} of the {num_frames} declared frames (file truncated?)"));
+        num_frames = available;
+    }
+
+    // Labels.
+    if labels_raw.len() < num_points {
+        warnings.push(
+            &src,
+            format!("POINT:LABELS has {} labels for {num_points} points; the rest are named *N and treated as unlabelled", labels_raw.len()),
+        );
+    }
+    let model_groups = [
+        "ANGLES",
+        "FORCES",
+        "MOMENTS",
+        "POWERS",
+        "SCALARS",
+        "REACTIONS",
+    ];
+    let mut model_labels = std::collections::BTreeSet::new();
+    for g in model_groups {
+        if let Some(x) = get("POINT", g) {
+            for s in x.strings() {
+                if !s.is_empty() {
+                    model_labels.insert(strip_prefix(&s).to_string());
+                }
+            }
+        }
+    }
+    let mut raw_labels = Vec::with_capacity(num_points);
+    let mut labels = Vec::with_capacity(num_points);
+    let mut kinds = Vec::with_capacity(num_points);
+    let mut seen: BTreeMap<String, usize> = BTreeMap::new();
+    let mut dups: BTreeMap<String, usize> = BTreeMap::new();
+    for i in 0..num_points {
+        let raw = labels_raw.get(i).cloned().unwrap_or_default();
+        let stripped = strip_prefix(&raw).to_string();
+        let (base, kind) = if stripped.is_empty() {
+            (format!("*{i}"), PointKind::Unlabelled)
+        } else if stripped.starts_with('*') {
+            (stripped.clone(), PointKind::Unlabelled)
+        } else if model_labels.contains(&stripped) {
+            (stripped.clone(), PointKind::ModelOutput)
+        } else {
+            (stripped.clone(), PointKind::Marker)
+        };
+        let count = seen.entry(base.clone()).or_insert(0);
+        *count += 1;
+        let unique = if *count == 1 {
+            base.clone()
+        } else {
+            *dups.entry(base.clone()).or_insert(1) += 1;
+            format!("{base}#{count}")
+        };
+        raw_labels.push(raw);
+        labels.push(unique);
+        kinds.push(kind);
+    }
+    if !dups.is_empty() {
+        let list: Vec<String> = dups.iter().map(|(l, n)| format!("{l} x{n}")).collect();
+        warnings.push(
+            &src,
+            format!(
+                "duplicate labels renamed LABEL#2, LABEL#3, ...: {}",
+                list.join(", ")
+            ),
+        );
+    }
+
+    // Units.
+    let units_param = get("POINT", "UNITS")
+        .map(|x| x.strings().join(""))
+        .map(|s| s.trim().to_string());
+    let (units, to_m) = match units_param.as_deref() {
+        None | Some("") => {
+            warnings.push(&src, "no POINT:UNITS; millimetres assumed");
+            ("mm (assumed)".to_string(), 1e-3)
+        }
+        Some(u) => match u.to_ascii_lowercase().as_str() {
+            "mm" | "millimeters" | "millimetres" => (u.to_string(), 1e-3),
+            "cm" | "centimeters" | "centimetres" => (u.to_string(), 1e-2),
+            "m" | "meters" | "metres" => (u.to_string(), 1.0),
+            _ => {
+                return Err(r.err(
+                    "POINT:UNITS",
+                    format!("unknown units {u:?} (expected mm, cm or m)"),
+                ));
+            }
+        },
+    };
+
+    // Samples.
+    let mut positions_m = vec![[0f32; 3]; num_frames * num_points];
+    let mut valid = vec![false; num_frames * num_points];
+    let frame_bytes = bpf(num_points);
+    let mut zero_with_residual = 0usize;
+    for f in 0..num_frames {
+        let base = dstart + f * frame_bytes;
+        for j in 0..num_points {
+            let at = base + j * 4 * word_size;
+            let (xyz, word) = if is_float {
+                let v =
+                    |k: usize| -> Result<f32, C3dError> { Ok(p.f32(r.get(at + 4 * k, "data")?)) };
+                ([v(0)?, v(1)?, v(2)?], v(3)?)
+            } else {
+                let v = |k: usize| -> Result<f32, C3dError> {
+                    Ok(p.i16(r.get(at + 2 * k, "data")?) as f32)
+                };
+                let s = scale as f32;
+                ([v(0)? * s, v(1)? * s, v(2)? * s], v(3)?)
+            };
+            // The residual word is a 16-bit integer (stored as a float in float files; some
+            // writers store 0xFFFF as 65535.0): negative means missing, its low byte is the residual.
+            let word: i16 = if word.is_nan() || word < 0.0 {
+                -1
+            } else if word <= 65535.0 {
+                word.round() as u16 as i16
+            } else {
+                0 // not a 16-bit word (seen: 1.7e38 from a Biogesta writer): positive, so valid
+            };
+            let residual_ok = word >= 0;
+            // Exactly (0, 0, 0) is a gap: Qualisys writes gaps so (residual 0), and some writers
+            // lose the negative residual of a gap but keep its zero coordinates.
+            let zero_gap = xyz == [0.0, 0.0, 0.0];
+            if zero_gap && residual_ok && word & 0xff != 0 {
+                zero_with_residual += 1;
+            }
+            let finite = xyz.iter().all(|c| c.is_finite());
+            let i = f * num_points + j;
+            if residual_ok && !zero_gap && finite {
+                let m = to_m as f32;
+                positions_m[i] = [xyz[0] * m, xyz[1] * m, xyz[2] * m];
+                valid[i] = true;
+            }
+        }
+    }
+    if zero_with_residual > 0 {
+        warnings.push(
+            &src,
+            format!("{zero_with_residual} samples at exactly (0, 0, 0) carry a non-negative residual; they are treated as gaps (a writer lost their gap flag)"),
+        );
+    }
+    if !valid.iter().any(|v| *v) {
+        return Err(r.err(
+            "data",
+            format!("every sample of all {num_points} points in {num_frames} frames is flagged missing (negative residual or 0,0,0): no usable marker data"),
+        ));
+    }
+    if used == Some(0) && num_points > 0 {
+        warnings.push(&src, format!("no POINT description in the parameters; {num_points} points were read from the header as unlabelled"));
+    }
+
+    let string_param = |g: &str, n: &str| {
+        get(g, n)
+            .map(|x| x.strings().join(" ").trim().to_string())
+            .filter(|s| !s.is_empty())
+    };
+    let manufacturer = string_param("MANUFACTURER", "COMPANY");
+    let software = string_param("MANUFACTURER", "SOFTWARE").map(|s| {
+        let version = string_param("MANUFACTURER", "VERSION_LABEL").or_else(|| {
+            get("MANUFACTURER", "VERSION").map(|x| {
+                if x.ty == -1 {
+                    x.strings().join(" ")
+                } else {
+                    x.ints(p)
+                        .iter()
+                        .map(|v| v.to_string())
+                        .collect::<Vec<_>>()
+                        .join(".")
+                }
+            })
+        });
+        match version {
+            Some(v) if !v.trim().is_empty() => format!("{s} {}", v.trim()),
+            _ => s,
+        }
+    });
+    let subjects = get("SUBJECTS", "NAMES")
+        .map(|x| x.strings())
+        .unwrap_or_default()
+        .into_iter()
+        .filter(|s| !s.is_empty())
+        .collect();
+
+    Ok(MarkerData {
+        path: path.to_path_buf(),
+        rate_hz,
+        first_frame,
+        num_frames,
+        labels,
+        raw_labels,
+        kinds,
+        positions_m,
+        valid,
+        units,
+        processor,
+        storage: if is_float { "float" } else { "integer" },
+        manufacturer,
+        software,
+        subjects,
+        warnings,
+    })
+}
+
+fn strip_prefix(label: &str) -> &str {
+    let t = label.trim();
+    match t.rfind(':') {
+        Some(i) if i + 1 < t.len() => t[i + 1..].trim(),
+        _ => t,
+    }
+}
+
+fn parse_params(
+    r: &Reader,
+    p: Processor,
+    start: usize,
+    end: usize,
+    warnings: &mut Warnings,
+) -> Result<Params, C3dError> {
+    let src = r.path.display().to_string();
+    let mut groups: BTreeMap<i8, String> = BTreeMap::new();
+    let mut raw: Vec<(i8, String, Param)> = Vec::new();
+    let mut pos = start;
+    let mut entry = 0usize;
+    while pos + 2 <= end {
+        let place = format!("parameter section, entry {entry} at byte {pos}");
+        let name_len = r.get::<1>(pos, &place)?[0] as i8;
+        if name_len == 0 {
+            break;
+        }
+        let n = name_len.unsigned_abs() as usize;
+        let group_id = r.get::<1>(pos + 1, &place)?[0] as i8;
+        if group_id == 0 {
+            return Err(r.err(place, "entry has group id 0"));
+        }
+        let name_bytes = r
+            .bytes
+            .get(pos + 2..pos + 2 + n)
+            .ok_or_else(|| r.err(&place, "name runs past the end of the file"))?;
+        let name = String::from_utf8_lossy(name_bytes)
+            .trim()
+            .to_ascii_uppercase();
+        let off_at = pos + 2 + n;
+        let off_bytes: [u8; 2] = r.get(off_at, &place)?;
+        let offset = p.i16(off_bytes);
+        let body = off_at + 2;
+        let entry_place = || format!("parameter {name} (entry {entry} at byte {pos})");
+        // Parse the entry's content to know where it ends without trusting the offset.
+        let (param, data_end) = if group_id < 0 {
+            (None, body)
+        } else {
+            let ty = r.get::<1>(body, &place)?[0] as i8;
+            let ndims = r.get::<1>(body + 1, &place)?[0] as usize;
+            let elem = match ty {
+                -1 | 1 => 1usize,
+                2 => 2,
+                4 => 4,
+                other => {
+                    return Err(r.err(
+                        entry_place(),
+                        format!("unknown data type {other} (expected -1, 1, 2 or 4)"),
+                    ));
+                }
+            };
+            let dims_bytes = r
+                .bytes
+                .get(body + 2..body + 2 + ndims)
+                .ok_or_else(|| r.err(&place, "dimensions run past the end of the file"))?;
+            let dims: Vec<usize> = dims_bytes.iter().map(|&d| d as usize).collect();
+            let count: usize = dims.iter().fold(1usize, |a, &d| a.saturating_mul(d));
+            let dstart = body + 2 + ndims;
+            let dend = dstart.saturating_add(count.saturating_mul(elem));
+            if dend > end {
+                return Err(r.err(entry_place(), format!("its {count} values of {elem} bytes run past the parameter section (byte {end})")));
+            }
+            let data = r
+                .bytes
+                .get(dstart..dend)
+                .ok_or_else(|| r.err(&place, "data runs past the end of the file"))?
+                .to_vec();
+            (Some(Param { ty, dims, data }), dend)
+        };
+        let desc_len = r.bytes.get(data_end).copied().unwrap_or(0) as usize;
+        let content_end = data_end + 1 + desc_len;
+        let valid_next = |next: usize| next > off_at + 1 && next <= end && next >= data_end;
+        let next = if offset == 0 {
+            end
+        } else if offset > 0 && valid_next(off_at + offset as usize) {
+            off_at + offset as usize
+        } else {
+            let swapped = p.i16([off_bytes[1], off_bytes[0]]);
+            let alt = if swapped > 0 && off_at + swapped as usize == content_end {
+                Some(content_end)
+            } else {
+                None
+            };
+            let alt = alt.or_else(|| {
+                let plausible =
+                    content_end <= end && r.bytes.get(content_end + 1).is_some_and(|&g| g != 0);
+                plausible.then_some(content_end)
+            });
+            match alt {
+                Some(nx) => {
+                    warnings.push(&src, format!("{}: offset {offset} to the next entry is invalid; the entry's own size is used", entry_place()));
+                    nx
+                }
+                None => {
+                    return Err(r.err(
+                        format!("parameter section, entry {entry} ({name}) at byte {pos}"),
+                        format!("offset {offset} to the next entry points outside the parameter section (bytes {start}..{end})"),
+                    ));
+                }
+            }
+        };
+        match param {
+            None => {
+                groups.insert(-group_id, name);
+            }
+            Some(param) => {
+                if data_end > next {
+                    return Err(r.err(
+                        entry_place(),
+                        format!("its values run past the entry's end (byte {next})"),
+                    ));
+                }
+                if data_end < next && content_end > next {
+                    warnings.push(&src, format!("parameter {name}: description length {desc_len} overruns the entry; description ignored"));
+                } else if data_end == next && offset != 0 {
+                    warnings.push(
+                        &src,
+                        format!("parameter {name}: entry has no description length byte"),
+                    );
+                }
+                raw.push((group_id, name, param));
+            }
+        }
+        if offset == 0 {
+            break;
+        }
+        pos = next;
+        entry += 1;
+        if entry > 100_000 {
+            return Err(r.err("parameter section", "too many entries"));
+        }
+    }
+    let mut params = Params::new();
+    let mut orphans = 0usize;
+    for (gid, name, param) in raw {
+        match groups.get(&gid) {
+            Some(g) => {
+                params.insert((g.clone(), name), param);
+            }
+            None => orphans += 1,
+        }
+    }
+    if orphans > 0 {
+        warnings.push(
+            &src,
+            format!("{orphans} parameters belong to no declared group and were ignored"),
+        );
+    }
+    Ok(params)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dec_float_matches_ieee() {
+        // 1.0 in VAX F is 0x4080 0x0000 (words), stored little-endian per word.
+        assert_eq!(Processor::Dec.f32([0x80, 0x40, 0x00, 0x00]), 1.0);
+        assert_eq!(Processor::Dec.f32([0x80, 0xc0, 0x00, 0x00]), -1.0);
+        assert_eq!(Processor::Dec.f32([0, 0, 0, 0]), 0.0);
+        assert_eq!(Processor::Mips.f32(1.5f32.to_be_bytes()), 1.5);
+    }
+
+    #[test]
+    fn prefixes_are_stripped() {
+        assert_eq!(strip_prefix("Male:RKNE "), "RKNE");
+        assert_eq!(strip_prefix("RKNE"), "RKNE");
+        assert_eq!(strip_prefix("odd:"), "odd:");
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn random_bytes_never_panic(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..3000)) {
+            let _ = parse_c3d(&bytes, Path::new("r.c3d"));
+        }
+
+        #[test]
+        fn random_bytes_with_valid_magic_never_panic(
+            mut bytes in proptest::collection::vec(proptest::num::u8::ANY, 1100..3000),
+            block in 0u8..4,
+            proc_ in 83u8..88,
+        ) {
+            bytes[0] = block;
+            bytes[1] = 0x50;
+            if bytes.len() > 515 { bytes[512 + 3] = proc_; }
+            let _ = parse_c3d(&bytes, Path::new("r.c3d"));
+        }
+    }
+}

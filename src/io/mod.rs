@@ -1,0 +1,10 @@
+//! File formats in and out: PLY, C3D, scan folders, atomic writes.
+
+pub mod atomic;
+pub mod c3d;
+pub mod ply;
+pub mod scans;
+
+pub use atomic::write_atomic;
+pub use c3d::{MarkerData, read_c3d};
+pub use ply::{PlyData, read_ply, write_mesh, write_ply};

@@ -1,0 +1,23 @@
+//! complete4d: dense, complete 4D body mesh sequences from sparse studio captures.
+//!
+//! A capture (multi-view point clouds per frame and/or C3D marker trajectories) is read
+//! ([`io`], [`capture`]) and summarised ([`report`]). Each stage lives in its own module and data
+//! flows one way: io → capture → body/decoder → fit → report.
+//!
+//! ```
+//! use complete4d::io::ply::{PlyData, encode_ply, parse_ply};
+//! let cloud = PlyData { points: vec![[0.0, 0.0, 1.0]], ..Default::default() };
+//! let (back, _) = parse_ply(&encode_ply(&cloud), std::path::Path::new("mem.ply")).unwrap();
+//! assert_eq!(back.points, cloud.points);
+//! ```
+
+pub mod capture;
+pub mod error;
+pub mod io;
+pub mod math;
+pub mod report;
+pub mod warnings;
+
+pub use capture::{Capture, CaptureOptions};
+pub use error::{Error, Result};
+pub use warnings::Warnings;

@@ -1,0 +1,9 @@
+//! Integration tests: the CLI end to end on `fixtures/`, and every real file the readers must handle.
+//! One test binary (see Cargo.toml); each module covers one stage.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+mod c3d_files;
+mod capture_folder;
