@@ -443,6 +443,13 @@ pub fn parse_c3d(bytes: &[u8], path: &Path) -> Result<MarkerData, C3dError> {
         && lf.is_finite()
     {
         num_frames = lf as usize;
+    } else if h_last == u16::MAX as u32
+        && let Some(pf) = get("POINT", "FRAMES").and_then(|x| x.first_float(p))
+        && pf > header_frames as f64
+        && pf.is_finite()
+    {
+        // The header's 16-bit last frame saturated; POINT:FRAMES (a float here) has the count.
+        num_frames = pf as usize;
     }
 
     // Point count: header vs POINT:USED.

@@ -2,6 +2,7 @@
 
 pub mod atomic;
 pub mod c3d;
+pub mod c3d_write;
 pub mod ply;
 pub mod scans;
 
