@@ -752,7 +752,7 @@ fn parse_params(
     warnings: &mut Warnings,
 ) -> Result<Params, C3dError> {
     let src = r.path.display().to_string();
-    let mut groups: BTreeMap<i8, String> = BTreeMap::new();
+    let mut groups: BTreeMap<i16, String> = BTreeMap::new();
     let mut raw: Vec<(i8, String, Param)> = Vec::new();
     let mut pos = start;
     let mut entry = 0usize;
@@ -848,7 +848,7 @@ fn parse_params(
         };
         match param {
             None => {
-                groups.insert(-group_id, name);
+                groups.insert(-(group_id as i16), name);
             }
             Some(param) => {
                 if data_end > next {
@@ -880,7 +880,7 @@ fn parse_params(
     let mut params = Params::new();
     let mut orphans = 0usize;
     for (gid, name, param) in raw {
-        match groups.get(&gid) {
+        match groups.get(&(gid as i16)) {
             Some(g) => {
                 params.insert((g.clone(), name), param);
             }
@@ -917,6 +917,12 @@ mod tests {
     }
 
     proptest::proptest! {
+        #![proptest_config(proptest::test_runner::Config {
+            cases: 1024,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(0x00c4_d0c4),
+            failure_persistence: None,
+            ..Default::default()
+        })]
         #[test]
         fn random_bytes_never_panic(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..3000)) {
             let _ = parse_c3d(&bytes, Path::new("r.c3d"));

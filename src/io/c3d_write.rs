@@ -46,7 +46,11 @@ fn werr(path: &Path, msg: String) -> WriteError {
 /// [`WriteError`] when the inputs are inconsistent or the file cannot be written.
 pub fn write_c3d(path: &Path, m: &C3dMarkers) -> Result<(), WriteError> {
     let n = m.labels.len();
-    if n == 0 || n > 32767 || m.positions_m.len() % n != 0 || m.valid.len() != m.positions_m.len() {
+    if n == 0
+        || n > 32767
+        || !m.positions_m.len().is_multiple_of(n)
+        || m.valid.len() != m.positions_m.len()
+    {
         return Err(werr(
             path,
             format!("{n} labels do not divide {} samples", m.positions_m.len()),

@@ -947,6 +947,12 @@ mod tests {
     }
 
     proptest::proptest! {
+        #![proptest_config(proptest::test_runner::Config {
+            cases: 1024,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(0x00c4_d0c4),
+            failure_persistence: None,
+            ..Default::default()
+        })]
         #[test]
         fn random_bytes_never_panic(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..2000)) {
             let _ = parse_ply(&bytes, Path::new("r.ply"));
