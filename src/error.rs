@@ -70,6 +70,10 @@ file_error!(
     /// A capture folder is incomplete or inconsistent (scans, timestamps, views).
     CaptureError
 );
+file_error!(
+    /// A body-model or marker-set file is invalid.
+    BodyError
+);
 
 /// Writing an output file failed (the partial file has been removed).
 #[derive(Debug, thiserror::Error)]
@@ -97,6 +101,9 @@ pub enum Error {
     /// See [`CaptureError`].
     #[error(transparent)]
     Capture(#[from] CaptureError),
+    /// See [`BodyError`].
+    #[error(transparent)]
+    Body(#[from] BodyError),
     /// See [`WriteError`].
     #[error(transparent)]
     Write(#[from] WriteError),

@@ -11,6 +11,8 @@
 //! assert_eq!(back.points, cloud.points);
 //! ```
 
+pub mod backend;
+pub mod body;
 pub mod capture;
 pub mod error;
 pub mod io;

@@ -5,5 +5,6 @@
 
 mod common;
 
+mod body_model;
 mod c3d_files;
 mod capture_folder;

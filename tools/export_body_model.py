@@ -564,7 +564,8 @@ Anny's exact 6-phenotype shape model on the same mesh — the simulator draws bo
 are not limited to the space the fit searches: `v = v_template + c · blendshapes`, `J = j_template +
 c · j_blendshapes`, `c = w(phenotype) · projection`; dense folded skin weights (`skin_weights_dense`). The
 {len(explained)} blendshapes are stored in float16: {st['truth_f16_mean_mm']:.4f} mm mean, {st['truth_f16_max_mm']:.3f} mm max
-error on 100 held-out adults.
+error on 100 held-out adults ({st['truth_f16_uniform_mean_mm']:.4f} mm mean, {st['truth_f16_uniform_max_mm']:.3f} mm max on 100 bodies
+uniform on the phenotype cube, whose larger coefficients amplify the rounding).
 
 ## Reference (`reference.safetensors`)
 
@@ -776,10 +777,13 @@ def main():
     BS16 = model.blendshapes.numpy().astype(np.float16)
     J_blend = joints_from_heads(HB, model, toe_heads)  # (K, 22, 3) (linear: the toe mean commutes)
     J0 = joints_from_heads(H0[None], model, toe_heads)[0]
-    ex = exact_verts(c_test[:100])
-    ex16 = (T[None] + c_test[:100] @ BS16.astype(np.float64).reshape(K, -1)).reshape(-1, V, 3)
-    e16 = np.linalg.norm(ex - ex16, axis=-1) * 1000
-    log(f"truth model float16 blendshapes: mean {e16.mean():.4f} mm, max {e16.max():.3f} mm")
+    def f16_err(c):
+        ex16 = (T[None] + c @ BS16.astype(np.float64).reshape(K, -1)).reshape(-1, V, 3)
+        return np.linalg.norm(exact_verts(c) - ex16, axis=-1) * 1000
+
+    e16 = f16_err(c_test[:100])
+    e16u = f16_err(c_unif[:100])
+    log(f"truth model float16 blendshapes: adults mean {e16.mean():.4f} mm, max {e16.max():.3f} mm; uniform max {e16u.max():.3f} mm")
 
     # Oracle: Anny's own posed vertices for random phenotypes (mostly adults, some uniform) and poses.
     n_ref = args.reference
@@ -955,6 +959,7 @@ def main():
         "posed_fit_adult_max_mm": float(err_fit[adult].max()), "posed_fit_adult_mean_mm": float(err_fit[adult].mean()),
         "posed_fit_all_max_mm": float(err_fit.max()), "posed_fit_all_mean_mm": float(err_fit.mean()),
         "truth_f16_max_mm": float(e16.max()), "truth_f16_mean_mm": float(e16.mean()),
+        "truth_f16_uniform_max_mm": float(e16u.max()), "truth_f16_uniform_mean_mm": float(e16u.mean()),
         "skin_more_than_4": int((influences > 4).sum()), "skin_top4_max_dropped_pct": 100 * float(dropped_mass.max()),
         "phenotype_port_max_err": float(port_err), "phenotype_map_max_err": float(map_err),
         "seconds": time.time() - t_start,

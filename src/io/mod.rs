@@ -5,6 +5,7 @@ pub mod c3d;
 pub mod c3d_write;
 pub mod ply;
 pub mod scans;
+pub mod tensors;
 
 pub use atomic::write_atomic;
 pub use c3d::{MarkerData, read_c3d};

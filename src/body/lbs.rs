@@ -1,0 +1,277 @@
+//! The differentiable body model in burn: shape blend, forward kinematics and linear blend
+//! skinning, batched over frames, with gradients with respect to β, the joint rotations and the
+//! root translation (through whatever produced them: 6D vectors, a decoder, …).
+
+use burn::tensor::{Device, Tensor, TensorData};
+
+use crate::body::markers::MarkerSet;
+use crate::body::model::{BodyModel, NUM_BETAS, NUM_JOINTS, PARENTS};
+
+/// A shape: rest vertices and joints.
+#[derive(Debug, Clone)]
+pub struct Shaped {
+    /// `[V, 3]` rest vertices.
+    pub vertices: Tensor<2>,
+    /// `[22, 3]` rest joints.
+    pub joints: Tensor<2>,
+}
+
+/// A posed skeleton.
+#[derive(Debug, Clone)]
+pub struct PosedSkeleton {
+    /// `[F, 22, 12]` skinning transforms: the world rotation row-major, then `t_j − G_j J_j`.
+    pub transforms: Tensor<3>,
+    /// `[F, 22, 3]` posed joint positions.
+    pub joints: Tensor<3>,
+}
+
+/// Model arrays as tensors on one device.
+#[derive(Debug, Clone)]
+pub struct BodyTensors {
+    /// The device.
+    pub device: Device,
+    v_template: Tensor<2>,
+    shapedirs: Tensor<2>,
+    j_template: Tensor<2>,
+    j_shapedirs: Tensor<2>,
+    weights: Tensor<2>,
+    num_vertices: usize,
+}
+
+fn tensor2(data: Vec<f32>, shape: [usize; 2], device: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(data, shape), device)
+}
+
+impl BodyTensors {
+    /// Uploads the fitting model (all vertices).
+    pub fn new(model: &BodyModel, device: &Device) -> Self {
+        Self::with_vertices(model, None, device)
+    }
+
+    /// Uploads the fitting model restricted to some vertices (for coarse fitting), in the given order.
+    pub fn with_vertices(model: &BodyModel, subset: Option<&[usize]>, device: &Device) -> Self {
+        let all: Vec<usize>;
+        let idx = match subset {
+            Some(s) => s,
+            None => {
+                all = (0..model.num_vertices()).collect();
+                &all
+            }
+        };
+        let dense = model.weights.to_dense(model.num_vertices());
+        let v: Vec<f32> = idx.iter().flat_map(|&i| model.v_template[i]).collect();
+        let sd: Vec<f32> = idx
+            .iter()
+            .flat_map(|&i| {
+                model.shapedirs[i * 3 * NUM_BETAS..(i + 1) * 3 * NUM_BETAS]
+                    .iter()
+                    .copied()
+            })
+            .collect();
+        let w: Vec<f32> = idx
+            .iter()
+            .flat_map(|&i| dense[i * NUM_JOINTS..(i + 1) * NUM_JOINTS].iter().copied())
+            .collect();
+        let n = idx.len();
+        Self {
+            device: device.clone(),
+            v_template: tensor2(v, [n, 3], device),
+            shapedirs: tensor2(sd, [n * 3, NUM_BETAS], device),
+            j_template: tensor2(
+                model.j_template.iter().flatten().copied().collect(),
+                [NUM_JOINTS, 3],
+                device,
+            ),
+            j_shapedirs: tensor2(
+                model.j_shapedirs.clone(),
+                [NUM_JOINTS * 3, NUM_BETAS],
+                device,
+            ),
+            weights: tensor2(w, [n, NUM_JOINTS], device),
+            num_vertices: n,
+        }
+    }
+
+    /// Number of vertices these tensors hold.
+    pub fn num_vertices(&self) -> usize {
+        self.num_vertices
+    }
+
+    /// Rest vertices and joints of a shape.
+    ///
+    /// # Shapes
+    /// `beta`: `[NUM_BETAS]`.
+    pub fn shape(&self, beta: Tensor<1>) -> Shaped {
+        let b = beta.reshape([NUM_BETAS, 1]);
+        let dv = self
+            .shapedirs
+            .clone()
+            .matmul(b.clone())
+            .reshape([self.num_vertices, 3]);
+        let dj = self.j_shapedirs.clone().matmul(b).reshape([NUM_JOINTS, 3]);
+        Shaped {
+            vertices: self.v_template.clone() + dv,
+            joints: self.j_template.clone() + dj,
+        }
+    }
+
+    /// The skinning weights `[V, 22]`.
+    pub fn weights(&self) -> Tensor<2> {
+        self.weights.clone()
+    }
+
+    /// Forward kinematics.
+    ///
+    /// # Shapes
+    /// `rest_joints`: `[22, 3]`; `rotations`: `[F, 22, 3, 3]` local rotations; `translation`: `[F, 3]`.
+    pub fn skeleton(
+        rest_joints: Tensor<2>,
+        rotations: Tensor<4>,
+        translation: Tensor<2>,
+    ) -> PosedSkeleton {
+        let [f, _, _, _] = rotations.dims();
+        let joint = |j: usize| rest_joints.clone().narrow(0, j, 1).reshape([1, 1, 3]);
+        let local = |j: usize| rotations.clone().narrow(1, j, 1).reshape([f, 3, 3]);
+        let mut world: Vec<Tensor<3>> = Vec::with_capacity(NUM_JOINTS);
+        let mut pos: Vec<Tensor<2>> = Vec::with_capacity(NUM_JOINTS);
+        for j in 0..NUM_JOINTS {
+            match PARENTS[j] {
+                None => {
+                    world.push(local(j));
+                    pos.push(joint(j).reshape([1, 3]) + translation.clone());
+                }
+                Some(p) => {
+                    let g = world[p].clone().matmul(local(j));
+                    let d = joint(j) - joint(p); // [1, 1, 3]
+                    let moved = (world[p].clone() * d).sum_dim(2).reshape([f, 3]);
+                    pos.push(pos[p].clone() + moved);
+                    world.push(g);
+                }
+            }
+        }
+        let g = Tensor::stack::<4>(world, 1); // [F, 22, 3, 3]
+        let t = Tensor::stack::<3>(pos, 1); // [F, 22, 3]
+        let gj = (g.clone() * rest_joints.reshape([1, NUM_JOINTS, 1, 3]))
+            .sum_dim(3)
+            .reshape([f, NUM_JOINTS, 3]);
+        let offsets = t.clone() - gj;
+        let transforms = Tensor::cat(vec![g.reshape([f, NUM_JOINTS, 9]), offsets], 2);
+        PosedSkeleton {
+            transforms,
+            joints: t,
+        }
+    }
+
+    /// Linear blend skinning of rest points.
+    ///
+    /// # Shapes
+    /// `points`: `[P, 3]`; `weights`: `[P, 22]`; returns `[F, P, 3]`.
+    pub fn skin(points: Tensor<2>, weights: Tensor<2>, skel: &PosedSkeleton) -> Tensor<3> {
+        let [f, _, _] = skel.transforms.dims();
+        let [p, _] = points.dims();
+        let a = skel
+            .transforms
+            .clone()
+            .swap_dims(0, 1)
+            .reshape([NUM_JOINTS, f * 12]);
+        let t = weights.matmul(a).reshape([p, f, 12]).swap_dims(0, 1); // [F, P, 12]
+        let r = t.clone().narrow(2, 0, 9).reshape([f, p, 3, 3]);
+        let off = t.narrow(2, 9, 3);
+        (r * points.reshape([1, p, 1, 3]))
+            .sum_dim(3)
+            .reshape([f, p, 3])
+            + off
+    }
+
+    /// Posed vertices and joints.
+    ///
+    /// # Shapes
+    /// `rotations`: `[F, 22, 3, 3]`; `translation`: `[F, 3]`; `beta`: `[NUM_BETAS]`;
+    /// returns vertices `[F, V, 3]` and the skeleton.
+    pub fn forward(
+        &self,
+        rotations: Tensor<4>,
+        translation: Tensor<2>,
+        beta: Tensor<1>,
+    ) -> (Tensor<3>, PosedSkeleton, Shaped) {
+        let shaped = self.shape(beta);
+        let skel = Self::skeleton(shaped.joints.clone(), rotations, translation);
+        let verts = Self::skin(shaped.vertices.clone(), self.weights.clone(), &skel);
+        (verts, skel, shaped)
+    }
+}
+
+/// A marker set as tensors: triangle vertices, barycentric weights, offsets and skin weights.
+#[derive(Debug, Clone)]
+pub struct MarkerTensors {
+    tri: burn::tensor::Tensor<1, burn::tensor::Int>,
+    bary: Tensor<3>,
+    offset: Tensor<2>,
+    weights: Tensor<2>,
+    num_markers: usize,
+}
+
+impl MarkerTensors {
+    /// Uploads a marker set for a model (vertex indices refer to the full mesh).
+    pub fn new(set: &MarkerSet, model: &BodyModel, device: &Device) -> Self {
+        let m = set.markers.len();
+        let tri: Vec<i64> = set
+            .markers
+            .iter()
+            .flat_map(|k| k.vertices.map(i64::from))
+            .collect();
+        let bary: Vec<f32> = set.markers.iter().flat_map(|k| k.weights).collect();
+        let off: Vec<f32> = set.markers.iter().map(|k| k.offset_m).collect();
+        let w = match set.skin_weights(&model.weights, model.num_vertices()) {
+            crate::body::model::SkinWeights::Dense(w) => w,
+            crate::body::model::SkinWeights::Top4 { .. } => {
+                unreachable!("marker weights are dense")
+            }
+        };
+        Self {
+            tri: Tensor::from_data(TensorData::new(tri, [m * 3]), device),
+            bary: Tensor::from_data(TensorData::new(bary, [m, 3, 1]), device),
+            offset: tensor2(off, [m, 1], device),
+            weights: tensor2(w, [m, NUM_JOINTS], device),
+            num_markers: m,
+        }
+    }
+
+    /// Rest marker positions on a (full) rest mesh.
+    ///
+    /// # Shapes
+    /// `rest_vertices`: `[V, 3]` → `[M, 3]`.
+    pub fn rest(&self, rest_vertices: Tensor<2>) -> Tensor<2> {
+        let m = self.num_markers;
+        let corners = rest_vertices.select(0, self.tri.clone()).reshape([m, 3, 3]);
+        let p = (corners.clone() * self.bary.clone())
+            .sum_dim(1)
+            .reshape([m, 3]);
+        let a = corners.clone().narrow(1, 0, 1).reshape([m, 3]);
+        let b = corners.clone().narrow(1, 1, 1).reshape([m, 3]);
+        let c = corners.narrow(1, 2, 1).reshape([m, 3]);
+        let n = crate::body::rotation::normalize_rows(crate::body::rotation::cross_rows(
+            b - a.clone(),
+            c - a,
+        ));
+        p + n * self.offset.clone()
+    }
+
+    /// Posed marker positions.
+    ///
+    /// # Shapes
+    /// returns `[F, M, 3]`.
+    pub fn posed(&self, rest_vertices: Tensor<2>, skel: &PosedSkeleton) -> Tensor<3> {
+        BodyTensors::skin(self.rest(rest_vertices), self.weights.clone(), skel)
+    }
+
+    /// Number of markers.
+    pub fn len(&self) -> usize {
+        self.num_markers
+    }
+
+    /// True when there are none.
+    pub fn is_empty(&self) -> bool {
+        self.num_markers == 0
+    }
+}
