@@ -1,7 +1,8 @@
 //! The tensor backend: one place that says where tensors live.
 //!
 //! Everything runs on the CPU. Two pure-Rust burn backends exist, `ndarray` and `flex`; the
-//! default is the one the benches measured faster for our shapes (see `benches/body.rs`), and
+//! default is `flex`, which `benches/body.rs` measured faster for our shapes (100 frames of the
+//! fitting model: forward 19 ms vs 72 ms, forward + backward 53 ms vs 76 ms on 2 cores), and
 //! `COMPLETE4D_BACKEND=flex|ndarray` overrides it for comparisons.
 
 use burn::tensor::Device;
@@ -21,7 +22,7 @@ impl Backend {
         match std::env::var("COMPLETE4D_BACKEND").ok().as_deref() {
             Some("flex") => Backend::Flex,
             Some("ndarray") => Backend::Ndarray,
-            _ => Backend::Ndarray,
+            _ => Backend::Flex,
         }
     }
 

@@ -32,6 +32,34 @@ pub struct LogArgs {
 pub enum Command {
     /// Summarise a capture folder, a scan folder, a C3D or a PLY file.
     Inspect(InspectArgs),
+    /// Write a body mesh (rest or posed), its joints and optionally its markers.
+    Body(BodyArgs),
+}
+
+/// `body` arguments.
+#[derive(Debug, Args)]
+pub struct BodyArgs {
+    /// Shape coefficients of the fitting model: 8 comma-separated numbers (β ~ N(0, I)).
+    #[arg(long, conflicts_with = "phenotype", allow_hyphen_values = true)]
+    pub beta: Option<String>,
+    /// Anny phenotype sliders: gender=…,age=…,muscle=…,weight=…,height=…,proportions=… (0..1; age -1/3..1).
+    #[arg(long)]
+    pub phenotype: Option<String>,
+    /// With --phenotype: use Anny's exact shape model instead of the 8-dim fitting space.
+    #[arg(long, requires = "phenotype")]
+    pub exact: bool,
+    /// Pose JSON: {"translation_m": [..], "axis_angle": {"left_knee": [rx, ry, rz], …}, "matrix": {…}}.
+    #[arg(long)]
+    pub pose: Option<PathBuf>,
+    /// Marker set to place (qualisys16, plugin_gait, helen_hayes, biogesta17, or a TOML path); needs --joints-out.
+    #[arg(long)]
+    pub markers: Option<String>,
+    /// Output mesh (binary PLY).
+    #[arg(short, long)]
+    pub out: PathBuf,
+    /// Output joints (names, parents, positions in metres) and markers, as JSON.
+    #[arg(long)]
+    pub joints_out: Option<PathBuf>,
 }
 
 /// `inspect` arguments.

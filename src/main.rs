@@ -44,8 +44,58 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 write!(out, "{}", report.to_text())?;
             }
         }
+        Command::Body(a) => {
+            let job = body_job(a)?;
+            let s = complete4d::body::job::run(&job)?;
+            println!(
+                "stature {:.3} m ({} vertices, {} markers) -> {}",
+                s.stature_m,
+                s.vertices,
+                s.markers,
+                job.out.display()
+            );
+        }
     }
     Ok(())
+}
+
+fn body_job(a: cli::BodyArgs) -> Result<complete4d::body::job::BodyJob, complete4d::Error> {
+    use complete4d::Error;
+    use complete4d::body::job::{BodyJob, Shape};
+    let shape = match (&a.beta, &a.phenotype) {
+        (Some(b), _) => {
+            let v: Vec<f32> = b
+                .split(',')
+                .map(|x| {
+                    x.trim()
+                        .parse::<f32>()
+                        .map_err(|_| Error::Usage(format!("--beta: bad number {x:?}")))
+                })
+                .collect::<Result<_, _>>()?;
+            let beta: [f32; 8] = v
+                .as_slice()
+                .try_into()
+                .map_err(|_| Error::Usage(format!("--beta needs 8 numbers, got {}", v.len())))?;
+            if beta.iter().any(|x| !x.is_finite() || x.abs() > 10.0) {
+                return Err(Error::Usage(
+                    "--beta values must be finite and within ±10 (β ~ N(0, I))".into(),
+                ));
+            }
+            Shape::Beta(beta)
+        }
+        (None, Some(p)) => Shape::Phenotype {
+            phenotype: complete4d::body::Phenotype::parse(p).map_err(Error::Usage)?,
+            exact: a.exact,
+        },
+        (None, None) => Shape::Beta([0.0; 8]),
+    };
+    Ok(BodyJob {
+        shape,
+        pose: a.pose,
+        markers: a.markers,
+        out: a.out,
+        joints_out: a.joints_out,
+    })
 }
 
 fn main() -> ExitCode {

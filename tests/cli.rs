@@ -5,6 +5,7 @@
 
 mod common;
 
+mod body_cli;
 mod body_model;
 mod c3d_files;
 mod capture_folder;

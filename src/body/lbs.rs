@@ -134,8 +134,8 @@ impl BodyTensors {
         let local = |j: usize| rotations.clone().narrow(1, j, 1).reshape([f, 3, 3]);
         let mut world: Vec<Tensor<3>> = Vec::with_capacity(NUM_JOINTS);
         let mut pos: Vec<Tensor<2>> = Vec::with_capacity(NUM_JOINTS);
-        for j in 0..NUM_JOINTS {
-            match PARENTS[j] {
+        for (j, parent) in PARENTS.iter().enumerate() {
+            match *parent {
                 None => {
                     world.push(local(j));
                     pos.push(joint(j).reshape([1, 3]) + translation.clone());
@@ -164,23 +164,33 @@ impl BodyTensors {
 
     /// Linear blend skinning of rest points.
     ///
+    /// One matrix product does it: `v[p, f, a] = Σ_(j, b) (W[p, j] · p̃[p, b]) · A_j[f, a, b]` with
+    /// `p̃ = [p; 1]`, i.e. `[P, 22·4] × [22·4, F·3]`.
+    ///
     /// # Shapes
     /// `points`: `[P, 3]`; `weights`: `[P, 22]`; returns `[F, P, 3]`.
     pub fn skin(points: Tensor<2>, weights: Tensor<2>, skel: &PosedSkeleton) -> Tensor<3> {
         let [f, _, _] = skel.transforms.dims();
         let [p, _] = points.dims();
-        let a = skel
+        let ones = Tensor::<2>::ones([p, 1], &points.device());
+        let homog = Tensor::cat(vec![points, ones], 1); // [P, 4]
+        let x = (weights.reshape([p, NUM_JOINTS, 1]) * homog.reshape([p, 1, 4]))
+            .reshape([p, NUM_JOINTS * 4]);
+        // A as [F, 22, 3 (a), 4 (b)] → [22, 4, F, 3] → [88, F·3].
+        let r = skel
             .transforms
             .clone()
-            .swap_dims(0, 1)
-            .reshape([NUM_JOINTS, f * 12]);
-        let t = weights.matmul(a).reshape([p, f, 12]).swap_dims(0, 1); // [F, P, 12]
-        let r = t.clone().narrow(2, 0, 9).reshape([f, p, 3, 3]);
-        let off = t.narrow(2, 9, 3);
-        (r * points.reshape([1, p, 1, 3]))
-            .sum_dim(3)
-            .reshape([f, p, 3])
-            + off
+            .narrow(2, 0, 9)
+            .reshape([f, NUM_JOINTS, 3, 3]);
+        let o = skel
+            .transforms
+            .clone()
+            .narrow(2, 9, 3)
+            .reshape([f, NUM_JOINTS, 3, 1]);
+        let a = Tensor::cat(vec![r, o], 3)
+            .permute([1, 3, 0, 2])
+            .reshape([NUM_JOINTS * 4, f * 3]);
+        x.matmul(a).reshape([p, f, 3]).swap_dims(0, 1)
     }
 
     /// Posed vertices and joints.

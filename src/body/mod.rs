@@ -1,6 +1,7 @@
 //! The body model: Anny-derived fitting and truth models, forward kinematics and skinning (plain
 //! Rust and differentiable burn), rotations, phenotypes, marker sets.
 
+pub mod job;
 pub mod lbs;
 pub mod markers;
 pub mod model;

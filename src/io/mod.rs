@@ -1,6 +1,7 @@
 //! File formats in and out: PLY, C3D, scan folders, atomic writes.
 
 pub mod atomic;
+pub mod bvh;
 pub mod c3d;
 pub mod c3d_write;
 pub mod ply;
