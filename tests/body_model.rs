@@ -136,11 +136,10 @@ fn fitting_model_is_within_the_model_card() {
     let (mut sum, mut max) = (0.0, 0.0f64);
     for i in 0..r.adults() {
         let beta = m.beta_of_phenotype(&r.phenotype(i));
-        for k in 0..NUM_BETAS {
+        for (k, b) in beta.iter().enumerate() {
             assert!(
-                (beta[k] - r.betas[i * 8 + k]).abs() < 1e-3,
-                "case {i}: beta {k} {} vs {}",
-                beta[k],
+                (b - r.betas[i * 8 + k]).abs() < 1e-3,
+                "case {i}: beta {k} {b} vs {}",
                 r.betas[i * 8 + k]
             );
         }

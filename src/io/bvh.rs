@@ -58,11 +58,10 @@ pub struct Bvh {
 impl Bvh {
     /// Number of frames.
     pub fn num_frames(&self) -> usize {
-        if self.num_channels == 0 {
-            0
-        } else {
-            self.values.len() / self.num_channels
-        }
+        self.values
+            .len()
+            .checked_div(self.num_channels)
+            .unwrap_or(0)
     }
 
     /// Frame rate (Hz), with the writer's rounding of the frame time undone when it is close to a
