@@ -229,7 +229,6 @@ fn gradients_match_finite_differences() {
     let coef: Vec<f32> = (0..frames * subset.len() * 3).map(|_| rnd()).collect();
     let six: Vec<f32> = (0..frames * 22)
         .flat_map(|_| [1.0, 0.0, 0.0, 0.0, 1.0, 0.0])
-        .map(|x| x)
         .collect::<Vec<_>>()
         .iter()
         .map(|x| x + 0.3 * rnd())
