@@ -17,6 +17,7 @@ pub mod capture;
 pub mod error;
 pub mod io;
 pub mod math;
+pub mod motion;
 pub mod report;
 pub mod warnings;
 

@@ -9,3 +9,4 @@ mod body_cli;
 mod body_model;
 mod c3d_files;
 mod capture_folder;
+mod motion;

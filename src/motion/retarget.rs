@@ -1,0 +1,355 @@
+//! BVH → body-model motion.
+//!
+//! 1. Units: from the rest skeleton's height (metres, centimetres or CMU units of 0.05644 m), or
+//!    given. Axes: BVH is Y up with the character facing +Z and its left at +X; the body model is
+//!    Z up, facing −Y, left at +X: `p_body = C p_bvh` with `C = [[1,0,0],[0,0,−1],[0,1,0]]`.
+//! 2. Shape: β is fitted so that the model's bone lengths match the source skeleton's (least
+//!    squares, Gauss–Newton on the 8 coefficients with a small prior).
+//! 3. Rest-pose alignment: each joint gets an offset rotation `Q_j` taking the model's rest bone
+//!    direction (A-pose) to the source's rest bone direction (T-pose); the pelvis and spine use two
+//!    directions (the bone and the hip-to-hip axis) so their twist is defined too. The model's world
+//!    rotation is `G_j(t) = C B_b(t) Cᵀ Q_j`, with `B_b` the source joint's global rotation.
+//! 4. Root: the source hip position scaled by the ratio of leg lengths, then shifted so that the
+//!    feet's lowest sole points rest on the floor z = 0 in stance (10th percentile per clip).
+
+use std::path::Path;
+
+use crate::body::model::{BodyModel, NUM_BETAS, NUM_JOINTS, PARENTS};
+use crate::error::CaptureError;
+use crate::io::bvh::Bvh;
+use crate::math::{Mat3, Vec3, na};
+use crate::motion::clip::{Motion, SolePoints};
+
+/// One unit of the CMU BVH releases, in metres.
+pub const CMU_UNIT_M: f32 = 0.056_444;
+
+/// Our joint → source joint names, one list per known naming family.
+const FAMILIES: [(&str, [&str; NUM_JOINTS]); 2] = [
+    (
+        "MotionBuilder",
+        [
+            "Hips",
+            "LeftUpLeg",
+            "RightUpLeg",
+            "LowerBack",
+            "LeftLeg",
+            "RightLeg",
+            "Spine",
+            "LeftFoot",
+            "RightFoot",
+            "Spine1",
+            "LeftToeBase",
+            "RightToeBase",
+            "Neck",
+            "LeftShoulder",
+            "RightShoulder",
+            "Head",
+            "LeftArm",
+            "RightArm",
+            "LeftForeArm",
+            "RightForeArm",
+            "LeftHand",
+            "RightHand",
+        ],
+    ),
+    (
+        "3dsMax",
+        [
+            "Hips",
+            "LeftHip",
+            "RightHip",
+            "lowerback",
+            "LeftKnee",
+            "RightKnee",
+            "Chest",
+            "LeftAnkle",
+            "RightAnkle",
+            "Chest2",
+            "LeftToe",
+            "RightToe",
+            "lowerneck",
+            "LeftCollar",
+            "RightCollar",
+            "Head",
+            "LeftShoulder",
+            "RightShoulder",
+            "LeftElbow",
+            "RightElbow",
+            "LeftWrist",
+            "RightWrist",
+        ],
+    ),
+];
+
+/// The child joint whose direction defines each joint's bone (None: use the parent's offset).
+const BONE_CHILD: [Option<usize>; NUM_JOINTS] = [
+    Some(3),
+    Some(4),
+    Some(5),
+    Some(6),
+    Some(7),
+    Some(8),
+    Some(9),
+    Some(10),
+    Some(11),
+    Some(12),
+    None,
+    None,
+    Some(15),
+    Some(16),
+    Some(17),
+    None,
+    Some(18),
+    Some(19),
+    Some(20),
+    Some(21),
+    None,
+    None,
+];
+
+/// Source units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BvhUnits {
+    /// Decide from the skeleton height.
+    Auto,
+    /// Metres per file unit.
+    Scale(f32),
+}
+
+/// A retargeted clip.
+#[derive(Debug, Clone)]
+pub struct Retargeted {
+    /// The motion, at the source rate, floor at z = 0.
+    pub motion: Motion,
+    /// The naming family recognised.
+    pub family: &'static str,
+    /// Metres per file unit used.
+    pub unit_m: f32,
+    /// Source skeleton height (m).
+    pub source_height_m: f32,
+    /// Leg-length ratio applied to the root translation (model / source).
+    pub leg_ratio: f32,
+}
+
+fn axis_change() -> Mat3 {
+    Mat3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0)
+}
+
+/// Minimal rotation taking unit vector `a` to unit vector `b`.
+fn align(a: Vec3, b: Vec3) -> Mat3 {
+    na::Rotation3::rotation_between(&a, &b)
+        .map_or_else(
+            || {
+                // Opposite vectors: half a turn about any perpendicular axis.
+                let p = if a.x.abs() < 0.9 {
+                    Vec3::x()
+                } else {
+                    Vec3::y()
+                };
+                let axis = na::Unit::new_normalize(a.cross(&p));
+                na::Rotation3::from_axis_angle(&axis, std::f32::consts::PI)
+            },
+            |r| r,
+        )
+        .into_inner()
+}
+
+/// Rotation taking the frame (a1, a2) to (b1, b2): a1 exactly onto b1, a2 as close as possible to b2.
+fn align2(a1: Vec3, a2: Vec3, b1: Vec3, b2: Vec3) -> Mat3 {
+    let frame = |x: Vec3, y: Vec3| {
+        let x = x.normalize();
+        let z = x.cross(&y).normalize();
+        let y = z.cross(&x);
+        Mat3::from_columns(&[x, y, z])
+    };
+    frame(b1, b2) * frame(a1, a2).transpose()
+}
+
+/// Fits β so that the model's bone lengths match the source's (m).
+fn fit_beta(model: &BodyModel, target: &[(usize, usize, f32)]) -> [f32; NUM_BETAS] {
+    let lengths = |b: &[f32; NUM_BETAS]| -> Vec<f32> {
+        let (_, j) = model.rest(b);
+        target
+            .iter()
+            .map(|&(a, c, _)| (Vec3::from(j[a]) - Vec3::from(j[c])).norm())
+            .collect()
+    };
+    let mut beta = [0.0f32; NUM_BETAS];
+    let lambda = 1e-4f32;
+    for _ in 0..15 {
+        let l0 = lengths(&beta);
+        let r: Vec<f32> = l0.iter().zip(target).map(|(l, t)| l - t.2).collect();
+        let mut jac = vec![[0.0f32; NUM_BETAS]; target.len()];
+        for k in 0..NUM_BETAS {
+            let mut b = beta;
+            b[k] += 1e-2;
+            let l1 = lengths(&b);
+            for (i, row) in jac.iter_mut().enumerate() {
+                row[k] = (l1[i] - l0[i]) / 1e-2;
+            }
+        }
+        // (JᵀJ + λI) Δ = −(Jᵀ r + λ β)
+        let mut a = na::SMatrix::<f32, NUM_BETAS, NUM_BETAS>::identity() * lambda;
+        let mut g = na::SVector::<f32, NUM_BETAS>::from_fn(|k, _| lambda * beta[k]);
+        for (row, ri) in jac.iter().zip(&r) {
+            let jr = na::SVector::<f32, NUM_BETAS>::from_row_slice(row);
+            a += jr * jr.transpose();
+            g += jr * *ri;
+        }
+        let Some(delta) = a.lu().solve(&(-g)) else {
+            break;
+        };
+        for k in 0..NUM_BETAS {
+            beta[k] = (beta[k] + delta[k]).clamp(-4.0, 4.0);
+        }
+        if delta.norm() < 1e-5 {
+            break;
+        }
+    }
+    beta
+}
+
+/// Retargets a BVH clip onto the body model.
+///
+/// # Errors
+/// [`CaptureError`] when the joint names belong to no known family or the units cannot be told.
+pub fn retarget(
+    bvh: &Bvh,
+    path: &Path,
+    model: &BodyModel,
+    units: BvhUnits,
+) -> Result<Retargeted, CaptureError> {
+    let (family, names) = FAMILIES
+        .iter()
+        .find(|(_, names)| names.iter().all(|n| bvh.index_of(n).is_some()))
+        .ok_or_else(|| {
+            let have: Vec<&str> = bvh.joints.iter().map(|j| j.name.as_str()).collect();
+            CaptureError::format(path, "HIERARCHY", format!("joint names match no known family (MotionBuilder or 3dsMax CMU names); found {}", have.join(" ")))
+        })?;
+    let src: [usize; NUM_JOINTS] = std::array::from_fn(|j| bvh.index_of(names[j]).unwrap_or(0));
+    let c = axis_change();
+    let (rest_raw, ends) = bvh.rest_positions();
+    let all_y: Vec<f32> = rest_raw
+        .iter()
+        .map(|p| p.y)
+        .chain(ends.iter().flatten().map(|p| p.y))
+        .collect();
+    let height = all_y.iter().fold(f32::MIN, |a, b| a.max(*b))
+        - all_y.iter().fold(f32::MAX, |a, b| a.min(*b));
+    let unit_m = match units {
+        BvhUnits::Scale(s) => s,
+        BvhUnits::Auto => {
+            if (1.0..2.6).contains(&height) {
+                1.0
+            } else if (100.0..260.0).contains(&height) {
+                0.01
+            } else if (18.0..46.0).contains(&height) {
+                CMU_UNIT_M
+            } else {
+                return Err(CaptureError::format(
+                    path,
+                    "HIERARCHY",
+                    format!(
+                        "skeleton is {height:.2} units tall: cannot tell metres, centimetres or CMU units; give the unit"
+                    ),
+                ));
+            }
+        }
+    };
+    let rest_src: Vec<Vec3> = rest_raw.iter().map(|p| c * p * unit_m).collect();
+    // Shape from bone lengths.
+    let bones: Vec<(usize, usize, f32)> = (0..NUM_JOINTS)
+        .filter_map(|j| {
+            BONE_CHILD[j]
+                .filter(|_| ![0, 3, 6, 9, 12].contains(&j))
+                .map(|ch| (j, ch, (rest_src[src[ch]] - rest_src[src[j]]).norm()))
+        })
+        .chain(std::iter::once((
+            1,
+            2,
+            (rest_src[src[1]] - rest_src[src[2]]).norm(),
+        )))
+        .chain(std::iter::once((
+            0,
+            15,
+            (rest_src[src[15]] - rest_src[src[0]]).norm(),
+        )))
+        .filter(|b| b.2 > 0.02)
+        .collect();
+    let beta = fit_beta(model, &bones);
+    let (_, rest_j) = model.rest(&beta);
+    let rj = |j: usize| Vec3::from(rest_j[j]);
+    let rs = |j: usize| rest_src[src[j]];
+    // Offset rotations.
+    // The bone of a joint ends at the first joint down its chain that is at least 1 cm away in the
+    // source (CMU files stack several joints at one place).
+    let far_child = |j: usize| {
+        let mut ch = BONE_CHILD[j];
+        while let Some(c) = ch {
+            if (rs(c) - rs(j)).norm() > 0.01 {
+                break;
+            }
+            ch = BONE_CHILD[c];
+        }
+        ch
+    };
+    let mut q = [Mat3::identity(); NUM_JOINTS];
+    for j in 0..NUM_JOINTS {
+        q[j] = match (j, far_child(j)) {
+            (0 | 3 | 6 | 9, Some(ch)) => {
+                align2(rj(ch) - rj(j), rj(1) - rj(2), rs(ch) - rs(j), rs(1) - rs(2))
+            }
+            (_, Some(ch)) if (rs(ch) - rs(j)).norm() > 1e-4 => {
+                align((rj(ch) - rj(j)).normalize(), (rs(ch) - rs(j)).normalize())
+            }
+            _ => PARENTS[j].map_or(Mat3::identity(), |p| q[p]),
+        };
+    }
+    // Leg ratio: hip to ankle, model / source.
+    let leg = |f: &dyn Fn(usize) -> Vec3| {
+        ((f(1) - f(4)).norm() + (f(4) - f(7)).norm() + (f(2) - f(5)).norm() + (f(5) - f(8)).norm())
+            / 2.0
+    };
+    let leg_ratio = leg(&rj) / leg(&rs).max(1e-6);
+    let j0 = rj(0);
+    let mut rotations = Vec::with_capacity(bvh.num_frames());
+    let mut translation = Vec::with_capacity(bvh.num_frames());
+    for f in 0..bvh.num_frames() {
+        let (grot, gpos) = bvh.global(f);
+        let world: [Mat3; NUM_JOINTS] =
+            std::array::from_fn(|j| c * grot[src[j]] * c.transpose() * q[j]);
+        let local: [Mat3; NUM_JOINTS] = std::array::from_fn(|j| match PARENTS[j] {
+            None => world[j],
+            Some(p) => world[p].transpose() * world[j],
+        });
+        // Orthonormalise (float drift).
+        let local = local.map(|r| na::Rotation3::from_matrix(&r).into_inner());
+        rotations.push(local);
+        let hips = c * gpos[src[0]] * unit_m;
+        translation.push(hips * leg_ratio - j0);
+    }
+    let mut motion = Motion {
+        rate_hz: bvh.rate_hz(),
+        beta,
+        rotations,
+        translation,
+    };
+    // Put the soles on the floor.
+    let soles = SolePoints::of(model).track(model, &motion);
+    let mut lows: Vec<f32> = soles
+        .iter()
+        .map(|s| s.iter().map(|p| p.z).fold(f32::MAX, f32::min))
+        .collect();
+    lows.sort_by(f32::total_cmp);
+    let floor = lows[lows.len() / 10];
+    for t in motion.translation.iter_mut() {
+        t.z -= floor;
+    }
+    Ok(Retargeted {
+        motion,
+        family,
+        unit_m,
+        source_height_m: height * unit_m,
+        leg_ratio,
+    })
+}
