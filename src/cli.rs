@@ -34,6 +34,63 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Write a body mesh (rest or posed), its joints and optionally its markers.
     Body(BodyArgs),
+    /// Build, summarise or look at motion datasets.
+    #[command(subcommand)]
+    Dataset(DatasetCmd),
+}
+
+/// `dataset` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum DatasetCmd {
+    /// Build a dataset of (β, χ) segments: real CMU cycles (augmented) and generated locomotion.
+    Build {
+        /// Number of segments.
+        #[arg(long, default_value_t = 10_000)]
+        count: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output file (a .json sidecar is written beside it).
+        #[arg(short, long)]
+        out: PathBuf,
+        /// Real clips used to calibrate the generator and as real training cycles.
+        #[arg(long, default_values = ["fixtures/bvh/02_01.bvh", "fixtures/bvh/131_01.bvh"])]
+        calibration_bvh: Vec<PathBuf>,
+        /// Augmented copies per real cycle (original, mirror, then time-scaled).
+        #[arg(long, default_value_t = 8)]
+        real_copies: usize,
+        /// Worker threads.
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+        /// Also write the calibrated gait template (JSON).
+        #[arg(long)]
+        template_out: Option<PathBuf>,
+    },
+    /// Plot hip/knee/ankle angle curves of generated walks against the real calibration cycles.
+    GaitPlot {
+        /// Output PNG.
+        #[arg(short, long)]
+        out: PathBuf,
+        /// Real clips (as for `build`).
+        #[arg(long, default_values = ["fixtures/bvh/02_01.bvh", "fixtures/bvh/131_01.bvh"])]
+        calibration_bvh: Vec<PathBuf>,
+    },
+    /// Counts by type and split, duration and speed histograms, foot-skate figures.
+    Stats {
+        /// The dataset file.
+        dataset: PathBuf,
+    },
+    /// Write one segment as 100 PLY meshes through the body model.
+    Show {
+        /// The dataset file.
+        dataset: PathBuf,
+        /// Segment index.
+        #[arg(long)]
+        index: usize,
+        /// Output folder.
+        #[arg(short, long)]
+        out: PathBuf,
+    },
 }
 
 /// `body` arguments.

@@ -2,6 +2,7 @@
 //! maps errors to exit codes (0 ok, 1 processing failed, 2 bad input or usage).
 
 mod cli;
+mod commands;
 
 use std::io::Write;
 use std::process::ExitCode;
@@ -32,8 +33,24 @@ fn init_logging(log: &cli::LogArgs) {
         .try_init();
 }
 
+/// A progress bar on stderr (hidden with -q).
+pub fn progress_bar(len: u64, what: &str, quiet: bool) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(&format!(
+        "{{bar:40}} {{pos}}/{{len}} {what} {{elapsed}} (eta {{eta}})"
+    )) {
+        bar.set_style(style);
+    }
+    bar
+}
+
 fn run(cli: Cli) -> anyhow::Result<()> {
+    let quiet = cli.log.quiet;
     match cli.cmd {
+        Command::Dataset(c) => commands::dataset(c, quiet)?,
         Command::Inspect(a) => {
             let report = complete4d::report::inspect(&a.path, a.rate)?;
             let mut out = std::io::stdout().lock();

@@ -2,168 +2,228 @@
 
 use complete4d::body::BodyModel;
 use complete4d::io::bvh::read_bvh;
-use complete4d::motion::clip::{SolePoints, sagittal_angles};
+use complete4d::motion::clip::SolePoints;
+use complete4d::motion::gait::{
+    Direction, GaitKind, GaitParams, GaitTemplate, generate, realized_speed,
+};
 use complete4d::motion::retarget::{BvhUnits, retarget};
+use complete4d::motion::segment::{SegmentOptions, find_cycles};
 
-use crate::common::fixture;
+use crate::common::{bin, fixture};
 
 #[test]
-fn explore_02_01() {
-    let model = BodyModel::shipped().unwrap();
-    for f in ["bvh/02_01.bvh", "bvh/131_01.bvh"] {
-        let p = fixture(f);
-        let b = read_bvh(&p).unwrap();
-        let r = retarget(&b, &p, &model, BvhUnits::Auto).unwrap();
-        let m = &r.motion;
-        let sk = m.skeletons(&model);
-        let n = m.len();
-        let d = sk[n - 1].joints[0] - sk[0].joints[0];
-        println!(
-            "{f}: family {} unit {} height {:.2} leg ratio {:.3} beta {:?}",
-            r.family, r.unit_m, r.source_height_m, r.leg_ratio, m.beta
+fn every_shared_bvh_reads_with_its_inspection_numbers() {
+    // file, joints, channels, frames, rate (Hz)
+    let cases = [
+        ("131_01.bvh", 31, 96, 994, 120.0),
+        ("131_03.bvh", 31, 96, 1102, 120.0),
+        ("scaled_131_01.bvh", 31, 96, 995, 120.0),
+        ("02_01.bvh", 31, 96, 343, 120.0),
+        ("05_06.bvh", 31, 96, 885, 120.0),
+        ("rest_02.bvh", 31, 96, 1, 24.0),
+    ];
+    for (f, joints, channels, frames, rate) in cases {
+        let b = read_bvh(&fixture(&format!("bvh/{f}"))).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert_eq!(
+            (b.joints.len(), b.num_channels, b.num_frames(), b.rate_hz()),
+            (joints, channels, frames, rate),
+            "{f}"
         );
-        println!(
-            "  speed {:.3} m/s over {:.2} s, displacement {:?}",
-            (d.x * d.x + d.y * d.y).sqrt() / m.duration_s() as f32,
-            m.duration_s(),
-            d
-        );
-        let soles = SolePoints::of(&model).track(&model, m);
-        for fr in (0..n).step_by(n / 12) {
-            let a = sagittal_angles(&sk[fr]);
-            let s = soles[fr];
-            println!(
-                "  f{fr:4} root {:6.2} {:6.2} {:5.2} | L hip {:6.1} knee {:5.1} ank {:6.1} | R hip {:6.1} knee {:5.1} ank {:6.1} | soles z {:.3} {:.3} {:.3} {:.3}",
-                sk[fr].joints[0].x,
-                sk[fr].joints[0].y,
-                sk[fr].joints[0].z,
-                a[0][0],
-                a[0][1],
-                a[0][2],
-                a[1][0],
-                a[1][1],
-                a[1][2],
-                s[0].z,
-                s[1].z,
-                s[2].z,
-                s[3].z
-            );
-        }
     }
 }
 
 #[test]
-fn explore_segments() {
-    use complete4d::motion::segment::{SegmentOptions, find_cycles, hip_signals};
+fn retargeted_02_01_walks_at_its_speed_with_feet_on_the_floor() {
     let model = BodyModel::shipped().unwrap();
-    for f in [
-        "bvh/02_01.bvh",
-        "bvh/131_01.bvh",
-        "bvh/131_03.bvh",
-        "bvh/05_06.bvh",
-    ] {
-        let p = fixture(f);
-        let b = read_bvh(&p).unwrap();
-        let r = retarget(&b, &p, &model, BvhUnits::Auto).unwrap();
-        let cycles = find_cycles(&r.motion, &model, &SegmentOptions::default());
-        println!("{f}: {} cycles: {:?}", cycles.len(), cycles);
-        if f.contains("02_01") {
-            let s = hip_signals(&r.motion, &model);
-            for i in (0..s.len()).step_by(6) {
-                print!("{:.0}/{:.0} ", s[i][0], s[i][1]);
-            }
-            println!();
-        }
-    }
-}
-
-#[test]
-fn explore_generator() {
-    use complete4d::motion::gait::*;
-    use complete4d::motion::segment::{SegmentOptions, find_cycles};
-    let model = BodyModel::shipped().unwrap();
-    let mut cycles = Vec::new();
-    for f in ["bvh/02_01.bvh", "bvh/131_01.bvh"] {
-        let p = fixture(f);
-        let r = retarget(&read_bvh(&p).unwrap(), &p, &model, BvhUnits::Auto).unwrap();
-        for c in find_cycles(&r.motion, &model, &SegmentOptions::default()) {
-            let sk = skate_mm_per_cycle(
-                &r.motion.slice(c.start, c.end + 1),
-                &model,
-                0.015,
-                (c.end - c.start) as f64 / r.motion.rate_hz,
-            );
-            println!("real {f} {c:?} skate {sk:.1} mm/cycle");
-            cycles.push((r.motion.clone(), c));
-        }
-    }
-    let t = GaitTemplate::calibrate(&cycles[..2], &model);
-    println!(
-        "template from {} cycles, mean speed {:.2}",
-        t.num_cycles, t.mean_speed_m_s
+    let p = fixture("bvh/02_01.bvh");
+    let r = retarget(&read_bvh(&p).unwrap(), &p, &model, BvhUnits::Auto).unwrap();
+    assert_eq!(r.family, "MotionBuilder");
+    assert!((r.unit_m - 0.056_444).abs() < 1e-6, "CMU units detected");
+    let speed = realized_speed(&r.motion, &model);
+    assert!(
+        (speed - 1.26).abs() < 0.126,
+        "speed {speed} m/s vs 1.26 in the inspection record"
     );
-    for (name, p) in [
-        ("walk 1.3", GaitParams::default()),
+    // In stance (the lower foot), the lowest sole point stays near the floor: measured median
+    // 24 mm, 90th percentile 42 mm above it (the source's foot segment is flatter than the model's).
+    let soles = SolePoints::of(&model).track(&model, &r.motion);
+    let mut lows: Vec<f32> = soles
+        .iter()
+        .map(|s| s.iter().map(|p| p.z).fold(f32::MAX, f32::min))
+        .collect();
+    lows.sort_by(f32::total_cmp);
+    let q = |f: f64| lows[((lows.len() - 1) as f64 * f) as usize];
+    assert!(
+        q(0.02) > -0.02,
+        "feet do not sink into the floor ({})",
+        q(0.02)
+    );
+    assert!(
+        q(0.5) < 0.03 && q(0.9) < 0.05,
+        "stance foot near the floor: median {} m, p90 {} m",
+        q(0.5),
+        q(0.9)
+    );
+    // The 3dsMax family and the metre-scaled copy retarget to the same motion.
+    let a = fixture("bvh/131_01.bvh");
+    let b = fixture("bvh/scaled_131_01.bvh");
+    let ra = retarget(&read_bvh(&a).unwrap(), &a, &model, BvhUnits::Auto).unwrap();
+    let rb = retarget(&read_bvh(&b).unwrap(), &b, &model, BvhUnits::Auto).unwrap();
+    assert_eq!((ra.family, rb.unit_m), ("3dsMax", 1.0));
+    let d = (ra.motion.rotations[500][4] - rb.motion.rotations[500][4])
+        .abs()
+        .max();
+    assert!(d < 0.02, "same knee rotation in both unit systems ({d})");
+}
+
+#[test]
+fn segmentation_finds_the_cycles_of_02_01() {
+    let model = BodyModel::shipped().unwrap();
+    let p = fixture("bvh/02_01.bvh");
+    let r = retarget(&read_bvh(&p).unwrap(), &p, &model, BvhUnits::Auto).unwrap();
+    let cycles = find_cycles(&r.motion, &model, &SegmentOptions::default());
+    // 2.86 s of walking at about 1.1 s per cycle: two whole cycles.
+    assert_eq!(cycles.len(), 2, "{cycles:?}");
+    for c in &cycles {
+        let d = (c.end - c.start) as f64 / r.motion.rate_hz;
+        assert!((0.95..1.25).contains(&d), "cycle of {d} s");
+    }
+}
+
+fn template(model: &BodyModel) -> GaitTemplate {
+    let reals = complete4d::motion::dataset::real_cycles(
+        &[fixture("bvh/02_01.bvh"), fixture("bvh/131_01.bvh")],
+        model,
+    )
+    .unwrap();
+    complete4d::motion::dataset::calibrate_template(&reals, model)
+}
+
+#[test]
+fn generator_is_deterministic_and_follows_its_controls() {
+    let model = BodyModel::shipped().unwrap();
+    let t = template(&model);
+    let shipped: GaitTemplate = serde_json::from_str(
+        &std::fs::read_to_string(fixture("../models/motion/gait_template.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        shipped, t,
+        "the shipped template is the one the fixtures calibrate"
+    );
+    assert_eq!(t.num_cycles, 2, "the two 02_01 cycles calibrate it");
+    let beta = [0.5, -0.3, 0.0, 0.2, 0.0, 0.0, 0.1, 0.0];
+    let p = GaitParams {
+        style: 1.0,
+        style_seed: 42,
+        ..Default::default()
+    };
+    let a = generate(&t, &model, beta, &p, 3);
+    let b = generate(&t, &model, beta, &p, 3);
+    assert_eq!(a.motion, b.motion, "same seed, same motion");
+    let c = generate(
+        &t,
+        &model,
+        beta,
+        &GaitParams {
+            style_seed: 43,
+            ..p
+        },
+        3,
+    );
+    assert_ne!(a.motion, c.motion, "another subject, another style");
+    for (params, dir) in [
         (
-            "walk 0.5",
             GaitParams {
-                speed_m_s: 0.5,
+                speed_m_s: 1.3,
                 ..Default::default()
             },
+            [0.0f32, -1.0],
         ),
         (
-            "walk 2.0",
-            GaitParams {
-                speed_m_s: 2.0,
-                ..Default::default()
-            },
-        ),
-        (
-            "back 1.0",
             GaitParams {
                 speed_m_s: 1.0,
                 direction: Direction::Backward,
                 ..Default::default()
             },
+            [0.0, 1.0],
         ),
         (
-            "side L 0.6",
             GaitParams {
                 speed_m_s: 0.6,
                 direction: Direction::SideLeft,
                 ..Default::default()
             },
+            [1.0, 0.0],
         ),
         (
-            "run 3.0",
             GaitParams {
                 speed_m_s: 3.0,
                 kind: GaitKind::Run,
                 ..Default::default()
             },
-        ),
-        (
-            "turn 0.5",
-            GaitParams {
-                curvature_per_m: 0.5,
-                ..Default::default()
-            },
+            [0.0, -1.0],
         ),
     ] {
-        let g = generate(&t, &model, [0.0; 8], &p, 3);
-        let m = &g.motion;
-        let sk = m.skeletons(&model);
-        let d = sk[m.len() - 1].joints[0] - sk[0].joints[0];
-        let skate = skate_mm_per_cycle(m, &model, 0.015, g.cycle_s as f64);
-        let zs: Vec<f32> = sk.iter().map(|s| s.joints[0].z).collect();
-        println!(
-            "{name}: T {:.2} s, disp {:.2} {:.2}, speed {:.2}, skate {skate:.1} mm/cycle, root z {:.3}..{:.3}",
-            g.cycle_s,
-            d.x,
-            d.y,
-            (d.x * d.x + d.y * d.y).sqrt() / m.duration_s() as f32,
-            zs.iter().cloned().fold(f32::MAX, f32::min),
-            zs.iter().cloned().fold(f32::MIN, f32::max)
+        let g = generate(&t, &model, beta, &params, 3);
+        let sk = g.motion.skeletons(&model);
+        let d = sk[g.motion.len() - 1].joints[0] - sk[0].joints[0];
+        let v = realized_speed(&g.motion, &model);
+        assert!(
+            (v - params.speed_m_s).abs() < 0.1 * params.speed_m_s,
+            "{params:?}: speed {v}"
         );
+        let along = (d.x * dir[0] + d.y * dir[1]) / (d.x * d.x + d.y * d.y).sqrt();
+        assert!(along > 0.95, "{params:?}: travels along {dir:?} ({d:?})");
     }
+}
+
+#[test]
+fn dataset_cli_builds_and_reads_back() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("tiny.safetensors");
+    let r = bin()
+        .args([
+            "-q", "dataset", "build", "--count", "60", "--seed", "3", "-o",
+        ])
+        .arg(&out)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let ds = complete4d::motion::dataset::Dataset::load(&out).unwrap();
+    assert_eq!(ds.len(), 60);
+    assert!(
+        ds.meta.iter().any(|m| m.source.starts_with("real"))
+            && ds.meta.iter().any(|m| m.source == "generated")
+    );
+    assert!(
+        ds.meta
+            .iter()
+            .filter(|m| m.test)
+            .all(|m| m.source == "generated"),
+        "real calibration cycles never in the test split"
+    );
+    // Same seed, same bytes.
+    let out2 = d.path().join("again.safetensors");
+    bin()
+        .args([
+            "-q", "dataset", "build", "--count", "60", "--seed", "3", "-o",
+        ])
+        .arg(&out2)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .assert()
+        .success();
+    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&out2).unwrap());
+    let stats = bin().args(["dataset", "stats"]).arg(&out).output().unwrap();
+    assert!(String::from_utf8_lossy(&stats.stdout).contains("60 segments"));
+    let show = d.path().join("show");
+    bin()
+        .args(["-q", "dataset", "show"])
+        .arg(&out)
+        .args(["--index", "5", "-o"])
+        .arg(&show)
+        .assert()
+        .success();
+    assert_eq!(std::fs::read_dir(&show).unwrap().count(), 100);
 }

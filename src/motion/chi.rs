@@ -204,7 +204,16 @@ mod tests {
             assert!((back.translation[k] - s.translation[k]).norm() < 1e-6);
             assert!((back.times_s[k] - s.times_s[k]).abs() < 1e-6);
         }
-        assert_eq!(encode(&back), chi, "decode → encode is the identity on χ");
+        let again = encode(&back);
+        let worst = again
+            .iter()
+            .zip(&chi)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(
+            worst < 1e-6,
+            "decode → encode is the identity on χ (to float rounding): {worst}"
+        );
         assert!(chi.iter().all(|v| v.abs() <= 2.0));
         // The identity rotation encodes to zeros.
         let mut id = s.clone();

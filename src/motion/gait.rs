@@ -3,9 +3,12 @@
 //! the other gaits, with the root moved by the feet so that the stance foot does not skate.
 //!
 //! **Template.** The walking template is the mean, over real cycles (CMU 02_01 and 131_01,
-//! retargeted, cut by [`crate::motion::segment`], right-start cycles mirrored to left-start), of the
-//! Fourier series (order [`ORDER`]) of every joint's local rotation vector over the phase
-//! (0 = left heel strike). The pelvis heading is removed from the template.
+//! retargeted and cut by [`crate::motion::segment`]; those within
+//! [`crate::motion::dataset::CALIBRATION_MAX_COST`] of the normative reference, which keeps the two
+//! 02_01 cycles and leaves out the stylised 131_01 ones), of the Fourier series (order [`ORDER`]) of
+//! every joint's local rotation vector over the phase (0 = left heel strike), with right-start
+//! cycles mirrored and the result symmetrised (averaged with its mirror image half a cycle later).
+//! The pelvis heading is removed from the template.
 //!
 //! **Controls.** Speed 0.4–4 m/s; direction forward, backward (the phase runs backwards), sideways
 //! left/right (a frontal-plane stepping pattern); turning curvature (1/m, positive = left);
@@ -220,8 +223,28 @@ impl GaitTemplate {
                 }
             }
         }
+        // Symmetrise: average with the mirror image shifted by half a cycle (which is again a
+        // left-start cycle), so that left and right steps are alike and the walk goes straight.
+        let mirror_of = |j: usize| match j {
+            1 | 4 | 7 | 10 | 13 | 16 | 18 | 20 => j + 1,
+            2 | 5 | 8 | 11 | 14 | 17 | 19 | 21 => j - 1,
+            _ => j,
+        };
+        let sym: Vec<[[f32; NC]; 3]> = (0..NUM_JOINTS)
+            .map(|j| {
+                let m = &sums[mirror_of(j)];
+                std::array::from_fn(|axis| {
+                    let flip = if axis == 0 { 1.0 } else { -1.0 };
+                    std::array::from_fn(|c| {
+                        let k = c.div_ceil(2);
+                        let shift = if k % 2 == 1 { -1.0 } else { 1.0 };
+                        0.5 * (sums[j][axis][c] + flip * shift * m[axis][c])
+                    })
+                })
+            })
+            .collect();
         Self {
-            coeffs: sums,
+            coeffs: sym,
             num_cycles: cycles.len(),
             mean_speed_m_s: speed / n,
         }
@@ -351,7 +374,7 @@ fn generate_with_gain(
 ) -> Generated {
     let (_, rest_j) = model.rest(&beta);
     let jv = |i: usize| Vec3::from(rest_j[i]);
-    let leg = ((jv(1) - jv(4)).norm()
+    let leg = (jv(1) - jv(4)).norm()
         + (jv(4) - jv(7)).norm()
         + (jv(7)
             - Vec3::new(
@@ -363,7 +386,7 @@ fn generate_with_gain(
                     .map(|v| v[2])
                     .fold(f32::MAX, f32::min),
             ))
-        .norm()) as f32;
+        .norm();
     let cycle_s = cycle_duration_s(p, leg);
     let spc = 120usize;
     let total = cycles * spc + 1;
@@ -527,10 +550,30 @@ fn generate_with_gain(
                 [false, false] => None,
             };
         } else {
-            let other = 1 - current;
-            if low(s, other) < low(s, current) - 0.005 {
-                current = other;
+            // Walks: the foot in its stance phase, the one that landed last in double support,
+            // unless it is clearly (1 cm) above the other foot.
+            for f in 0..2 {
+                if stance[s][f] && (s == 0 || !stance[s - 1][f]) {
+                    touched[f] = s;
+                }
             }
+            let pick = match stance[s] {
+                [true, true] => {
+                    if touched[0] >= touched[1] {
+                        0
+                    } else {
+                        1
+                    }
+                }
+                [true, false] => 0,
+                [false, true] => 1,
+                [false, false] => current,
+            };
+            current = if low(s, pick) > low(s, 1 - pick) + 0.01 {
+                1 - pick
+            } else {
+                pick
+            };
             anchors[s] = Some(current);
         }
     }
@@ -756,6 +799,6 @@ mod tests {
             },
             0.9,
         );
-        assert!(slow > 1.8 && run < 0.75 && run >= MIN_DURATION_S);
+        assert!(slow > 1.8 && (MIN_DURATION_S..0.75).contains(&run));
     }
 }

@@ -3,6 +3,7 @@
 
 pub mod chi;
 pub mod clip;
+pub mod dataset;
 pub mod gait;
 pub mod retarget;
 pub mod segment;

@@ -138,19 +138,16 @@ fn axis_change() -> Mat3 {
 /// Minimal rotation taking unit vector `a` to unit vector `b`.
 fn align(a: Vec3, b: Vec3) -> Mat3 {
     na::Rotation3::rotation_between(&a, &b)
-        .map_or_else(
-            || {
-                // Opposite vectors: half a turn about any perpendicular axis.
-                let p = if a.x.abs() < 0.9 {
-                    Vec3::x()
-                } else {
-                    Vec3::y()
-                };
-                let axis = na::Unit::new_normalize(a.cross(&p));
-                na::Rotation3::from_axis_angle(&axis, std::f32::consts::PI)
-            },
-            |r| r,
-        )
+        .unwrap_or_else(|| {
+            // Opposite vectors: half a turn about any perpendicular axis.
+            let p = if a.x.abs() < 0.9 {
+                Vec3::x()
+            } else {
+                Vec3::y()
+            };
+            let axis = na::Unit::new_normalize(a.cross(&p));
+            na::Rotation3::from_axis_angle(&axis, std::f32::consts::PI)
+        })
         .into_inner()
 }
 

@@ -1,5 +1,7 @@
 //! Reports: inspection summaries now; meshes, parameters, report.json and plots of fits later.
 
+pub mod gait;
 pub mod inspect;
+pub mod plot;
 
 pub use inspect::{Inspection, inspect};

@@ -1,0 +1,106 @@
+//! Dispatch of the subcommands that are more than one library call.
+
+use std::path::Path;
+
+use anyhow::Context;
+
+use complete4d::Error;
+use complete4d::body::BodyModel;
+use complete4d::motion::dataset::{BuildOptions, Dataset, build, stats_text};
+
+use crate::cli::DatasetCmd;
+
+pub fn dataset(cmd: DatasetCmd, quiet: bool) -> anyhow::Result<()> {
+    let model = BodyModel::shipped()?;
+    match cmd {
+        DatasetCmd::Build {
+            count,
+            seed,
+            out,
+            calibration_bvh,
+            real_copies,
+            threads,
+            template_out,
+        } => {
+            let bar = crate::progress_bar(count as u64, "segments", quiet);
+            let t0 = std::time::Instant::now();
+            let opts = BuildOptions {
+                count,
+                seed,
+                calibration_bvh,
+                real_copies,
+                threads,
+            };
+            let (d, template) = build(&model, &opts, &|i| bar.set_position(i as u64))?;
+            bar.finish_and_clear();
+            d.save(&out)?;
+            if let Some(t) = template_out {
+                let text = serde_json::to_string_pretty(&template).context("template JSON")?;
+                complete4d::io::atomic::write_bytes_atomic(&t, text.as_bytes())?;
+            }
+            let size = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0);
+            println!(
+                "{} segments ({} test) in {:.1} s -> {} ({:.1} MB)",
+                d.len(),
+                d.split(true).len(),
+                t0.elapsed().as_secs_f64(),
+                out.display(),
+                size as f64 / 1e6
+            );
+        }
+        DatasetCmd::GaitPlot {
+            out,
+            calibration_bvh,
+        } => {
+            let reals = complete4d::motion::dataset::real_cycles(&calibration_bvh, &model)?;
+            let template = complete4d::motion::dataset::calibrate_template(&reals, &model);
+            let n = complete4d::report::gait::plot_gait_curves(
+                &model,
+                &template,
+                &calibration_bvh,
+                &out,
+            )?;
+            println!("{n} real cycles and 3 generated walks -> {}", out.display());
+        }
+        DatasetCmd::Stats { dataset } => {
+            let d = Dataset::load(&dataset)?;
+            print!("{}", stats_text(&d));
+        }
+        DatasetCmd::Show {
+            dataset,
+            index,
+            out,
+        } => {
+            let d = Dataset::load(&dataset)?;
+            if index >= d.len() {
+                return Err(Error::Usage(format!(
+                    "--index {index}: the dataset has {} segments",
+                    d.len()
+                ))
+                .into());
+            }
+            let slots = complete4d::motion::chi::decode(d.chi_of(index));
+            let m = slots.to_motion(d.beta_of(index));
+            write_meshes(&model, &m, &out)?;
+            println!(
+                "{} meshes of segment {index} ({}) -> {}",
+                m.len(),
+                d.meta[index].motion_type,
+                out.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+fn write_meshes(
+    model: &BodyModel,
+    m: &complete4d::motion::Motion,
+    out: &Path,
+) -> Result<(), Error> {
+    for f in 0..m.len() {
+        let (v, _) = model.posed(&m.beta, &m.pose(f));
+        complete4d::io::ply::write_mesh(&out.join(format!("frame_{f:03}.ply")), &v, &model.faces)?;
+    }
+    Ok(())
+}

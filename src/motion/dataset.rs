@@ -1,0 +1,494 @@
+//! The training dataset: (β, χ) segments with metadata, mixing real gait cycles (retargeted CMU
+//! walks, mirrored and time-scaled) and generated ones (random controls, β from the body model's
+//! prior N(0, I)).
+//!
+//! Split: real cycles of the calibration clips (02_01, 131_01) are training data only; generated
+//! segments belong to one of 500 virtual subjects (a seed that fixes their style noise), and
+//! subjects 450–499 are held out for testing, for every motion type.
+//!
+//! Files: `DATASET.safetensors` (`chi` `[N, 100, 124]`, `beta` `[N, 8]`, `test` `[N]` as int32)
+//! and `DATASET.json` (the χ constants and one metadata record per segment).
+
+use std::path::{Path, PathBuf};
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::body::model::{BodyModel, NUM_BETAS};
+use crate::error::{BodyError, Error};
+use crate::io::atomic::write_bytes_atomic;
+use crate::io::bvh::read_bvh;
+use crate::io::tensors::TensorFile;
+use crate::motion::chi::{
+    CHI_DIM, MAX_DURATION_S, MIN_DURATION_S, NUM_SLOTS, constants_json, encode, resample_canonical,
+};
+use crate::motion::clip::Motion;
+use crate::motion::gait::{
+    GaitKind, GaitParams, GaitTemplate, generate, random_params, realized_speed, skate_mm_per_cycle,
+};
+use crate::motion::retarget::{BvhUnits, retarget};
+use crate::motion::segment::{Cycle, SegmentOptions, find_cycles};
+
+/// Number of virtual subjects; the last [`TEST_SUBJECTS`] are the test split.
+pub const SUBJECTS: u64 = 500;
+/// Held-out subjects.
+pub const TEST_SUBJECTS: u64 = 50;
+
+/// One segment's metadata.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SegmentMeta {
+    /// `real:<clip>` or `generated`.
+    pub source: String,
+    /// Motion type (`walk`, `walk_backward`, `sidestep_left`, …, `run`; `_turn` when curving).
+    pub motion_type: String,
+    /// Mean horizontal speed (m/s).
+    pub speed_m_s: f32,
+    /// Duration (s).
+    pub duration_s: f32,
+    /// Stance-foot skating (mm per cycle per foot).
+    pub skate_mm: f32,
+    /// In the test split.
+    pub test: bool,
+    /// Virtual subject (generated) or 0.
+    pub subject: u64,
+    /// Generator controls (generated segments).
+    pub params: Option<GaitParams>,
+}
+
+/// A dataset in memory.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    /// χ, `N × NUM_SLOTS × CHI_DIM`.
+    pub chi: Vec<f32>,
+    /// β, `N × NUM_BETAS`.
+    pub beta: Vec<f32>,
+    /// Metadata.
+    pub meta: Vec<SegmentMeta>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct Sidecar {
+    constants: serde_json::Value,
+    count: usize,
+    segments: Vec<SegmentMeta>,
+}
+
+impl Dataset {
+    /// Number of segments.
+    pub fn len(&self) -> usize {
+        self.meta.len()
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.meta.is_empty()
+    }
+
+    /// χ of segment `i`.
+    pub fn chi_of(&self, i: usize) -> &[f32] {
+        &self.chi[i * NUM_SLOTS * CHI_DIM..(i + 1) * NUM_SLOTS * CHI_DIM]
+    }
+
+    /// β of segment `i`.
+    pub fn beta_of(&self, i: usize) -> [f32; NUM_BETAS] {
+        std::array::from_fn(|k| self.beta[i * NUM_BETAS + k])
+    }
+
+    /// Indices of the training or test split.
+    pub fn split(&self, test: bool) -> Vec<usize> {
+        (0..self.len())
+            .filter(|&i| self.meta[i].test == test)
+            .collect()
+    }
+
+    /// Writes `path` (safetensors) and `path.json`.
+    ///
+    /// # Errors
+    /// Write failures.
+    pub fn save(&self, path: &Path) -> Result<(), Error> {
+        let n = self.len();
+        let bytes = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+        let chi = bytes(&self.chi);
+        let beta = bytes(&self.beta);
+        let test: Vec<u8> = self
+            .meta
+            .iter()
+            .flat_map(|m| (m.test as i32).to_le_bytes())
+            .collect();
+        let views = vec![
+            (
+                "chi".to_string(),
+                safetensors::tensor::TensorView::new(
+                    safetensors::Dtype::F32,
+                    vec![n, NUM_SLOTS, CHI_DIM],
+                    &chi,
+                )
+                .map_err(|e| Error::Processing(e.to_string()))?,
+            ),
+            (
+                "beta".to_string(),
+                safetensors::tensor::TensorView::new(
+                    safetensors::Dtype::F32,
+                    vec![n, NUM_BETAS],
+                    &beta,
+                )
+                .map_err(|e| Error::Processing(e.to_string()))?,
+            ),
+            (
+                "test".to_string(),
+                safetensors::tensor::TensorView::new(safetensors::Dtype::I32, vec![n], &test)
+                    .map_err(|e| Error::Processing(e.to_string()))?,
+            ),
+        ];
+        let data =
+            safetensors::serialize(views, None).map_err(|e| Error::Processing(e.to_string()))?;
+        write_bytes_atomic(path, &data)?;
+        let side = Sidecar {
+            constants: constants_json(),
+            count: n,
+            segments: self.meta.clone(),
+        };
+        let text =
+            serde_json::to_string_pretty(&side).map_err(|e| Error::Processing(e.to_string()))?;
+        write_bytes_atomic(&sidecar_path(path), text.as_bytes())?;
+        Ok(())
+    }
+
+    /// Reads a dataset written by [`Dataset::save`].
+    ///
+    /// # Errors
+    /// Missing or inconsistent files; χ constants other than this build's.
+    pub fn load(path: &Path) -> Result<Self, Error> {
+        let bytes = std::fs::read(path).map_err(|e| BodyError::io(path, e))?;
+        let t = TensorFile::parse(&bytes, path)?;
+        let n = t.shape("beta")?.first().copied().unwrap_or(0);
+        let chi = t.f32s("chi", &[n, NUM_SLOTS, CHI_DIM])?;
+        let beta = t.f32s("beta", &[n, NUM_BETAS])?;
+        let test = t.i32s("test", &[n])?;
+        let sp = sidecar_path(path);
+        let text = std::fs::read_to_string(&sp).map_err(|e| BodyError::io(&sp, e))?;
+        let side: Sidecar = serde_json::from_str(&text)
+            .map_err(|e| BodyError::format(&sp, format!("line {}", e.line()), e.to_string()))?;
+        if side.constants != constants_json() {
+            return Err(BodyError::format(
+                &sp,
+                "constants",
+                "χ constants differ from this build's: rebuild the dataset",
+            )
+            .into());
+        }
+        if side.segments.len() != n {
+            return Err(BodyError::format(
+                &sp,
+                "segments",
+                format!("{} records for {n} segments", side.segments.len()),
+            )
+            .into());
+        }
+        if side
+            .segments
+            .iter()
+            .zip(&test)
+            .any(|(m, t)| m.test != (*t != 0))
+        {
+            return Err(BodyError::format(
+                &sp,
+                "segments",
+                "test flags disagree with the tensor file",
+            )
+            .into());
+        }
+        Ok(Self {
+            chi,
+            beta,
+            meta: side.segments,
+        })
+    }
+}
+
+/// `DATASET.json` beside `DATASET`.
+pub fn sidecar_path(path: &Path) -> PathBuf {
+    let mut s = path.as_os_str().to_owned();
+    s.push(".json");
+    PathBuf::from(s)
+}
+
+/// What `dataset build` does.
+#[derive(Debug, Clone)]
+pub struct BuildOptions {
+    /// Segments in total.
+    pub count: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Real clips (BVH) for calibration and real training cycles.
+    pub calibration_bvh: Vec<PathBuf>,
+    /// Augmented copies per real cycle (mirror × time scaling).
+    pub real_copies: usize,
+    /// Worker threads.
+    pub threads: usize,
+}
+
+/// Real cycles found in clips, with the motions they come from.
+pub fn real_cycles(
+    paths: &[PathBuf],
+    model: &BodyModel,
+) -> Result<Vec<(String, Motion, Cycle)>, Error> {
+    let mut out = Vec::new();
+    for p in paths {
+        let bvh = read_bvh(p)?;
+        let r = retarget(&bvh, p, model, BvhUnits::Auto)?;
+        let name = p
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        for c in find_cycles(&r.motion, model, &SegmentOptions::default()) {
+            out.push((name.clone(), r.motion.clone(), c));
+        }
+    }
+    Ok(out)
+}
+
+fn type_name(p: &GaitParams) -> String {
+    use crate::motion::gait::Direction;
+    let base = match (p.kind, p.direction) {
+        (GaitKind::Run, _) => "run",
+        (GaitKind::Walk, Direction::Forward) => "walk",
+        (GaitKind::Walk, Direction::Backward) => "walk_backward",
+        (GaitKind::Walk, Direction::SideLeft) => "sidestep_left",
+        (GaitKind::Walk, Direction::SideRight) => "sidestep_right",
+    };
+    let arms = match p.arms {
+        crate::motion::gait::ArmStyle::Swing(_) => "",
+        crate::motion::gait::ArmStyle::CarryHead => "_carry_head",
+        crate::motion::gait::ArmStyle::CarryFront => "_carry_front",
+        crate::motion::gait::ArmStyle::HandrailLeft
+        | crate::motion::gait::ArmStyle::HandrailRight => "_handrail",
+    };
+    let turn = if p.curvature_per_m.abs() > 0.05 {
+        "_turn"
+    } else {
+        ""
+    };
+    format!("{base}{turn}{arms}")
+}
+
+/// Cycles at least this close to the normative reference (DTW cost) calibrate the template; the
+/// others (stylised walks such as 131_01's) are training data only.
+pub const CALIBRATION_MAX_COST: f32 = 0.15;
+
+/// The generator template from real cycles: those within [`CALIBRATION_MAX_COST`] of the
+/// normative reference (all of them if none is).
+pub fn calibrate_template(reals: &[(String, Motion, Cycle)], model: &BodyModel) -> GaitTemplate {
+    let good: Vec<(Motion, Cycle)> = reals
+        .iter()
+        .filter(|(_, _, c)| c.cost <= CALIBRATION_MAX_COST)
+        .map(|(_, m, c)| (m.clone(), c.clone()))
+        .collect();
+    if good.is_empty() {
+        let all: Vec<(Motion, Cycle)> = reals
+            .iter()
+            .map(|(_, m, c)| (m.clone(), c.clone()))
+            .collect();
+        return GaitTemplate::calibrate(&all, model);
+    }
+    GaitTemplate::calibrate(&good, model)
+}
+
+/// A generated segment: χ, β and metadata.
+type Generated = (Vec<f32>, [f32; NUM_BETAS], SegmentMeta);
+
+/// One generated segment (deterministic in `seed` and `index`).
+pub fn generated_segment(
+    template: &GaitTemplate,
+    model: &BodyModel,
+    seed: u64,
+    index: u64,
+) -> (Vec<f32>, [f32; NUM_BETAS], SegmentMeta) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index);
+    let subject = rng.random_range(0..SUBJECTS);
+    let mut srng = ChaCha8Rng::seed_from_u64(seed ^ (subject << 20) ^ 0xB0D7);
+    let beta: [f32; NUM_BETAS] = std::array::from_fn(|_| StandardNormal.sample(&mut srng));
+    let mut p = random_params(&mut rng);
+    p.style_seed = subject;
+    let g = generate(template, model, beta, &p, 3);
+    let start = g.cycle_s as f64;
+    let end = 2.0 * g.cycle_s as f64;
+    let seg = g
+        .motion
+        .slice(g.samples_per_cycle, 2 * g.samples_per_cycle + 1);
+    let slots = resample_canonical(&g.motion, model, start, end);
+    let meta = SegmentMeta {
+        source: "generated".into(),
+        motion_type: type_name(&p),
+        speed_m_s: realized_speed(&seg, model),
+        duration_s: slots.duration_s(),
+        skate_mm: skate_mm_per_cycle(&seg, model, 0.015, g.cycle_s as f64),
+        test: subject >= SUBJECTS - TEST_SUBJECTS,
+        subject,
+        params: Some(p),
+    };
+    (encode(&slots), beta, meta)
+}
+
+/// Builds a dataset.
+///
+/// # Errors
+/// Unreadable calibration clips.
+pub fn build(
+    model: &BodyModel,
+    opts: &BuildOptions,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<(Dataset, GaitTemplate), Error> {
+    let reals = real_cycles(&opts.calibration_bvh, model)?;
+    let template = calibrate_template(&reals, model);
+    let mut chi = Vec::new();
+    let mut beta = Vec::new();
+    let mut meta = Vec::new();
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0x4EA1);
+    // Real cycles: mirrored or not, time-scaled 0.85–1.15.
+    for (name, m, c) in &reals {
+        for k in 0..opts.real_copies {
+            if chi.len() / (NUM_SLOTS * CHI_DIM) >= opts.count {
+                break;
+            }
+            let seg = m.slice(c.start, c.end + 1);
+            let seg = if k % 2 == 1 { seg.mirrored(model) } else { seg };
+            let scale = if k < 2 {
+                1.0
+            } else {
+                rng.random_range(0.85..1.15)
+            };
+            let mut scaled = seg.clone();
+            scaled.rate_hz = seg.rate_hz / scale;
+            let dur = scaled.duration_s();
+            if !(MIN_DURATION_S as f64..=MAX_DURATION_S as f64).contains(&dur) {
+                continue;
+            }
+            let slots = resample_canonical(&scaled, model, 0.0, dur);
+            chi.extend(encode(&slots));
+            beta.extend(scaled.beta);
+            meta.push(SegmentMeta {
+                source: format!("real:{name}"),
+                motion_type: "walk".into(),
+                speed_m_s: realized_speed(&scaled, model),
+                duration_s: dur as f32,
+                skate_mm: skate_mm_per_cycle(&scaled, model, 0.015, dur),
+                test: false,
+                subject: 0,
+                params: None,
+            });
+        }
+    }
+    let n_real = meta.len();
+    let n_gen = opts.count.saturating_sub(n_real);
+    let threads = opts.threads.max(1);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let chunks: Vec<Vec<Generated>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads)
+            .map(|t| {
+                let template = &template;
+                let done = &done;
+                s.spawn(move || {
+                    (t..n_gen)
+                        .step_by(threads)
+                        .map(|i| {
+                            let r = generated_segment(template, model, opts.seed, i as u64);
+                            let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                            progress(n_real + d);
+                            r
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_default())
+            .collect()
+    });
+    // Interleave back into index order (deterministic whatever the thread timing).
+    let mut iters: Vec<_> = chunks.into_iter().map(|c| c.into_iter()).collect();
+    for i in 0..n_gen {
+        if let Some((c, b, m)) = iters[i % threads].next() {
+            chi.extend(c);
+            beta.extend(b);
+            meta.push(m);
+        }
+    }
+    if meta.len() != n_real + n_gen {
+        return Err(Error::Processing("a generator thread failed".into()));
+    }
+    Ok((Dataset { chi, beta, meta }, template))
+}
+
+/// `dataset stats`: counts by type and split, duration and speed histograms, skating figures.
+pub fn stats_text(d: &Dataset) -> String {
+    use std::collections::BTreeMap;
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let (train, test) = (d.split(false).len(), d.split(true).len());
+    let _ = writeln!(s, "{} segments: {train} train, {test} test", d.len());
+    let mut by: BTreeMap<String, (usize, usize, Vec<f64>)> = BTreeMap::new();
+    for m in &d.meta {
+        let key = if m.source.starts_with("real") {
+            format!("{} ({})", m.motion_type, m.source)
+        } else {
+            m.motion_type.clone()
+        };
+        let e = by.entry(key).or_default();
+        if m.test {
+            e.1 += 1;
+        } else {
+            e.0 += 1;
+        }
+        e.2.push(m.skate_mm as f64);
+    }
+    let _ = writeln!(
+        s,
+        "{:<34} {:>6} {:>6} {:>14} {:>14}",
+        "type", "train", "test", "skate med mm", "skate p95 mm"
+    );
+    for (k, (tr, te, sk)) in &by {
+        let _ = writeln!(
+            s,
+            "{k:<34} {tr:>6} {te:>6} {:>14.1} {:>14.1}",
+            crate::math::median(sk).unwrap_or(0.0),
+            crate::math::quantile(sk, 0.95).unwrap_or(0.0)
+        );
+    }
+    let hist = |vals: Vec<f32>, lo: f32, hi: f32, bins: usize, unit: &str| {
+        let mut h = vec![0usize; bins];
+        for v in &vals {
+            let b = (((v - lo) / (hi - lo)) * bins as f32)
+                .floor()
+                .clamp(0.0, bins as f32 - 1.0) as usize;
+            h[b] += 1;
+        }
+        let max = h.iter().copied().max().unwrap_or(1).max(1);
+        let mut out = String::new();
+        for (i, c) in h.iter().enumerate() {
+            let a = lo + (hi - lo) * i as f32 / bins as f32;
+            let _ = writeln!(out, "  {a:5.2}{unit} {c:>6} {}", "#".repeat(c * 50 / max));
+        }
+        out
+    };
+    let _ = writeln!(s, "duration (s):");
+    s.push_str(&hist(
+        d.meta.iter().map(|m| m.duration_s).collect(),
+        0.0,
+        3.0,
+        12,
+        "s",
+    ));
+    let _ = writeln!(s, "speed (m/s):");
+    s.push_str(&hist(
+        d.meta.iter().map(|m| m.speed_m_s).collect(),
+        0.0,
+        4.5,
+        9,
+        " ",
+    ));
+    s
+}
