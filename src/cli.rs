@@ -34,9 +34,52 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Write a body mesh (rest or posed), its joints and optionally its markers.
     Body(BodyArgs),
+    /// Simulate a studio capture (scans, markers, calibration, segments) with ground truth.
+    Synth(SynthArgs),
     /// Build, summarise or look at motion datasets.
     #[command(subcommand)]
     Dataset(DatasetCmd),
+}
+
+/// `synth` arguments.
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// FILE.bvh, DATASET:INDEX, or gen:kind=walk|run,dir=forward|backward|side_left|side_right,speed=…,curvature=…,arms=…,lean=…,subject=…
+    #[arg(long, default_value = "gen:speed=1.3")]
+    pub motion: String,
+    /// Truth-model phenotype (gender=…,age=…,…); default: a random adult drawn from the seed.
+    #[arg(long, conflicts_with = "beta")]
+    pub phenotype: Option<String>,
+    /// A fitting-model shape instead of a phenotype (8 numbers).
+    #[arg(long, allow_hyphen_values = true)]
+    pub beta: Option<String>,
+    /// Rig description (TOML); defaults resemble a 24-camera ring at 50 fps with 16 markers at 100 Hz.
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Capture duration (s).
+    #[arg(long, default_value_t = 2.0)]
+    pub duration: f64,
+    /// Points per scan frame (overrides the rig).
+    #[arg(long)]
+    pub points: Option<usize>,
+    /// Scanner rate (Hz, overrides the rig).
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// No markers.c3d.
+    #[arg(long)]
+    pub no_markers: bool,
+    /// Do not write truth/meshes/*.ply (truth.json is always written).
+    #[arg(long)]
+    pub no_truth_meshes: bool,
+    /// Output capture folder.
+    #[arg(short, long)]
+    pub out: PathBuf,
+    /// Also write a PNG of the middle frame from three views.
+    #[arg(long)]
+    pub picture: Option<PathBuf>,
 }
 
 /// `dataset` subcommands.

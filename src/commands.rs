@@ -104,3 +104,73 @@ fn write_meshes(
     }
     Ok(())
 }
+
+fn random_adult(seed: u64) -> complete4d::body::Phenotype {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xAD17);
+    let mut u = |a: f64, b: f64| a + (b - a) * rng.random::<f64>();
+    // Adults: Anny age 0.77-0.93 (about 18-90 years), mid-range build and height.
+    let v = [
+        u(0.0, 1.0),
+        u(0.77, 0.93),
+        u(0.2, 0.8),
+        u(0.2, 0.8),
+        u(0.15, 0.65),
+        u(0.2, 0.8),
+    ];
+    complete4d::body::Phenotype { values: v }
+}
+
+pub fn synth(a: crate::cli::SynthArgs) -> anyhow::Result<()> {
+    use complete4d::synth::{MotionSource, RigToml, SynthBody, SynthJob};
+    let motion = MotionSource::parse(&a.motion).map_err(Error::Usage)?;
+    let body = match (&a.phenotype, &a.beta) {
+        (Some(p), _) => {
+            SynthBody::Phenotype(complete4d::body::Phenotype::parse(p).map_err(Error::Usage)?)
+        }
+        (None, Some(b)) => SynthBody::Beta(crate::parse_beta(b)?),
+        (None, None) => SynthBody::Phenotype(random_adult(a.seed)),
+    };
+    let mut rig = match &a.rig {
+        Some(p) => RigToml::load(p)?,
+        None => RigToml::default(),
+    };
+    if let Some(n) = a.points {
+        rig.scanner.points_per_frame = n;
+    }
+    if let Some(r) = a.rate {
+        rig.scanner.rate_hz = r;
+    }
+    if !(a.duration.is_finite() && a.duration > 0.0 && a.duration <= 60.0) {
+        return Err(
+            Error::Usage(format!("--duration {}: must be in (0, 60] s", a.duration)).into(),
+        );
+    }
+    let job = SynthJob {
+        motion,
+        body,
+        rig,
+        seed: a.seed,
+        duration_s: a.duration,
+        markers: !a.no_markers,
+        truth_meshes: !a.no_truth_meshes,
+        out: a.out.clone(),
+    };
+    let (s, _warnings) = complete4d::synth::run(&job)?;
+    println!(
+        "{} frames ({} points median), {} mocap samples of {} markers ({:.1} % missing), {} segments in {:.2} s -> {}",
+        s.frames,
+        s.points_per_frame,
+        s.mocap_samples,
+        s.markers,
+        100.0 * s.missing_fraction,
+        s.segments,
+        s.seconds,
+        a.out.display()
+    );
+    if let Some(png) = a.picture {
+        complete4d::report::capture_plot::plot_frame(&a.out, s.frames / 2, &png)?;
+        println!("picture -> {}", png.display());
+    }
+    Ok(())
+}

@@ -19,6 +19,7 @@ pub mod io;
 pub mod math;
 pub mod motion;
 pub mod report;
+pub mod synth;
 pub mod warnings;
 
 pub use capture::{Capture, CaptureOptions};

@@ -51,6 +51,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let quiet = cli.log.quiet;
     match cli.cmd {
         Command::Dataset(c) => commands::dataset(c, quiet)?,
+        Command::Synth(a) => commands::synth(a)?,
         Command::Inspect(a) => {
             let report = complete4d::report::inspect(&a.path, a.rate)?;
             let mut out = std::io::stdout().lock();
@@ -76,30 +77,34 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Parses `--beta b1,…,b8`.
+pub fn parse_beta(b: &str) -> Result<[f32; 8], complete4d::Error> {
+    use complete4d::Error;
+    let v: Vec<f32> = b
+        .split(',')
+        .map(|x| {
+            x.trim()
+                .parse::<f32>()
+                .map_err(|_| Error::Usage(format!("--beta: bad number {x:?}")))
+        })
+        .collect::<Result<_, _>>()?;
+    let beta: [f32; 8] = v
+        .as_slice()
+        .try_into()
+        .map_err(|_| Error::Usage(format!("--beta needs 8 numbers, got {}", v.len())))?;
+    if beta.iter().any(|x| !x.is_finite() || x.abs() > 10.0) {
+        return Err(Error::Usage(
+            "--beta values must be finite and within ±10 (β ~ N(0, I))".into(),
+        ));
+    }
+    Ok(beta)
+}
+
 fn body_job(a: cli::BodyArgs) -> Result<complete4d::body::job::BodyJob, complete4d::Error> {
     use complete4d::Error;
     use complete4d::body::job::{BodyJob, Shape};
     let shape = match (&a.beta, &a.phenotype) {
-        (Some(b), _) => {
-            let v: Vec<f32> = b
-                .split(',')
-                .map(|x| {
-                    x.trim()
-                        .parse::<f32>()
-                        .map_err(|_| Error::Usage(format!("--beta: bad number {x:?}")))
-                })
-                .collect::<Result<_, _>>()?;
-            let beta: [f32; 8] = v
-                .as_slice()
-                .try_into()
-                .map_err(|_| Error::Usage(format!("--beta needs 8 numbers, got {}", v.len())))?;
-            if beta.iter().any(|x| !x.is_finite() || x.abs() > 10.0) {
-                return Err(Error::Usage(
-                    "--beta values must be finite and within ±10 (β ~ N(0, I))".into(),
-                ));
-            }
-            Shape::Beta(beta)
-        }
+        (Some(b), _) => Shape::Beta(parse_beta(b)?),
         (None, Some(p)) => Shape::Phenotype {
             phenotype: complete4d::body::Phenotype::parse(p).map_err(Error::Usage)?,
             exact: a.exact,

@@ -10,3 +10,4 @@ mod body_model;
 mod c3d_files;
 mod capture_folder;
 mod motion;
+mod synth;

@@ -1,5 +1,6 @@
 //! Reports: inspection summaries now; meshes, parameters, report.json and plots of fits later.
 
+pub mod capture_plot;
 pub mod gait;
 pub mod inspect;
 pub mod plot;
