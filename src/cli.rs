@@ -36,9 +36,34 @@ pub enum Command {
     Body(BodyArgs),
     /// Simulate a studio capture (scans, markers, calibration, segments) with ground truth.
     Synth(SynthArgs),
+    /// Train the motion decoder (two phases) on a dataset.
+    Train(TrainArgs),
     /// Build, summarise or look at motion datasets.
     #[command(subcommand)]
     Dataset(DatasetCmd),
+}
+
+/// `train` arguments.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Dataset built by `dataset build`.
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// Training settings (TOML; fields of `TrainConfig`, all optional).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Output folder (decoder.safetensors, decoder.json, loss curves, checkpoints/).
+    #[arg(short, long, default_value = "models/decoder")]
+    pub out: PathBuf,
+    /// Resume from a checkpoint folder.
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+    /// Override the phase-1 epochs.
+    #[arg(long)]
+    pub epochs_phase1: Option<usize>,
+    /// Override the phase-2 epochs.
+    #[arg(long)]
+    pub epochs_phase2: Option<usize>,
 }
 
 /// `synth` arguments.

@@ -174,3 +174,66 @@ pub fn synth(a: crate::cli::SynthArgs) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+pub fn train(a: crate::cli::TrainArgs, quiet: bool) -> anyhow::Result<()> {
+    use complete4d::decoder::train::{TrainConfig, plot_history, read_checkpoint, train};
+    let device = complete4d::backend::autodiff_device();
+    let (mut cfg, resume) = match &a.resume {
+        Some(dir) => {
+            let (m, s, c) = read_checkpoint(dir, &device)?;
+            (c, Some((m, s)))
+        }
+        None => {
+            let cfg = match &a.config {
+                Some(p) => {
+                    let text = std::fs::read_to_string(p)
+                        .with_context(|| format!("reading {}", p.display()))?;
+                    toml::from_str(&text).map_err(|e| {
+                        complete4d::error::ConfigError::format(
+                            p,
+                            "",
+                            e.to_string().replace('\n', " "),
+                        )
+                    })?
+                }
+                None => TrainConfig::default(),
+            };
+            (cfg, None)
+        }
+    };
+    if let Some(e) = a.epochs_phase1 {
+        cfg.epochs_phase1 = e;
+    }
+    if let Some(e) = a.epochs_phase2 {
+        cfg.epochs_phase2 = e;
+    }
+    let data = Dataset::load(&a.dataset)?;
+    let total = (cfg.epochs_phase1 + cfg.epochs_phase2) as u64;
+    let bar = crate::progress_bar(total, "epochs", quiet);
+    let done_before = resume.as_ref().map_or(0, |(_, s)| s.history.len() as u64);
+    bar.set_position(done_before);
+    let ckpt = a.out.join("checkpoints");
+    let (model, state) = train(&data, &cfg, &ckpt, resume, &|phase, epoch, epochs, msg| {
+        bar.inc(1);
+        bar.set_message(format!("phase {phase} {epoch}/{epochs}: {msg}"));
+        tracing::debug!("phase {phase} epoch {epoch}/{epochs}: {msg}");
+    })?;
+    bar.finish_and_clear();
+    let facts = serde_json::json!({
+        "dataset": a.dataset.display().to_string(),
+        "segments_train": data.split(false).len(),
+        "config": cfg,
+        "seconds": state.seconds,
+        "epochs": state.history.len(),
+        "final": state.history.last(),
+    });
+    complete4d::decoder::load::save(&model, facts, &a.out)?;
+    plot_history(&state, &a.out.join("loss_curves.png"))?;
+    println!(
+        "trained {} epochs in {:.0} s -> {}",
+        state.history.len(),
+        state.seconds,
+        a.out.display()
+    );
+    Ok(())
+}

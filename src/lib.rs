@@ -14,6 +14,7 @@
 pub mod backend;
 pub mod body;
 pub mod capture;
+pub mod decoder;
 pub mod error;
 pub mod io;
 pub mod math;

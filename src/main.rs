@@ -52,6 +52,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.cmd {
         Command::Dataset(c) => commands::dataset(c, quiet)?,
         Command::Synth(a) => commands::synth(a)?,
+        Command::Train(a) => commands::train(a, quiet)?,
         Command::Inspect(a) => {
             let report = complete4d::report::inspect(&a.path, a.rate)?;
             let mut out = std::io::stdout().lock();

@@ -324,3 +324,46 @@ fn gradients_match_finite_differences() {
         );
     }
 }
+
+#[test]
+fn batched_shapes_match_single_forward() {
+    let m = BodyModel::shipped().unwrap();
+    let device = complete4d::backend::device();
+    let subset: Vec<usize> = (0..m.num_vertices()).step_by(11).collect();
+    let bt = BodyTensors::with_vertices(&m, Some(&subset), &device);
+    let r = reference();
+    let (frames, n) = (3usize, 2usize);
+    let betas: Vec<[f32; 8]> = (0..n)
+        .map(|i| m.beta_of_phenotype(&r.phenotype(i)))
+        .collect();
+    let mut rots = Vec::new();
+    let mut trs = Vec::new();
+    for i in 0..n {
+        let (rot, tr) = pose_tensors(&r.pose(i), frames, &device);
+        rots.push(rot);
+        trs.push(tr);
+    }
+    let beta = Tensor::<2>::from_data(TensorData::new(betas.concat(), [n, 8]), &device);
+    let batched = bt
+        .forward_batch(
+            Tensor::cat(rots.clone(), 0),
+            Tensor::cat(trs.clone(), 0),
+            beta,
+            frames,
+        )
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    for i in 0..n {
+        let b = Tensor::<1>::from_data(TensorData::new(betas[i].to_vec(), [8]), &device);
+        let (v, _, _) = bt.forward(rots[i].clone(), trs[i].clone(), b);
+        let v = v.into_data().try_to_vec::<f32>().unwrap();
+        let per = frames * subset.len() * 3;
+        let worst = v
+            .iter()
+            .zip(&batched[i * per..(i + 1) * per])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "sequence {i}: {worst}");
+    }
+}

@@ -123,14 +123,31 @@ impl BodyTensors {
     /// Forward kinematics.
     ///
     /// # Shapes
-    /// `rest_joints`: `[22, 3]`; `rotations`: `[F, 22, 3, 3]` local rotations; `translation`: `[F, 3]`.
+    /// `rest_joints`: `[22, 3]` (shared) or `[F, 22, 3]` (per frame, as `skeleton_frames`);
+    /// `rotations`: `[F, 22, 3, 3]` local rotations; `translation`: `[F, 3]`.
     pub fn skeleton(
         rest_joints: Tensor<2>,
         rotations: Tensor<4>,
         translation: Tensor<2>,
     ) -> PosedSkeleton {
         let [f, _, _, _] = rotations.dims();
-        let joint = |j: usize| rest_joints.clone().narrow(0, j, 1).reshape([1, 1, 3]);
+        let j = rest_joints
+            .reshape([1, NUM_JOINTS, 3])
+            .expand([f, NUM_JOINTS, 3]);
+        Self::skeleton_frames(j, rotations, translation)
+    }
+
+    /// Forward kinematics with rest joints per frame (a batch of bodies).
+    ///
+    /// # Shapes
+    /// `rest_joints`: `[F, 22, 3]`; `rotations`: `[F, 22, 3, 3]`; `translation`: `[F, 3]`.
+    pub fn skeleton_frames(
+        rest_joints: Tensor<3>,
+        rotations: Tensor<4>,
+        translation: Tensor<2>,
+    ) -> PosedSkeleton {
+        let [f, _, _, _] = rotations.dims();
+        let joint = |j: usize| rest_joints.clone().narrow(1, j, 1).reshape([f, 1, 3]);
         let local = |j: usize| rotations.clone().narrow(1, j, 1).reshape([f, 3, 3]);
         let mut world: Vec<Tensor<3>> = Vec::with_capacity(NUM_JOINTS);
         let mut pos: Vec<Tensor<2>> = Vec::with_capacity(NUM_JOINTS);
@@ -138,11 +155,11 @@ impl BodyTensors {
             match *parent {
                 None => {
                     world.push(local(j));
-                    pos.push(joint(j).reshape([1, 3]) + translation.clone());
+                    pos.push(joint(j).reshape([f, 3]) + translation.clone());
                 }
                 Some(p) => {
                     let g = world[p].clone().matmul(local(j));
-                    let d = joint(j) - joint(p); // [1, 1, 3]
+                    let d = joint(j) - joint(p); // [F, 1, 3]
                     let moved = (world[p].clone() * d).sum_dim(2).reshape([f, 3]);
                     pos.push(pos[p].clone() + moved);
                     world.push(g);
@@ -151,7 +168,7 @@ impl BodyTensors {
         }
         let g = Tensor::stack::<4>(world, 1); // [F, 22, 3, 3]
         let t = Tensor::stack::<3>(pos, 1); // [F, 22, 3]
-        let gj = (g.clone() * rest_joints.reshape([1, NUM_JOINTS, 1, 3]))
+        let gj = (g.clone() * rest_joints.reshape([f, NUM_JOINTS, 1, 3]))
             .sum_dim(3)
             .reshape([f, NUM_JOINTS, 3]);
         let offsets = t.clone() - gj;
@@ -160,6 +177,70 @@ impl BodyTensors {
             transforms,
             joints: t,
         }
+    }
+
+    /// Rest vertices and joints of a batch of shapes.
+    ///
+    /// # Shapes
+    /// `beta`: `[B, NUM_BETAS]` → vertices `[B, V, 3]`, joints `[B, 22, 3]`.
+    pub fn shape_batch(&self, beta: Tensor<2>) -> (Tensor<3>, Tensor<3>) {
+        let [b, _] = beta.dims();
+        let bt = beta.transpose(); // [8, B]
+        let v = self
+            .shapedirs
+            .clone()
+            .matmul(bt.clone())
+            .reshape([self.num_vertices, 3, b])
+            .permute([2, 0, 1]);
+        let j = self
+            .j_shapedirs
+            .clone()
+            .matmul(bt)
+            .reshape([NUM_JOINTS, 3, b])
+            .permute([2, 0, 1]);
+        (
+            v + self.v_template.clone().reshape([1, self.num_vertices, 3]),
+            j + self.j_template.clone().reshape([1, NUM_JOINTS, 3]),
+        )
+    }
+
+    /// Posed vertices of a batch of sequences, each with its own shape.
+    ///
+    /// # Shapes
+    /// `rotations`: `[B·T, 22, 3, 3]`; `translation`: `[B·T, 3]`; `beta`: `[B, NUM_BETAS]`;
+    /// returns `[B, T, V, 3]`.
+    pub fn forward_batch(
+        &self,
+        rotations: Tensor<4>,
+        translation: Tensor<2>,
+        beta: Tensor<2>,
+        frames: usize,
+    ) -> Tensor<4> {
+        let [b, _] = beta.dims();
+        let (v, j) = self.shape_batch(beta);
+        let jf = j
+            .reshape([b, 1, NUM_JOINTS, 3])
+            .expand([b, frames, NUM_JOINTS, 3])
+            .reshape([b * frames, NUM_JOINTS, 3]);
+        let skel = Self::skeleton_frames(jf, rotations, translation);
+        let p = self.num_vertices;
+        let ones = Tensor::<3>::ones([b, p, 1], &v.device());
+        let homog = Tensor::cat(vec![v, ones], 2); // [B, P, 4]
+        let x = (self.weights.clone().reshape([1, p, NUM_JOINTS, 1]) * homog.reshape([b, p, 1, 4]))
+            .reshape([b, p, NUM_JOINTS * 4]);
+        let r = skel
+            .transforms
+            .clone()
+            .narrow(2, 0, 9)
+            .reshape([b, frames, NUM_JOINTS, 3, 3]);
+        let o = skel
+            .transforms
+            .narrow(2, 9, 3)
+            .reshape([b, frames, NUM_JOINTS, 3, 1]);
+        let a = Tensor::cat(vec![r, o], 4)
+            .permute([0, 2, 4, 1, 3])
+            .reshape([b, NUM_JOINTS * 4, frames * 3]);
+        x.matmul(a).reshape([b, p, frames, 3]).swap_dims(1, 2)
     }
 
     /// Linear blend skinning of rest points.

@@ -1,0 +1,8 @@
+//! The motion decoder: the CVAE (model), its training (two phases with GradNorm), the PCA
+//! baseline, weight files, evaluation and latent-space uses.
+
+pub mod load;
+pub mod model;
+pub mod train;
+
+pub use model::{Cvae, DecoderConfig};

@@ -1,0 +1,534 @@
+//! Training (seed §3.3, §4.2).
+//!
+//! Phase 1: `L_init = ω_pose L_pose + ω_trans L_trans + ω_time L_time + ω_KL KL` on χ, Adam
+//! (lr 1e-3, batch 256). Phase 2: `L = ω_spatial ‖M − M̂‖² + ω_time L_time + ω_KL KL` with the
+//! meshes through the body model (metres, a fixed subset of vertices scaled to the full mesh),
+//! Adam (lr 1e-4, batch 16). ω_KL = 0.01. Reconstruction terms are sums over a sequence's values,
+//! averaged over the batch; KL is summed over the latent dimensions.
+//!
+//! The task weights follow GradNorm (Chen et al. 2018): each term's gradient norm with respect to
+//! the last shared layer (the decoder's second hidden layer) is steered towards the mean norm times
+//! the term's relative inverse training rate to the power α = 1, with a multiplicative step
+//! (`ω ← ω·exp(∓0.05)`) and the weights renormalised to sum to the number of terms. The per-term
+//! gradients with respect to χ̂ are formed directly (analytically for the χ terms, by autodiff through
+//! the body model on a detached χ̂ for the mesh term) and pushed through the network in one backward
+//! pass of `Σ χ̂ · Σ_i ω_i ∂L_i/∂χ̂`.
+
+use std::path::{Path, PathBuf};
+
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::body::lbs::BodyTensors;
+use crate::body::model::{BodyModel, NUM_BETAS, NUM_JOINTS};
+use crate::body::rotation::matrices_from_6d;
+use crate::decoder::load::save;
+use crate::decoder::model::{Cvae, DecoderConfig};
+use crate::error::Error;
+use crate::motion::chi::{CHI_DIM, CHI_JOINTS, NUM_SLOTS, TRANSLATION_SCALE_M};
+use crate::motion::dataset::Dataset;
+use crate::report::plot::{Panel, Series, line_charts};
+
+/// Training settings (`train.toml`; every field optional).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Architecture.
+    pub model: DecoderConfig,
+    /// Phase-1 epochs.
+    pub epochs_phase1: usize,
+    /// Phase-2 epochs.
+    pub epochs_phase2: usize,
+    /// Phase-1 learning rate.
+    pub lr_phase1: f64,
+    /// Phase-2 learning rate.
+    pub lr_phase2: f64,
+    /// Phase-1 batch size.
+    pub batch_phase1: usize,
+    /// Phase-2 batch size.
+    pub batch_phase2: usize,
+    /// KL weight.
+    pub kl_weight: f32,
+    /// GradNorm asymmetry α.
+    pub gradnorm_alpha: f32,
+    /// GradNorm multiplicative step.
+    pub gradnorm_step: f32,
+    /// Vertices used by the phase-2 mesh loss (every k-th of the mesh).
+    pub mesh_vertex_stride: usize,
+    /// Save a checkpoint every this many epochs.
+    pub checkpoint_every: usize,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            model: DecoderConfig::default(),
+            epochs_phase1: 400,
+            epochs_phase2: 15,
+            lr_phase1: 1e-3,
+            lr_phase2: 1e-4,
+            batch_phase1: 256,
+            batch_phase2: 16,
+            kl_weight: 0.01,
+            gradnorm_alpha: 1.0,
+            gradnorm_step: 0.05,
+            mesh_vertex_stride: 7,
+            checkpoint_every: 25,
+            seed: 1,
+        }
+    }
+}
+
+/// Where training is, for checkpoints and resume.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct TrainState {
+    /// Phase (1 or 2) of the next epoch.
+    pub phase: u8,
+    /// Epochs done in that phase.
+    pub epoch: usize,
+    /// Task weights of phase 1 (pose, trans, time) and 2 (spatial, time).
+    pub weights: Vec<f32>,
+    /// Initial task losses of the phase (GradNorm's reference).
+    pub initial: Vec<f32>,
+    /// Per epoch: phase, epoch, mean loss terms, weights, seconds.
+    pub history: Vec<EpochLog>,
+    /// Total training seconds.
+    pub seconds: f64,
+}
+
+/// One epoch's record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochLog {
+    /// Phase.
+    pub phase: u8,
+    /// Epoch within the phase (1-based).
+    pub epoch: usize,
+    /// Mean task losses (phase 1: pose, trans, time; phase 2: spatial, time).
+    pub losses: Vec<f32>,
+    /// Mean KL.
+    pub kl: f32,
+    /// Task weights at the end of the epoch.
+    pub weights: Vec<f32>,
+    /// Wall time of the epoch (s).
+    pub seconds: f64,
+}
+
+fn batch_tensors(d: &Dataset, idx: &[usize], device: &Device) -> (Tensor<3>, Tensor<2>) {
+    let mut chi = Vec::with_capacity(idx.len() * NUM_SLOTS * CHI_DIM);
+    let mut beta = Vec::with_capacity(idx.len() * NUM_BETAS);
+    for &i in idx {
+        chi.extend_from_slice(d.chi_of(i));
+        beta.extend(d.beta_of(i));
+    }
+    (
+        Tensor::from_data(
+            TensorData::new(chi, [idx.len(), NUM_SLOTS, CHI_DIM]),
+            device,
+        ),
+        Tensor::from_data(TensorData::new(beta, [idx.len(), NUM_BETAS]), device),
+    )
+}
+
+/// Channel masks of χ: pose (120), translation (3), time (1).
+fn masks(device: &Device) -> [Tensor<3>; 3] {
+    let mk = |lo: usize, hi: usize| {
+        let v: Vec<f32> = (0..CHI_DIM)
+            .map(|c| if (lo..hi).contains(&c) { 1.0 } else { 0.0 })
+            .collect();
+        Tensor::<1>::from_data(TensorData::new(v, [CHI_DIM]), device).reshape([1, 1, CHI_DIM])
+    };
+    [mk(0, 120), mk(120, 123), mk(123, 124)]
+}
+
+fn scalar(t: Tensor<1>) -> f32 {
+    t.into_data()
+        .try_to_vec::<f32>()
+        .ok()
+        .and_then(|v| v.first().copied())
+        .unwrap_or(f32::NAN)
+}
+
+/// KL divergence to N(0, I), summed over the latent, averaged over the batch.
+pub fn kl(mu: Tensor<2>, logvar: Tensor<2>) -> Tensor<1> {
+    let [b, _] = mu.dims();
+    let t = (logvar.clone().exp() + mu.clone() * mu - logvar).sub_scalar(1.0);
+    t.sum().mul_scalar(0.5 / b as f32)
+}
+
+/// GradNorm gradient norm of a term: ‖∂L/∂W‖ for the decoder's second hidden layer W, from the
+/// term's gradient with respect to χ̂.
+fn grad_norm(model: &Cvae, dchi: Tensor<3>, trace: &crate::decoder::model::DecoderTrace) -> f32 {
+    let (w_out, _) = model.output_layer(); // [h1, coeffs]
+    let dc = model.project(dchi); // [B, coeffs]
+    let mask = trace.h2.clone().detach().greater_elem(0.0).float();
+    let delta = dc.matmul(w_out.transpose()) * mask; // [B, h1]
+    let gw = trace.h1.clone().detach().transpose().matmul(delta); // [h2, h1]
+    scalar((gw.clone() * gw).sum().sqrt())
+}
+
+/// One GradNorm weight update.
+pub fn gradnorm_update(
+    weights: &mut [f32],
+    norms: &[f32],
+    losses: &[f32],
+    initial: &[f32],
+    alpha: f32,
+    step: f32,
+) {
+    let n = weights.len();
+    let g: Vec<f32> = weights.iter().zip(norms).map(|(w, g)| w * g).collect();
+    let gbar = g.iter().sum::<f32>() / n as f32;
+    let rel: Vec<f32> = losses
+        .iter()
+        .zip(initial)
+        .map(|(l, l0)| l / l0.max(1e-12))
+        .collect();
+    let rbar = rel.iter().sum::<f32>() / n as f32;
+    for i in 0..n {
+        if !(g[i].is_finite() && rel[i].is_finite() && gbar.is_finite() && gbar > 0.0) {
+            continue;
+        }
+        let target = gbar * (rel[i] / rbar.max(1e-12)).powf(alpha);
+        let dir = if g[i] > target { -1.0 } else { 1.0 };
+        weights[i] *= (step * dir).exp();
+    }
+    let sum: f32 = weights.iter().sum();
+    for w in weights.iter_mut() {
+        *w = (*w * n as f32 / sum).clamp(1e-6, n as f32);
+    }
+}
+
+/// The per-slot 6D → rotation and translation of χ̂, for the body model.
+///
+/// # Shapes
+/// `chi`: `[B, 100, 124]` → rotations `[B·100, 22, 3, 3]`, translation `[B·100, 3]`.
+pub fn chi_to_pose(chi: Tensor<3>) -> (Tensor<4>, Tensor<2>) {
+    let [b, t, _] = chi.dims();
+    let device = chi.device();
+    let f = b * t;
+    let six = chi.clone().narrow(2, 0, 120).reshape([f * 20, 6]);
+    let id: Vec<f32> = (0..6)
+        .map(|c| if c == 0 || c == 4 { 1.0 } else { 0.0 })
+        .collect();
+    let six = six + Tensor::<1>::from_data(TensorData::new(id, [6]), &device).reshape([1, 6]);
+    let rot20 = matrices_from_6d(six).reshape([f, 20, 3, 3]);
+    // Insert identity for the two toe joints.
+    let eye = Tensor::<2>::eye(3, &device)
+        .reshape([1, 1, 3, 3])
+        .expand([f, 1, 3, 3]);
+    let mut parts = Vec::with_capacity(NUM_JOINTS);
+    let mut k = 0;
+    for j in 0..NUM_JOINTS {
+        if CHI_JOINTS.contains(&j) {
+            parts.push(rot20.clone().narrow(1, k, 1));
+            k += 1;
+        } else {
+            parts.push(eye.clone());
+        }
+    }
+    let rot = Tensor::cat(parts, 1);
+    let scale = Tensor::<1>::from_data(TensorData::new(TRANSLATION_SCALE_M.to_vec(), [3]), &device)
+        .reshape([1, 3]);
+    let tr = chi.narrow(2, 120, 3).reshape([f, 3]) * scale;
+    (rot, tr)
+}
+
+/// Runs training (both phases, or what remains after a resume). `progress` gets
+/// `(phase, epoch, epochs, message)` after every epoch.
+///
+/// # Errors
+/// An empty training split; write failures.
+pub fn train(
+    data: &Dataset,
+    cfg: &TrainConfig,
+    out: &Path,
+    resume: Option<(Cvae, TrainState)>,
+    progress: &dyn Fn(u8, usize, usize, &str),
+) -> Result<(Cvae, TrainState), Error> {
+    let device = crate::backend::autodiff_device();
+    device.seed(cfg.seed);
+    let train_idx = data.split(false);
+    if train_idx.is_empty() {
+        return Err(Error::Usage("the dataset has no training segments".into()));
+    }
+    let (mut model, mut state) = match resume {
+        Some((m, s)) => (m, s),
+        None => (
+            Cvae::new(&cfg.model, &device),
+            TrainState {
+                phase: 1,
+                epoch: 0,
+                weights: vec![1.0; 3],
+                ..Default::default()
+            },
+        ),
+    };
+    let body_model = BodyModel::shipped()?;
+    let subset: Vec<usize> = (0..body_model.num_vertices())
+        .step_by(cfg.mesh_vertex_stride.max(1))
+        .collect();
+    let vertex_scale = body_model.num_vertices() as f32 / subset.len() as f32;
+    let body = BodyTensors::with_vertices(&body_model, Some(&subset), &device);
+    let [m_pose, m_trans, m_time] = masks(&device);
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(cfg.seed ^ ((state.phase as u64) << 32) ^ state.epoch as u64);
+    let mut optim = AdamConfig::new().init();
+    loop {
+        let (phase, epochs, lr, batch) = match state.phase {
+            1 => (1u8, cfg.epochs_phase1, cfg.lr_phase1, cfg.batch_phase1),
+            2 => (2u8, cfg.epochs_phase2, cfg.lr_phase2, cfg.batch_phase2),
+            _ => break,
+        };
+        if state.epoch >= epochs {
+            state.phase += 1;
+            state.epoch = 0;
+            state.initial.clear();
+            state.weights = vec![1.0; if state.phase == 2 { 2 } else { 3 }];
+            optim = AdamConfig::new().init();
+            continue;
+        }
+        let t0 = std::time::Instant::now();
+        let mut order = train_idx.clone();
+        order.shuffle(&mut rng);
+        let n_tasks = state.weights.len();
+        let mut sums = vec![0.0f64; n_tasks];
+        let mut kl_sum = 0.0f64;
+        let mut batches = 0usize;
+        for chunk in order.chunks(batch.max(1)) {
+            let (chi, beta) = batch_tensors(data, chunk, &device);
+            let b = chunk.len() as f32;
+            let (out_chi, mu, logvar, trace) = model.forward(chi.clone(), beta.clone());
+            let diff = out_chi.clone() - chi.clone();
+            let (losses, grads): (Vec<f32>, Vec<Tensor<3>>) = if phase == 1 {
+                [&m_pose, &m_trans, &m_time]
+                    .iter()
+                    .map(|m| {
+                        let d = diff.clone().detach() * (*m).clone();
+                        (
+                            scalar((d.clone() * d.clone()).sum()) / b,
+                            d.mul_scalar(2.0 / b),
+                        )
+                    })
+                    .unzip()
+            } else {
+                // Mesh term by autodiff through the body model on a detached copy of χ̂.
+                let leaf =
+                    Tensor::<3>::from_data(out_chi.clone().into_data(), &device).require_grad();
+                let (rot, tr) = chi_to_pose(leaf.clone());
+                let (rot_t, tr_t) =
+                    chi_to_pose(Tensor::<3>::from_data(chi.clone().into_data(), &device));
+                let beta_c = Tensor::<2>::from_data(beta.clone().into_data(), &device);
+                let pred = body.forward_batch(rot, tr, beta_c.clone(), NUM_SLOTS);
+                let target = body.forward_batch(rot_t, tr_t, beta_c, NUM_SLOTS).detach();
+                let e = pred - target;
+                let spatial = (e.clone() * e).sum().mul_scalar(vertex_scale / b);
+                let l_spatial = scalar(spatial.clone().detach());
+                let g = spatial.backward();
+                let dchi = leaf
+                    .grad(&g)
+                    .map(|t| Tensor::<3>::from_data(t.into_data(), &device))
+                    .unwrap_or_else(|| leaf.zeros_like().detach());
+                let d_time = diff.clone().detach() * m_time.clone();
+                let l_time = scalar((d_time.clone() * d_time.clone()).sum()) / b;
+                (
+                    vec![l_spatial, l_time],
+                    vec![dchi, d_time.mul_scalar(2.0 / b)],
+                )
+            };
+            if state.initial.is_empty() {
+                state.initial = losses.clone();
+            }
+            let norms: Vec<f32> = grads
+                .iter()
+                .map(|g| grad_norm(&model, g.clone(), &trace))
+                .collect();
+            gradnorm_update(
+                &mut state.weights,
+                &norms,
+                &losses,
+                &state.initial,
+                cfg.gradnorm_alpha,
+                cfg.gradnorm_step,
+            );
+            let mut total = grads[0].clone().mul_scalar(state.weights[0]);
+            for i in 1..n_tasks {
+                total = total + grads[i].clone().mul_scalar(state.weights[i]);
+            }
+            let kl_t = kl(mu, logvar);
+            let kl_v = scalar(kl_t.clone().detach());
+            let proxy = (out_chi * total.detach()).sum() + kl_t.mul_scalar(cfg.kl_weight);
+            let g = proxy.backward();
+            let gp = GradientsParams::from_grads(g, &model.net);
+            model.net = optim.step(lr, model.net, gp);
+            for i in 0..n_tasks {
+                sums[i] += losses[i] as f64;
+            }
+            kl_sum += kl_v as f64;
+            batches += 1;
+        }
+        state.epoch += 1;
+        let secs = t0.elapsed().as_secs_f64();
+        state.seconds += secs;
+        let log = EpochLog {
+            phase,
+            epoch: state.epoch,
+            losses: sums.iter().map(|s| (s / batches as f64) as f32).collect(),
+            kl: (kl_sum / batches as f64) as f32,
+            weights: state.weights.clone(),
+            seconds: secs,
+        };
+        let names = if phase == 1 {
+            vec!["pose", "trans", "time"]
+        } else {
+            vec!["mesh", "time"]
+        };
+        let msg = names
+            .iter()
+            .zip(log.losses.iter().zip(&log.weights))
+            .map(|(n, (l, w))| format!("{n} {l:.4} (ω {w:.2})"))
+            .chain(std::iter::once(format!("KL {:.1}", log.kl)))
+            .collect::<Vec<_>>()
+            .join(", ");
+        state.history.push(log);
+        progress(phase, state.epoch, epochs, &msg);
+        let last = state.epoch >= epochs;
+        if state.epoch % cfg.checkpoint_every.max(1) == 0 || last {
+            let dir = out.join(format!("checkpoint_phase{phase}"));
+            save(
+                &model,
+                serde_json::to_value(&state).unwrap_or_default(),
+                &dir,
+            )?;
+            write_state(&dir, &state, cfg)?;
+        }
+    }
+    Ok((model, state))
+}
+
+/// Writes the training state and config beside a checkpoint.
+///
+/// # Errors
+/// Write failures.
+pub fn write_state(dir: &Path, state: &TrainState, cfg: &TrainConfig) -> Result<(), Error> {
+    let text = serde_json::to_string_pretty(&serde_json::json!({ "state": state, "config": cfg }))
+        .map_err(|e| Error::Processing(e.to_string()))?;
+    crate::io::atomic::write_bytes_atomic(&dir.join("train_state.json"), text.as_bytes())?;
+    Ok(())
+}
+
+/// Reads a checkpoint folder for resuming.
+///
+/// # Errors
+/// Missing or invalid files.
+pub fn read_checkpoint(
+    dir: &Path,
+    device: &Device,
+) -> Result<(Cvae, TrainState, TrainConfig), Error> {
+    let (model, _) = crate::decoder::load::load(dir, device)?;
+    let p: PathBuf = dir.join("train_state.json");
+    let text = std::fs::read_to_string(&p).map_err(|e| crate::error::BodyError::io(&p, e))?;
+    #[derive(Deserialize)]
+    struct Both {
+        state: TrainState,
+        config: TrainConfig,
+    }
+    let both: Both = serde_json::from_str(&text)
+        .map_err(|e| crate::error::BodyError::format(&p, "", e.to_string()))?;
+    Ok((model, both.state, both.config))
+}
+
+/// Loss curves (log scale) of a training history.
+///
+/// # Errors
+/// Write failures.
+pub fn plot_history(state: &TrainState, out: &Path) -> Result<(), Error> {
+    let mut panels = Vec::new();
+    for (phase, names) in [
+        (1u8, vec!["pose", "trans", "time"]),
+        (2, vec!["mesh", "time"]),
+    ] {
+        let rows: Vec<&EpochLog> = state.history.iter().filter(|h| h.phase == phase).collect();
+        if rows.is_empty() {
+            continue;
+        }
+        let colors = [
+            (220, 40, 40),
+            (30, 110, 220),
+            (20, 160, 60),
+            (120, 120, 120),
+        ];
+        let mut series: Vec<Series> = names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| Series {
+                name: n.to_string(),
+                color: colors[i],
+                points: rows
+                    .iter()
+                    .map(|h| (h.epoch as f64, h.losses[i] as f64))
+                    .collect(),
+                dots: false,
+            })
+            .collect();
+        series.push(Series {
+            name: "KL".into(),
+            color: colors[3],
+            points: rows.iter().map(|h| (h.epoch as f64, h.kl as f64)).collect(),
+            dots: false,
+        });
+        panels.push(Panel {
+            title: format!("phase {phase} losses"),
+            x_label: "epoch".into(),
+            y_label: "loss (sum per sequence)".into(),
+            series,
+            log_y: true,
+        });
+        let wseries = names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| Series {
+                name: format!("ω {n}"),
+                color: colors[i],
+                points: rows
+                    .iter()
+                    .map(|h| (h.epoch as f64, h.weights[i] as f64))
+                    .collect(),
+                dots: false,
+            })
+            .collect();
+        panels.push(Panel {
+            title: format!("phase {phase} GradNorm weights"),
+            x_label: "epoch".into(),
+            y_label: "ω".into(),
+            series: wseries,
+            log_y: false,
+        });
+    }
+    line_charts(out, &panels, 2, (480, 320))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gradnorm_weights_stay_positive_and_finite() {
+        let mut w = vec![1.0, 1.0, 1.0];
+        for step in 0..500 {
+            let norms = [1e3, 1e-3 * (step as f32 + 1.0), f32::NAN];
+            let losses = [1.0, 0.5, 1e-9];
+            gradnorm_update(&mut w, &norms, &losses, &[2.0, 1.0, 1e-3], 1.0, 0.05);
+            assert!(w.iter().all(|x| x.is_finite() && *x > 0.0), "{w:?}");
+            assert!((w.iter().sum::<f32>() - 3.0).abs() < 0.05);
+        }
+        // The term with the largest gradient loses weight.
+        assert!(w[0] < w[1], "{w:?}");
+    }
+}
