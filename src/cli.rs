@@ -36,11 +36,73 @@ pub enum Command {
     Body(BodyArgs),
     /// Simulate a studio capture (scans, markers, calibration, segments) with ground truth.
     Synth(SynthArgs),
+    /// Complete a capture: a dense 100-frame mesh sequence per segment.
+    Fit(FitArgs),
+    /// Evaluations that print tables.
+    #[command(subcommand)]
+    Eval(EvalCmd),
     /// Train the motion decoder (two phases) on a dataset.
     Train(TrainArgs),
     /// Build, summarise or look at motion datasets.
     #[command(subcommand)]
     Dataset(DatasetCmd),
+}
+
+/// `eval` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum EvalCmd {
+    /// Reconstruction of the test split: PCA baseline and decoders (vertex, joint, time errors).
+    Recon {
+        /// Dataset.
+        #[arg(long)]
+        dataset: PathBuf,
+        /// Decoder folders to compare (label=DIR or DIR; default: the shipped decoder).
+        #[arg(long)]
+        decoder: Vec<String>,
+        /// Evaluate at most this many test segments.
+        #[arg(long)]
+        max: Option<usize>,
+        /// Also write the table as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+}
+
+/// `fit` arguments.
+#[derive(Debug, Args)]
+pub struct FitArgs {
+    /// Capture folder.
+    pub capture: PathBuf,
+    /// Output folder.
+    #[arg(short, long)]
+    pub out: PathBuf,
+    /// Segment START_S:END_S in capture time (repeatable); default: segments.toml.
+    #[arg(long)]
+    pub segment: Vec<String>,
+    /// Do not use the markers.
+    #[arg(long)]
+    pub no_markers: bool,
+    /// Do not use the scans (markers only).
+    #[arg(long)]
+    pub no_scans: bool,
+    /// Keep only K uniformly spaced frames of each segment (low frame rate).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Keep at most M points per scan (spatial sparsity).
+    #[arg(long)]
+    pub points_per_scan: Option<usize>,
+    /// Observe only the first S seconds of each segment and predict the rest.
+    #[arg(long)]
+    pub observe_first: Option<f64>,
+    /// Marker set (name or TOML path); default: the calibration's.
+    #[arg(long)]
+    pub marker_set: Option<String>,
+    /// Decoder folder; default: the shipped decoder.
+    #[arg(long)]
+    pub decoder: Option<PathBuf>,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
 }
 
 /// `train` arguments.

@@ -237,3 +237,138 @@ pub fn train(a: crate::cli::TrainArgs, quiet: bool) -> anyhow::Result<()> {
     );
     Ok(())
 }
+
+pub fn fit(a: crate::cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
+    use complete4d::capture::Segment;
+    use complete4d::capture::resample::DataSelection;
+    use complete4d::fit::FitOptions;
+    use complete4d::pipeline::{FitJob, run_fit};
+    let segments = a
+        .segment
+        .iter()
+        .enumerate()
+        .map(|(k, s)| Segment::parse_cli(s, k + 1))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(Error::Usage)?;
+    if a.no_scans && a.no_markers {
+        return Err(Error::Usage("--no-scans and --no-markers leave nothing to fit".into()).into());
+    }
+    if let Some(k) = a.frames.filter(|k| *k < 2 || *k > 100) {
+        return Err(Error::Usage(format!("--frames {k}: must be 2-100")).into());
+    }
+    if let Some(s) = a.observe_first.filter(|s| !(s.is_finite() && *s > 0.0)) {
+        return Err(Error::Usage(format!("--observe-first {s}: must be positive")).into());
+    }
+    let selection = DataSelection {
+        scans: !a.no_scans,
+        markers: !a.no_markers,
+        frames: a.frames,
+        points_per_scan: a.points_per_scan,
+        observe_first_s: a.observe_first,
+        seed: a.seed,
+    };
+    let options = FitOptions {
+        selection,
+        marker_set: a.marker_set,
+        seed: a.seed,
+        ..Default::default()
+    };
+    let job = FitJob {
+        capture: a.capture,
+        out: a.out.clone(),
+        segments,
+        options,
+        decoder: a.decoder,
+    };
+    let bar = crate::progress_bar(0, "segments", quiet);
+    let (outcomes, _) = run_fit(&job, &|i, n, name| {
+        bar.set_length(n as u64);
+        bar.set_position(i as u64);
+        bar.set_message(name.to_string());
+    })?;
+    bar.finish_and_clear();
+    let mut failed = 0;
+    for o in &outcomes {
+        match (&o.dir, &o.error) {
+            (Some(d), _) => println!(
+                "{}: {} ({:.1} s; markers {} mm, scan→mesh {} mm)",
+                o.name,
+                d.display(),
+                o.seconds,
+                o.marker_residual_mm
+                    .map_or("-".into(), |v| format!("{v:.1}")),
+                o.scan_residual_mm.map_or("-".into(), |v| format!("{v:.1}"))
+            ),
+            (None, e) => {
+                failed += 1;
+                eprintln!("{}: failed: {}", o.name, e.clone().unwrap_or_default());
+            }
+        }
+    }
+    if failed > 0 {
+        return Err(
+            Error::Processing(format!("{failed} of {} segments failed", outcomes.len())).into(),
+        );
+    }
+    Ok(())
+}
+
+pub fn eval(cmd: crate::cli::EvalCmd, quiet: bool) -> anyhow::Result<()> {
+    use complete4d::decoder::eval::{Method, evaluate, table};
+    use complete4d::decoder::pca::Pca;
+    match cmd {
+        crate::cli::EvalCmd::Recon {
+            dataset,
+            decoder,
+            max,
+            json,
+        } => {
+            let device = complete4d::backend::device();
+            let d = Dataset::load(&dataset)?;
+            let mut test = d.split(true);
+            if let Some(m) = max {
+                test.truncate(m);
+            }
+            let t0 = std::time::Instant::now();
+            let pca = Pca::fit(&d, &d.split(false), 72, 1, &device);
+            tracing::info!("PCA fitted in {:.1} s", t0.elapsed().as_secs_f64());
+            let mut decoders = Vec::new();
+            let specs = if decoder.is_empty() {
+                vec!["decoder=models/decoder".to_string()]
+            } else {
+                decoder
+            };
+            for spec in &specs {
+                let (label, dir) = spec
+                    .split_once('=')
+                    .map_or((spec.as_str(), spec.as_str()), |(a, b)| (a, b));
+                let (m, _) = complete4d::decoder::load::load(Path::new(dir), &device)?;
+                decoders.push((label.to_string(), m));
+            }
+            let mut methods: Vec<(String, Method)> =
+                vec![("PCA (72, true β)".into(), Method::Pca(&pca))];
+            for (l, m) in &decoders {
+                methods.push((l.clone(), Method::Decoder(m)));
+            }
+            if let Some((_, m)) = decoders.first() {
+                methods.push((
+                    format!("DCT basis alone (K={})", m.config.basis),
+                    Method::Basis(m),
+                ));
+            }
+            let bar = crate::progress_bar((test.len() * methods.len()) as u64, "sequences", quiet);
+            let done = std::sync::atomic::AtomicUsize::new(0);
+            let rows = evaluate(&d, &test, &methods, &device, &|_| {
+                let n = done.fetch_add(8, std::sync::atomic::Ordering::Relaxed);
+                bar.set_position(n as u64);
+            });
+            bar.finish_and_clear();
+            print!("{}", table(&rows, test.len()));
+            if let Some(p) = json {
+                let text = serde_json::to_string_pretty(&rows)?;
+                complete4d::io::atomic::write_bytes_atomic(&p, text.as_bytes())?;
+            }
+        }
+    }
+    Ok(())
+}

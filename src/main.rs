@@ -53,6 +53,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Dataset(c) => commands::dataset(c, quiet)?,
         Command::Synth(a) => commands::synth(a)?,
         Command::Train(a) => commands::train(a, quiet)?,
+        Command::Fit(a) => commands::fit(a, quiet)?,
+        Command::Eval(c) => commands::eval(c, quiet)?,
         Command::Inspect(a) => {
             let report = complete4d::report::inspect(&a.path, a.rate)?;
             let mut out = std::io::stdout().lock();

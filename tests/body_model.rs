@@ -194,7 +194,7 @@ fn burn_forward_matches_plain_rust() {
         let (cpu, skel) = m.posed(&beta, &pose);
         let (rot, tr) = pose_tensors(&pose, 2, &device);
         let b = Tensor::<1>::from_data(TensorData::new(beta.to_vec(), [NUM_BETAS]), &device);
-        let (v, sk, shaped) = bt.forward(rot, tr, b);
+        let (v, sk, _shaped) = bt.forward(rot, tr, b.clone());
         let v = v.into_data().try_to_vec::<f32>().unwrap();
         assert_eq!(v.len(), 2 * m.num_vertices() * 3);
         let (_, worst) = errors_mm(&cpu, &v[m.num_vertices() * 3..]);

@@ -92,6 +92,38 @@ impl BodyTensors {
         }
     }
 
+    /// Tensors whose "vertices" are the 22 joints (one-hot skin weights), so that skinning them
+    /// gives the posed joints.
+    pub fn joints_only(model: &BodyModel, device: &Device) -> Self {
+        let eye: Vec<f32> = (0..NUM_JOINTS * NUM_JOINTS)
+            .map(|i| {
+                if i / NUM_JOINTS == i % NUM_JOINTS {
+                    1.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let jt: Vec<f32> = model.j_template.iter().flatten().copied().collect();
+        Self {
+            device: device.clone(),
+            v_template: tensor2(jt.clone(), [NUM_JOINTS, 3], device),
+            shapedirs: tensor2(
+                model.j_shapedirs.clone(),
+                [NUM_JOINTS * 3, NUM_BETAS],
+                device,
+            ),
+            j_template: tensor2(jt, [NUM_JOINTS, 3], device),
+            j_shapedirs: tensor2(
+                model.j_shapedirs.clone(),
+                [NUM_JOINTS * 3, NUM_BETAS],
+                device,
+            ),
+            weights: tensor2(eye, [NUM_JOINTS, NUM_JOINTS], device),
+            num_vertices: NUM_JOINTS,
+        }
+    }
+
     /// Number of vertices these tensors hold.
     pub fn num_vertices(&self) -> usize {
         self.num_vertices
@@ -292,10 +324,11 @@ impl BodyTensors {
     }
 }
 
-/// A marker set as tensors: triangle vertices, barycentric weights, offsets and skin weights.
+/// A marker set as tensors: its triangles' vertices (as a small body-model subset, so their rest
+/// positions follow β), barycentric weights, offsets and skin weights.
 #[derive(Debug, Clone)]
 pub struct MarkerTensors {
-    tri: burn::tensor::Tensor<1, burn::tensor::Int>,
+    corners: BodyTensors,
     bary: Tensor<3>,
     offset: Tensor<2>,
     weights: Tensor<2>,
@@ -306,21 +339,18 @@ impl MarkerTensors {
     /// Uploads a marker set for a model (vertex indices refer to the full mesh).
     pub fn new(set: &MarkerSet, model: &BodyModel, device: &Device) -> Self {
         let m = set.markers.len();
-        let tri: Vec<i64> = set
+        let tri: Vec<usize> = set
             .markers
             .iter()
-            .flat_map(|k| k.vertices.map(i64::from))
+            .flat_map(|k| k.vertices.map(|v| v as usize))
             .collect();
         let bary: Vec<f32> = set.markers.iter().flat_map(|k| k.weights).collect();
         let off: Vec<f32> = set.markers.iter().map(|k| k.offset_m).collect();
-        let w = match set.skin_weights(&model.weights, model.num_vertices()) {
-            crate::body::model::SkinWeights::Dense(w) => w,
-            crate::body::model::SkinWeights::Top4 { .. } => {
-                unreachable!("marker weights are dense")
-            }
-        };
+        let w = set
+            .skin_weights(&model.weights, model.num_vertices())
+            .to_dense(m);
         Self {
-            tri: Tensor::from_data(TensorData::new(tri, [m * 3]), device),
+            corners: BodyTensors::with_vertices(model, Some(&tri), device),
             bary: Tensor::from_data(TensorData::new(bary, [m, 3, 1]), device),
             offset: tensor2(off, [m, 1], device),
             weights: tensor2(w, [m, NUM_JOINTS], device),
@@ -328,13 +358,13 @@ impl MarkerTensors {
         }
     }
 
-    /// Rest marker positions on a (full) rest mesh.
+    /// Rest marker positions of a shape.
     ///
     /// # Shapes
-    /// `rest_vertices`: `[V, 3]` → `[M, 3]`.
-    pub fn rest(&self, rest_vertices: Tensor<2>) -> Tensor<2> {
+    /// `beta`: `[NUM_BETAS]` → `[M, 3]`.
+    pub fn rest(&self, beta: Tensor<1>) -> Tensor<2> {
         let m = self.num_markers;
-        let corners = rest_vertices.select(0, self.tri.clone()).reshape([m, 3, 3]);
+        let corners = self.corners.shape(beta).vertices.reshape([m, 3, 3]);
         let p = (corners.clone() * self.bary.clone())
             .sum_dim(1)
             .reshape([m, 3]);
@@ -351,9 +381,9 @@ impl MarkerTensors {
     /// Posed marker positions.
     ///
     /// # Shapes
-    /// returns `[F, M, 3]`.
-    pub fn posed(&self, rest_vertices: Tensor<2>, skel: &PosedSkeleton) -> Tensor<3> {
-        BodyTensors::skin(self.rest(rest_vertices), self.weights.clone(), skel)
+    /// `beta`: `[NUM_BETAS]`; returns `[F, M, 3]`.
+    pub fn posed(&self, beta: Tensor<1>, skel: &PosedSkeleton) -> Tensor<3> {
+        BodyTensors::skin(self.rest(beta), self.weights.clone(), skel)
     }
 
     /// Number of markers.

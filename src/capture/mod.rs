@@ -8,7 +8,9 @@
 //!   segments.toml       optional named segments [start_s, end_s] in capture time
 //! ```
 
+pub mod align;
 pub mod calib;
+pub mod resample;
 pub mod segments;
 
 use std::path::{Path, PathBuf};

@@ -69,8 +69,8 @@ impl Default for TrainConfig {
     fn default() -> Self {
         Self {
             model: DecoderConfig::default(),
-            epochs_phase1: 400,
-            epochs_phase2: 15,
+            epochs_phase1: 250,
+            epochs_phase2: 10,
             lr_phase1: 1e-3,
             lr_phase2: 1e-4,
             batch_phase1: 256,

@@ -4,6 +4,7 @@ pub mod atomic;
 pub mod bvh;
 pub mod c3d;
 pub mod c3d_write;
+pub mod params;
 pub mod ply;
 pub mod scans;
 pub mod tensors;

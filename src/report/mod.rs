@@ -1,6 +1,7 @@
 //! Reports: inspection summaries now; meshes, parameters, report.json and plots of fits later.
 
 pub mod capture_plot;
+pub mod fit;
 pub mod gait;
 pub mod inspect;
 pub mod plot;

@@ -1,0 +1,254 @@
+//! A segment's data on the 100 time slots (slot k of a segment of duration T at τ_k = k·T/99).
+//!
+//! Scans: a dense capture (a frame period of at most 2.5 slot spacings, e.g. 50 fps for a 1.2 s
+//! cycle) fills every slot with its nearest frame (frames duplicate when there are fewer than 100,
+//! as in the seed) as long as that frame is within half a scanner period of the slot; a sparser
+//! capture (or `frames`) leaves slots empty, and each frame fills only the slot nearest to it. Markers: each filled slot (or every slot, for markers-only data) takes, per
+//! marker, the linear interpolation of the two samples around the slot time when both exist
+//! (the nearest one within half a mocap period otherwise).
+
+use std::collections::BTreeMap;
+
+use rand::SeedableRng;
+use rand::seq::index::sample;
+
+use crate::capture::{Capture, MarkerTracks, Segment};
+use crate::error::{CaptureError, Error};
+use crate::motion::chi::NUM_SLOTS;
+
+/// Which data a fit uses.
+#[derive(Debug, Clone, Default)]
+pub struct DataSelection {
+    /// Use the scans.
+    pub scans: bool,
+    /// Use the markers.
+    pub markers: bool,
+    /// Keep only this many uniformly spaced frames (low frame rate).
+    pub frames: Option<usize>,
+    /// Keep at most this many points per scan (seeded).
+    pub points_per_scan: Option<usize>,
+    /// Observe only the first seconds of the segment.
+    pub observe_first_s: Option<f64>,
+    /// Seed of the point subsampling.
+    pub seed: u64,
+}
+
+/// A segment's observations on the slots, in the capture frame (m).
+#[derive(Debug, Clone)]
+pub struct SlotData {
+    /// Segment.
+    pub segment: Segment,
+    /// Slot times from the segment start (s).
+    pub times_s: Vec<f32>,
+    /// Scan points per slot (`None`: no scan).
+    pub scans: Vec<Option<Vec<[f32; 3]>>>,
+    /// Marker labels (the rig's markers used).
+    pub marker_labels: Vec<String>,
+    /// Marker positions per slot and marker (`None`: missing), when markers are used.
+    pub markers: Vec<Option<Vec<Option<[f32; 3]>>>>,
+    /// Scanner frame index per slot (for reports).
+    pub scan_frame_of_slot: Vec<Option<i64>>,
+}
+
+impl SlotData {
+    /// Slots that carry any data.
+    pub fn filled(&self) -> Vec<usize> {
+        (0..NUM_SLOTS)
+            .filter(|&k| {
+                self.scans[k].is_some()
+                    || self.markers[k]
+                        .as_ref()
+                        .is_some_and(|m| m.iter().any(|x| x.is_some()))
+            })
+            .collect()
+    }
+
+    /// Number of valid marker observations.
+    pub fn marker_count(&self) -> usize {
+        self.markers
+            .iter()
+            .flatten()
+            .map(|m| m.iter().filter(|x| x.is_some()).count())
+            .sum()
+    }
+
+    /// Number of scan points.
+    pub fn point_count(&self) -> usize {
+        self.scans.iter().flatten().map(|s| s.len()).sum()
+    }
+}
+
+fn marker_at(m: &MarkerTracks, j: usize, t: f64) -> Option<[f32; 3]> {
+    let n = m.data.num_frames;
+    if n == 0 {
+        return None;
+    }
+    let x = (t - m.time_s(0)) * m.data.rate_hz;
+    let i = x.floor();
+    if i < -0.5 || i > n as f64 - 0.5 {
+        return None;
+    }
+    let i0 = (i.max(0.0) as usize).min(n - 1);
+    let i1 = (i0 + 1).min(n - 1);
+    let f = (x - i0 as f64).clamp(0.0, 1.0) as f32;
+    match (m.position(i0, j), m.position(i1, j)) {
+        (Some(a), Some(b)) => Some([
+            a[0] + (b[0] - a[0]) * f,
+            a[1] + (b[1] - a[1]) * f,
+            a[2] + (b[2] - a[2]) * f,
+        ]),
+        (Some(a), None) if f <= 0.5 => Some(a),
+        (None, Some(b)) if f >= 0.5 => Some(b),
+        _ => None,
+    }
+}
+
+/// Puts a segment's data on the slots.
+///
+/// # Errors
+/// A segment outside the data or without any observation, naming the segment.
+pub fn resample_segment(
+    cap: &Capture,
+    seg: &Segment,
+    sel: &DataSelection,
+) -> Result<SlotData, Error> {
+    let place = format!("segment {}", seg.name);
+    let dur = seg.duration_s();
+    if dur < 0.3 || dur > 3.0 {
+        return Err(CaptureError::format(
+            &cap.root,
+            place,
+            format!("lasts {dur:.3} s; segments must last 0.3-3 s (one gait cycle)"),
+        )
+        .into());
+    }
+    let times: Vec<f32> = (0..NUM_SLOTS)
+        .map(|k| (k as f64 * dur / (NUM_SLOTS - 1) as f64) as f32)
+        .collect();
+    let observe_until = sel
+        .observe_first_s
+        .map_or(f64::INFINITY, |s| seg.start_s + s);
+    // Which slots may carry data.
+    let allowed: Vec<bool> = match sel.frames {
+        Some(k) if k < NUM_SLOTS => {
+            let k = k.max(1);
+            let mut a = vec![false; NUM_SLOTS];
+            for i in 0..k {
+                let slot = if k == 1 {
+                    0
+                } else {
+                    (i as f64 * (NUM_SLOTS - 1) as f64 / (k - 1) as f64).round() as usize
+                };
+                a[slot] = true;
+            }
+            a
+        }
+        _ => vec![true; NUM_SLOTS],
+    };
+    let allowed: Vec<bool> = allowed
+        .iter()
+        .enumerate()
+        .map(|(k, a)| *a && seg.start_s + (times[k] as f64) <= observe_until + 1e-9)
+        .collect();
+    let mut scans = vec![None; NUM_SLOTS];
+    let mut scan_frame_of_slot = vec![None; NUM_SLOTS];
+    if let (true, Some(s)) = (sel.scans, &cap.scans) {
+        let half = 0.5 / s.rate_hz;
+        // Dense capture (at most about one empty slot between frames): every slot takes its
+        // nearest frame; sparser captures: each frame only fills its nearest slot.
+        let slot_spacing = dur / (NUM_SLOTS - 1) as f64;
+        let dense = 1.0 / s.rate_hz <= 2.5 * slot_spacing && sel.frames.is_none();
+        let frames: Vec<&crate::io::scans::ScanFrame> = s
+            .frames
+            .iter()
+            .filter(|f| {
+                f.time_s >= seg.start_s - half
+                    && f.time_s <= seg.end_s + half
+                    && !f.points.is_empty()
+            })
+            .collect();
+        // Each slot takes its nearest frame within half a scanner period (dense capture); each frame
+        // also fills its nearest slot (sparse capture).
+        let mut chosen: BTreeMap<usize, usize> = BTreeMap::new();
+        for k in (0..NUM_SLOTS).filter(|_| dense) {
+            let t = seg.start_s + times[k] as f64;
+            if let Some((fi, f)) = frames
+                .iter()
+                .enumerate()
+                .min_by(|a, b| (a.1.time_s - t).abs().total_cmp(&(b.1.time_s - t).abs()))
+            {
+                if (f.time_s - t).abs() <= half + 1e-9 {
+                    chosen.insert(k, fi);
+                }
+            }
+        }
+        for (fi, f) in frames.iter().enumerate() {
+            let k = (((f.time_s - seg.start_s) / dur) * (NUM_SLOTS - 1) as f64).round();
+            if (0.0..NUM_SLOTS as f64).contains(&k) {
+                chosen.entry(k as usize).or_insert(fi);
+            }
+        }
+        for (k, fi) in chosen {
+            if !allowed[k] {
+                continue;
+            }
+            let f = frames[fi];
+            let mut pts = f.points.clone();
+            if let Some(m) = sel.points_per_scan.filter(|&m| pts.len() > m) {
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+                    sel.seed ^ (k as u64) << 16 ^ f.index as u64,
+                );
+                let mut keep = sample(&mut rng, pts.len(), m).into_vec();
+                keep.sort_unstable();
+                pts = keep.iter().map(|&i| pts[i]).collect();
+            }
+            scans[k] = Some(pts);
+            scan_frame_of_slot[k] = Some(f.index);
+        }
+    }
+    let mut markers = vec![None; NUM_SLOTS];
+    let mut marker_labels = Vec::new();
+    if let (true, Some(m)) = (sel.markers, &cap.markers) {
+        let used: Vec<usize> = (0..m.labels.len()).filter(|&j| m.used[j]).collect();
+        marker_labels = used.iter().map(|&j| m.labels[j].clone()).collect();
+        for k in 0..NUM_SLOTS {
+            if !allowed[k] {
+                continue;
+            }
+            let t = seg.start_s + times[k] as f64;
+            let obs: Vec<Option<[f32; 3]>> = used.iter().map(|&j| marker_at(m, j, t)).collect();
+            if obs.iter().any(|o| o.is_some()) {
+                markers[k] = Some(obs);
+            }
+        }
+    }
+    let data = SlotData {
+        segment: seg.clone(),
+        times_s: times,
+        scans,
+        marker_labels,
+        markers,
+        scan_frame_of_slot,
+    };
+    if data.point_count() == 0 && data.marker_count() == 0 {
+        let why = match (
+            sel.scans && cap.scans.is_some(),
+            sel.markers && cap.markers.is_some(),
+        ) {
+            (false, false) => {
+                "no data is selected (scans and markers both off or absent)".to_string()
+            }
+            _ => format!(
+                "no observation falls inside [{:.3}, {:.3}] s",
+                seg.start_s, seg.end_s
+            ),
+        };
+        return Err(CaptureError::format(&cap.root, place, why).into());
+    }
+    if data.filled().len() < 2 {
+        return Err(
+            CaptureError::format(&cap.root, place, "fewer than 2 time slots carry data").into(),
+        );
+    }
+    Ok(data)
+}

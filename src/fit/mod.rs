@@ -1,0 +1,618 @@
+//! Completion (`complete4d fit`): for each segment, the data on the 100 slots, an initial
+//! alignment, then L-BFGS (More–Thuente line search) over the latent code z, the shape β and a small
+//! rigid correction, under the Chamfer, marker, time and prior terms of [`problem`].
+//!
+//! Robustness: every alignment hypothesis is tried with z = 0 and a few prior samples; the two best
+//! starts are optimised on a coarse problem (every 4th mesh vertex, at most 1000 points per scan,
+//! correspondences refreshed every second evaluation), the better one is refined on the full
+//! problem. Term weights balance the gradient norms with respect to (z, β) at the start of each
+//! stage (seed ref. [42]); ω_mocap = 0 without markers, ω_dense = 0 without scans.
+
+pub mod chamfer;
+pub mod problem;
+
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use argmin::core::{Executor, State, TerminationReason, TerminationStatus};
+use argmin::solver::linesearch::MoreThuenteLineSearch;
+use argmin::solver::quasinewton::LBFGS;
+use burn::tensor::{Device, Tensor, TensorData};
+use rand::SeedableRng;
+use rand::seq::index::sample;
+use rand_distr::{Distribution, Normal};
+use serde::Serialize;
+
+use crate::body::lbs::{BodyTensors, MarkerTensors};
+use crate::body::markers::{Marker, MarkerSet};
+use crate::body::model::BodyModel;
+use crate::capture::align::{Alignment, initial_alignments, up_rotation};
+use crate::capture::resample::{DataSelection, SlotData, resample_segment};
+use crate::capture::{Capture, Segment};
+use crate::decoder::model::Cvae;
+use crate::error::{CaptureError, Error};
+use crate::fit::chamfer::ScanSlot;
+use crate::fit::problem::{EvalState, FitProblem, NUM_PARAMS, Objective, Terms, Weights};
+use crate::math::{Mat3, Vec3};
+use crate::motion::chi::{NUM_SLOTS, decode};
+use crate::warnings::Warnings;
+
+/// Fit settings.
+#[derive(Debug, Clone, Serialize)]
+pub struct FitOptions {
+    /// Data selection (scans, markers, frames, points, observe-first).
+    #[serde(skip)]
+    pub selection: DataSelection,
+    /// Marker set name or path (else the calibration's, else `qualisys16`).
+    pub marker_set: Option<String>,
+    /// Coarse-stage L-BFGS iterations.
+    pub iters_coarse: u64,
+    /// Fine-stage L-BFGS iterations.
+    pub iters_fine: u64,
+    /// Prior samples of z tried besides z = 0.
+    pub z_samples: usize,
+    /// Robust Chamfer scale (m).
+    pub robust_m: f32,
+    /// Latent prior weight.
+    pub prior_z: f64,
+    /// Shape prior weight.
+    pub prior_beta: f64,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        Self {
+            selection: DataSelection {
+                scans: true,
+                markers: true,
+                ..Default::default()
+            },
+            marker_set: None,
+            iters_coarse: 40,
+            iters_fine: 12,
+            z_samples: 3,
+            robust_m: 0.05,
+            prior_z: 2e-3,
+            prior_beta: 2e-3,
+            seed: 1,
+        }
+    }
+}
+
+/// One L-BFGS stage's record.
+#[derive(Debug, Clone, Serialize)]
+pub struct StageLog {
+    /// Name.
+    pub name: String,
+    /// Iterations.
+    pub iterations: u64,
+    /// Cost evaluations.
+    pub evaluations: usize,
+    /// Why it stopped.
+    pub stop: String,
+    /// Term weights used.
+    pub weights: Weights,
+    /// Terms at the start and at the end.
+    pub start: Terms,
+    /// Terms at the end.
+    pub end: Terms,
+    /// Wall time (s).
+    pub seconds: f64,
+    /// Of which nearest neighbours and Chamfer (s).
+    pub chamfer_s: f64,
+    /// Of which decoder, body model and backward (s).
+    pub model_s: f64,
+    /// Total cost per evaluation.
+    pub history: Vec<f64>,
+}
+
+/// A fitted segment.
+#[derive(Debug, Clone, Serialize)]
+pub struct SegmentFit {
+    /// Segment.
+    pub segment: Segment,
+    /// Latent code.
+    pub z: Vec<f32>,
+    /// Shape.
+    pub beta: [f32; 8],
+    /// capture_from_canonical: `p_c = up (R_z(yaw) p + t)`.
+    pub yaw: f32,
+    /// Translation (m).
+    pub translation: [f32; 3],
+    /// Up rotation (row-major).
+    pub up: [[f32; 3]; 3],
+    /// The initial alignment chosen.
+    pub initial: Alignment,
+    /// Decoded χ.
+    #[serde(skip)]
+    pub chi: Vec<f32>,
+    /// Slot times (s from the segment start).
+    pub times_s: Vec<f32>,
+    /// Stages.
+    pub stages: Vec<StageLog>,
+    /// Seconds: resampling and alignment, optimisation.
+    pub seconds_prepare: f64,
+    /// Seconds of optimisation (all stages and starts).
+    pub seconds_optimise: f64,
+    /// Markers used (labels).
+    pub markers_used: Vec<String>,
+    /// Observed slots (with scans, with markers).
+    pub slots_with_scans: usize,
+    /// Slots with markers.
+    pub slots_with_markers: usize,
+    /// The slot data, for reports.
+    #[serde(skip)]
+    pub data: SlotData,
+    /// The marker set used (matched to the observed labels).
+    #[serde(skip)]
+    pub marker_set: Option<MarkerSet>,
+}
+
+impl SegmentFit {
+    /// The capture_from_canonical rotation and translation.
+    pub fn rigid(&self) -> (Mat3, Vec3) {
+        let up = Mat3::from_fn(|i, j| self.up[i][j]);
+        let rz = crate::motion::clip::rot_z(self.yaw);
+        (up * rz, up * Vec3::from(self.translation))
+    }
+
+    /// The completed meshes (100 slots) in the capture frame.
+    pub fn meshes(&self, model: &BodyModel) -> Vec<Vec<[f32; 3]>> {
+        let slots = decode(&self.chi);
+        let m = slots.to_motion(self.beta);
+        let (r, t) = self.rigid();
+        (0..NUM_SLOTS)
+            .map(|k| {
+                let (v, _) = model.posed(&self.beta, &m.pose(k));
+                v.iter()
+                    .map(|p| {
+                        let q = r * Vec3::from(*p) + t;
+                        [q.x, q.y, q.z]
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The model's marker positions per slot in the capture frame.
+    pub fn marker_positions(&self, model: &BodyModel) -> Vec<Vec<[f32; 3]>> {
+        let Some(set) = &self.marker_set else {
+            return Vec::new();
+        };
+        let slots = decode(&self.chi);
+        let m = slots.to_motion(self.beta);
+        let (rest, j) = model.rest(&self.beta);
+        let (r, t) = self.rigid();
+        (0..NUM_SLOTS)
+            .map(|k| {
+                let skel = crate::body::model::forward_kinematics(&j, &m.pose(k));
+                set.posed_positions(&rest, &model.weights, &skel)
+                    .iter()
+                    .map(|p| {
+                        let q = r * Vec3::from(*p) + t;
+                        [q.x, q.y, q.z]
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+}
+
+fn marker_set_for(
+    data: &SlotData,
+    cap: &Capture,
+    opts: &FitOptions,
+    model: &BodyModel,
+    warnings: &mut Warnings,
+) -> Result<Option<(MarkerSet, Vec<usize>)>, Error> {
+    if data.marker_count() == 0 {
+        return Ok(None);
+    }
+    let name = opts
+        .marker_set
+        .clone()
+        .or_else(|| cap.calib.marker_set().map(str::to_string))
+        .unwrap_or_else(|| "qualisys16".into());
+    let base = cap.calib.path.parent().unwrap_or(std::path::Path::new("."));
+    let set = MarkerSet::resolve(&name, base, model.num_vertices())?;
+    // Keep the observed labels the set knows, in observation order.
+    let mut markers: Vec<Marker> = Vec::new();
+    let mut obs_index = Vec::new();
+    let mut unknown = Vec::new();
+    for (j, l) in data.marker_labels.iter().enumerate() {
+        match set.markers.iter().find(|m| &m.label == l) {
+            Some(m) => {
+                markers.push(m.clone());
+                obs_index.push(j);
+            }
+            None => unknown.push(l.clone()),
+        }
+    }
+    if !unknown.is_empty() {
+        warnings.push(
+            format!("segment {}", data.segment.name),
+            format!(
+                "{} labels are not in marker set {}: {} (ignored)",
+                unknown.len(),
+                set.name,
+                unknown.join(", ")
+            ),
+        );
+    }
+    if markers.is_empty() {
+        warnings.push(
+            format!("segment {}", data.segment.name),
+            format!(
+                "no observed label is in marker set {}: markers are not used",
+                set.name
+            ),
+        );
+        return Ok(None);
+    }
+    Ok(Some((
+        MarkerSet {
+            name: set.name,
+            description: set.description,
+            markers,
+        },
+        obs_index,
+    )))
+}
+
+fn marker_tensors(
+    data: &SlotData,
+    obs_index: &[usize],
+    device: &Device,
+) -> (Tensor<3>, Tensor<3>, f32) {
+    let m = obs_index.len();
+    let mut obs = vec![0.0f32; NUM_SLOTS * m * 3];
+    let mut mask = vec![0.0f32; NUM_SLOTS * m];
+    let mut count = 0.0f32;
+    for k in 0..NUM_SLOTS {
+        if let Some(row) = &data.markers[k] {
+            for (i, &j) in obs_index.iter().enumerate() {
+                if let Some(p) = row[j] {
+                    obs[(k * m + i) * 3..(k * m + i) * 3 + 3].copy_from_slice(&p);
+                    mask[k * m + i] = 1.0;
+                    count += 1.0;
+                }
+            }
+        }
+    }
+    (
+        Tensor::from_data(TensorData::new(obs, [NUM_SLOTS, m, 3]), device),
+        Tensor::from_data(TensorData::new(mask, [NUM_SLOTS, m, 1]), device),
+        count,
+    )
+}
+
+fn scans_for(data: &SlotData, cap_points: Option<usize>, seed: u64) -> Vec<Option<ScanSlot>> {
+    data.scans
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            s.as_ref().filter(|p| !p.is_empty()).map(|pts| {
+                let pts = match cap_points.filter(|&c| pts.len() > c) {
+                    Some(c) => {
+                        let mut rng =
+                            rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ (k as u64 + 1) * 0x9E37);
+                        let mut keep = sample(&mut rng, pts.len(), c).into_vec();
+                        keep.sort_unstable();
+                        keep.iter().map(|&i| pts[i]).collect()
+                    }
+                    None => pts.clone(),
+                };
+                ScanSlot::new(pts)
+            })
+        })
+        .collect()
+}
+
+struct Stage<'a> {
+    name: &'a str,
+    body: BodyTensors,
+    scans: Arc<Vec<Option<ScanSlot>>>,
+    refresh: usize,
+    iters: u64,
+}
+
+fn balanced(
+    obj: &mut Objective,
+    p: &[f64],
+    have_dense: bool,
+    have_markers: bool,
+    opts: &FitOptions,
+) -> Weights {
+    // Gradient norm of each data term alone with respect to (z, β).
+    let norm_of = |obj: &mut Objective, w: Weights| {
+        obj.weights = w;
+        let mut st = EvalState::default();
+        let (_, g, _) = obj.evaluate(p, &mut st);
+        g[..72].iter().map(|x| x * x).sum::<f64>().sqrt()
+    };
+    let zero = Weights {
+        dense: 0.0,
+        mocap: 0.0,
+        time: 0.0,
+        prior_z: 0.0,
+        prior_beta: 0.0,
+    };
+    let inv = |n: f64| {
+        if n.is_finite() && n > 1e-12 {
+            1.0 / n
+        } else {
+            0.0
+        }
+    };
+    let dense = if have_dense {
+        inv(norm_of(obj, Weights { dense: 1.0, ..zero }))
+    } else {
+        0.0
+    };
+    let mocap = if have_markers {
+        inv(norm_of(obj, Weights { mocap: 1.0, ..zero }))
+    } else {
+        0.0
+    };
+    // Time is secondary: a quarter of a data term's pull.
+    let time = 0.25 * inv(norm_of(obj, Weights { time: 1.0, ..zero }));
+    Weights {
+        dense,
+        mocap,
+        time,
+        prior_z: opts.prior_z,
+        prior_beta: opts.prior_beta,
+    }
+}
+
+fn run_stage(
+    obj: Arc<Objective>,
+    p0: Vec<f64>,
+    iters: u64,
+    name: &str,
+) -> Result<(Vec<f64>, StageLog), Error> {
+    let t0 = Instant::now();
+    let state = Arc::new(Mutex::new(EvalState::default()));
+    let problem = FitProblem {
+        obj: obj.clone(),
+        state: state.clone(),
+    };
+    let ls = MoreThuenteLineSearch::new();
+    let solver = LBFGS::new(ls, 7)
+        .with_tolerance_grad(1e-7)
+        .map_err(|e| Error::Processing(e.to_string()))?
+        .with_tolerance_cost(1e-10)
+        .map_err(|e| Error::Processing(e.to_string()))?;
+    let res = Executor::new(problem, solver)
+        .configure(|s| s.param(p0.clone()).max_iters(iters))
+        .run();
+    let (best, iterations, stop) = match res {
+        Ok(r) => {
+            let st = &r.state;
+            let stop = match st.get_termination_status() {
+                TerminationStatus::Terminated(reason) => match reason {
+                    TerminationReason::MaxItersReached => "max iterations".to_string(),
+                    TerminationReason::SolverConverged => "converged".to_string(),
+                    other => format!("{other:?}"),
+                },
+                TerminationStatus::NotTerminated => "not terminated".to_string(),
+            };
+            (
+                st.get_best_param().cloned().unwrap_or_else(|| p0.clone()),
+                st.get_iter(),
+                stop,
+            )
+        }
+        // A failed line search keeps the best point seen so far.
+        Err(e) => (p0.clone(), 0, format!("stopped: {e}")),
+    };
+    let st = match state.lock() {
+        Ok(s) => s,
+        Err(p) => p.into_inner(),
+    };
+    // The best evaluated point (the solver's best, or better, when a line search failed).
+    let best = match &st.best {
+        Some((q, _)) => q.clone(),
+        None => best,
+    };
+    let hist: Vec<f64> = st.history.iter().map(|t| t.total).collect();
+    let log = StageLog {
+        name: name.into(),
+        iterations,
+        evaluations: st.history.len(),
+        stop,
+        weights: obj.weights,
+        start: st.history.first().copied().unwrap_or_default(),
+        end: st
+            .history
+            .iter()
+            .copied()
+            .min_by(|a, b| a.total.total_cmp(&b.total))
+            .unwrap_or_default(),
+        seconds: t0.elapsed().as_secs_f64(),
+        chamfer_s: st.chamfer_s,
+        model_s: st.model_s,
+        history: hist,
+    };
+    Ok((best, log))
+}
+
+/// Fits one segment.
+///
+/// # Errors
+/// A segment outside the data or without data; a marker set that does not load.
+pub fn fit_segment(
+    cap: &Capture,
+    seg: &Segment,
+    opts: &FitOptions,
+    decoder: &Cvae,
+    model: &BodyModel,
+    warnings: &mut Warnings,
+) -> Result<SegmentFit, Error> {
+    let t_prep = Instant::now();
+    let device = decoder.basis().device();
+    let data = resample_segment(cap, seg, &opts.selection)?;
+    let have_dense = data.point_count() > 0;
+    let markers = marker_set_for(&data, cap, opts, model, warnings)?;
+    let have_markers = markers.is_some();
+    if !have_dense && !have_markers {
+        return Err(CaptureError::format(
+            &cap.root,
+            format!("segment {}", seg.name),
+            "no usable data: no scan points and no marker of the marker set",
+        )
+        .into());
+    }
+    let up = up_rotation(cap.calib.up);
+    let aligns = initial_alignments(&data, cap.calib.up);
+    let all: Vec<usize> = (0..model.num_vertices()).collect();
+    let coarse_idx: Vec<usize> = (0..model.num_vertices()).step_by(4).collect();
+    let marker_t = markers
+        .as_ref()
+        .map(|(set, _)| MarkerTensors::new(set, model, &device));
+    let marker_obs = markers
+        .as_ref()
+        .map(|(_, idx)| marker_tensors(&data, idx, &device));
+    let mut stages: Vec<Stage> = Vec::new();
+    if have_dense {
+        stages.push(Stage {
+            name: "coarse",
+            body: BodyTensors::with_vertices(model, Some(&coarse_idx), &device),
+            scans: Arc::new(scans_for(&data, Some(1000), opts.seed)),
+            refresh: 2,
+            iters: opts.iters_coarse,
+        });
+        stages.push(Stage {
+            name: "fine",
+            body: BodyTensors::with_vertices(model, Some(&all), &device),
+            scans: Arc::new(scans_for(&data, Some(10_000), opts.seed)),
+            refresh: 2,
+            iters: opts.iters_fine,
+        });
+    } else {
+        stages.push(Stage {
+            name: "markers",
+            body: BodyTensors::with_vertices(model, Some(&coarse_idx[..8]), &device),
+            scans: Arc::new((0..NUM_SLOTS).map(|_| None).collect()),
+            refresh: 1,
+            iters: opts.iters_coarse * 3,
+        });
+    }
+    let seconds_prepare = t_prep.elapsed().as_secs_f64();
+    let t_opt = Instant::now();
+    let make = |stage: &Stage, a: &Alignment, weights: Weights| Objective {
+        device: device.clone(),
+        decoder: decoder.clone(),
+        body: stage.body.clone(),
+        markers: marker_t.clone(),
+        scans: stage.scans.clone(),
+        marker_obs: marker_obs.clone(),
+        times_s: data.times_s.clone(),
+        up,
+        yaw0: a.yaw,
+        t0: a.translation,
+        weights,
+        robust_m: Some(opts.robust_m),
+        refresh_every: stage.refresh,
+    };
+    // Starts: every alignment with z = 0 and prior samples.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ 0x2A);
+    let normal = Normal::new(0.0f64, 0.7).map_err(|e| Error::Processing(e.to_string()))?;
+    let mut zs: Vec<Vec<f64>> = vec![vec![0.0; 64]];
+    for _ in 0..opts.z_samples {
+        zs.push((0..64).map(|_| normal.sample(&mut rng)).collect());
+    }
+    let first = &stages[0];
+    let zero_w = Weights {
+        dense: 0.0,
+        mocap: 0.0,
+        time: 0.0,
+        prior_z: 0.0,
+        prior_beta: 0.0,
+    };
+    let mut probe = make(first, &aligns[0], zero_w);
+    let p_zero: Vec<f64> = vec![0.0; NUM_PARAMS];
+    let weights = balanced(&mut probe, &p_zero, have_dense, have_markers, opts);
+    let mut starts: Vec<(f64, usize, Vec<f64>)> = Vec::new();
+    for (ai, a) in aligns.iter().enumerate() {
+        let obj = make(first, a, weights);
+        for z in &zs {
+            let mut p = z.clone();
+            p.extend([0.0; 12]);
+            let mut st = EvalState::default();
+            let (c, _, _) = obj.evaluate(&p, &mut st);
+            starts.push((c, ai, p));
+        }
+    }
+    starts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut logs = Vec::new();
+    let mut best: Option<(f64, usize, Vec<f64>)> = None;
+    for (_, ai, p0) in starts.into_iter().take(2) {
+        let obj = Arc::new(make(first, &aligns[ai], weights));
+        let (p, log) = run_stage(
+            obj,
+            p0,
+            first.iters,
+            &format!("{} (start {})", first.name, logs.len() + 1),
+        )?;
+        let c = log.end.total;
+        logs.push(log);
+        if best.as_ref().is_none_or(|b| c < b.0) {
+            best = Some((c, ai, p));
+        }
+    }
+    let (_, ai, mut p) =
+        best.ok_or_else(|| Error::Processing("no start could be evaluated".into()))?;
+    for stage in stages.iter().skip(1) {
+        let mut probe = make(stage, &aligns[ai], zero_w);
+        let w = balanced(&mut probe, &p, have_dense, have_markers, opts);
+        let obj = Arc::new(make(stage, &aligns[ai], w));
+        let (q, log) = run_stage(obj, p.clone(), stage.iters, stage.name)?;
+        p = q;
+        logs.push(log);
+    }
+    let seconds_optimise = t_opt.elapsed().as_secs_f64();
+    // Decode the result.
+    let z: Vec<f32> = p[..64].iter().map(|x| *x as f32).collect();
+    let beta: [f32; 8] = std::array::from_fn(|k| p[64 + k] as f32);
+    let zt = Tensor::<2>::from_data(TensorData::new(z.clone(), [1, 64]), &device);
+    let bt = Tensor::<2>::from_data(TensorData::new(beta.to_vec(), [1, 8]), &device);
+    let chi = decoder
+        .decode(zt, bt)
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap_or_default();
+    let a = aligns[ai];
+    let yaw = a.yaw + p[72] as f32;
+    let translation = [
+        a.translation[0] + p[73] as f32,
+        a.translation[1] + p[74] as f32,
+        a.translation[2] + p[75] as f32,
+    ];
+    let upr: [[f32; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| up[(i, j)]));
+    let fit = SegmentFit {
+        segment: seg.clone(),
+        z,
+        beta,
+        yaw,
+        translation,
+        up: upr,
+        initial: a,
+        chi,
+        times_s: data.times_s.clone(),
+        stages: logs,
+        seconds_prepare,
+        seconds_optimise,
+        markers_used: markers
+            .as_ref()
+            .map(|(s, _)| s.labels())
+            .unwrap_or_default(),
+        slots_with_scans: data.scans.iter().filter(|s| s.is_some()).count(),
+        slots_with_markers: data.markers.iter().filter(|m| m.is_some()).count(),
+        marker_set: markers.map(|(s, _)| s),
+        data,
+    };
+    Ok(fit)
+}

@@ -1,0 +1,131 @@
+//! The main job end to end: load a capture, fit each segment, write the reports.
+//! (Stages stay independent; this module is the only one that calls them all in order.)
+
+use std::path::PathBuf;
+
+use serde::Serialize;
+
+use crate::body::model::BodyModel;
+use crate::capture::{Capture, CaptureOptions, Segment};
+use crate::decoder::model::Cvae;
+use crate::error::{CaptureError, Error};
+use crate::fit::{FitOptions, fit_segment};
+use crate::io::atomic::write_bytes_atomic;
+use crate::report::fit::{residuals, write_segment};
+use crate::warnings::Warnings;
+
+/// What `complete4d fit` does.
+#[derive(Debug, Clone)]
+pub struct FitJob {
+    /// Capture folder.
+    pub capture: PathBuf,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Segments given on the command line (else segments.toml).
+    pub segments: Vec<Segment>,
+    /// Fit settings (data selection included).
+    pub options: FitOptions,
+    /// Decoder folder (else the shipped decoder).
+    pub decoder: Option<PathBuf>,
+}
+
+/// The outcome of one segment.
+#[derive(Debug, Clone, Serialize)]
+pub struct SegmentOutcome {
+    /// Name.
+    pub name: String,
+    /// Output folder, when it succeeded.
+    pub dir: Option<PathBuf>,
+    /// Error, when it failed.
+    pub error: Option<String>,
+    /// Mean marker residual (mm).
+    pub marker_residual_mm: Option<f64>,
+    /// Mean scan-to-mesh distance over the slots (mm).
+    pub scan_residual_mm: Option<f64>,
+    /// Wall time (s).
+    pub seconds: f64,
+}
+
+/// Runs the job; `progress(i, n, name)` before each segment.
+///
+/// # Errors
+/// An unreadable capture, a capture without segments, write failures. Segment failures are
+/// reported in the outcomes instead.
+pub fn run_fit(
+    job: &FitJob,
+    progress: &dyn Fn(usize, usize, &str),
+) -> Result<(Vec<SegmentOutcome>, Warnings), Error> {
+    let sel = &job.options.selection;
+    let cap = Capture::load(
+        &job.capture,
+        &CaptureOptions {
+            skip_scans: !sel.scans,
+            skip_markers: !sel.markers,
+            ..Default::default()
+        },
+    )?;
+    let segments = if job.segments.is_empty() {
+        cap.segments.clone()
+    } else {
+        job.segments.clone()
+    };
+    if segments.is_empty() {
+        return Err(CaptureError::format(
+            &job.capture,
+            "",
+            "no segments: give --segment START_S:END_S or write segments.toml",
+        )
+        .into());
+    }
+    let device = crate::backend::autodiff_device();
+    let decoder: Cvae = match &job.decoder {
+        Some(d) => crate::decoder::load::load(d, &device)?.0,
+        None => crate::decoder::load::shipped(&device)?.0,
+    };
+    let model = BodyModel::shipped()?;
+    std::fs::create_dir_all(&job.out).map_err(|source| crate::error::WriteError {
+        path: job.out.clone(),
+        source,
+    })?;
+    let mut warnings = cap.warnings.clone();
+    let mut outcomes = Vec::new();
+    for (i, seg) in segments.iter().enumerate() {
+        progress(i, segments.len(), &seg.name);
+        let t0 = std::time::Instant::now();
+        let mut w = Warnings::new();
+        match fit_segment(&cap, seg, &job.options, &decoder, &model, &mut w).and_then(|fit| {
+            let meshes = fit.meshes(&model);
+            let (_, mres, scans) = residuals(&fit, &meshes, &model);
+            let dir = write_segment(&job.out, &fit, &model, w.as_slice())?;
+            let sres = (!scans.is_empty())
+                .then(|| scans.iter().map(|s| s.mean_mm).sum::<f64>() / scans.len() as f64);
+            Ok((dir, mres, sres))
+        }) {
+            Ok((dir, mres, sres)) => outcomes.push(SegmentOutcome {
+                name: seg.name.clone(),
+                dir: Some(dir),
+                error: None,
+                marker_residual_mm: mres,
+                scan_residual_mm: sres,
+                seconds: t0.elapsed().as_secs_f64(),
+            }),
+            Err(e) => {
+                tracing::error!("segment {}: {e:#}", seg.name);
+                outcomes.push(SegmentOutcome {
+                    name: seg.name.clone(),
+                    dir: None,
+                    error: Some(e.to_string()),
+                    marker_residual_mm: None,
+                    scan_residual_mm: None,
+                    seconds: t0.elapsed().as_secs_f64(),
+                });
+            }
+        }
+        warnings.extend(w);
+    }
+    let summary = serde_json::json!({ "capture": job.capture, "options": job.options, "segments": outcomes, "warnings": warnings });
+    let text =
+        serde_json::to_string_pretty(&summary).map_err(|e| Error::Processing(e.to_string()))?;
+    write_bytes_atomic(&job.out.join("report.json"), text.as_bytes())?;
+    Ok((outcomes, warnings))
+}
