@@ -66,6 +66,39 @@ pub enum EvalCmd {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// Completion of simulated captures of test motions over the seed's Table-1 grid.
+    Completion {
+        /// Dataset (its test split provides the motions).
+        #[arg(long)]
+        dataset: PathBuf,
+        /// Number of test segments.
+        #[arg(long, default_value_t = 8)]
+        count: usize,
+        /// Decoder folder; default: the shipped decoder.
+        #[arg(long)]
+        decoder: Option<PathBuf>,
+        /// Grid: full (the seed's), or quick (100 frames, M = 0 and 10000 only).
+        #[arg(long, default_value = "full")]
+        grid: String,
+        /// Work folder for the simulated captures.
+        #[arg(long, default_value = "target/eval-completion")]
+        work: PathBuf,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Also write every result as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Markers-only completion of the real gait trials in fixtures/c3d, with held-out markers.
+    Real {
+        /// Decoder folder; default: the shipped decoder.
+        #[arg(long)]
+        decoder: Option<PathBuf>,
+        /// Work folder.
+        #[arg(long, default_value = "target/eval-real")]
+        work: PathBuf,
+    },
 }
 
 /// `fit` arguments.

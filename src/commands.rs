@@ -369,6 +369,55 @@ pub fn eval(cmd: crate::cli::EvalCmd, quiet: bool) -> anyhow::Result<()> {
                 complete4d::io::atomic::write_bytes_atomic(&p, text.as_bytes())?;
             }
         }
+        crate::cli::EvalCmd::Completion { dataset, count, decoder, grid, work, seed, json } => {
+            use complete4d::eval::completion::{Config, full_grid, run, table};
+            let device = complete4d::backend::autodiff_device();
+            let dec = load_decoder(decoder.as_deref(), &device)?;
+            let grid: Vec<Config> = match grid.as_str() {
+                "full" => full_grid(),
+                "quick" => full_grid().into_iter().filter(|c| c.frames == 100 && (c.points == 0 || c.points == 10_000)).collect(),
+                other => return Err(Error::Usage(format!("--grid {other}: full or quick")).into()),
+            };
+            let bar = crate::progress_bar(0, "fits", quiet);
+            let results = run(&dataset, count, &grid, &dec, &work, seed, &|i, n| {
+                bar.set_length(n as u64);
+                bar.set_position(i as u64);
+            })?;
+            bar.finish_and_clear();
+            print!("{}", table(&results));
+            if let Some(p) = json {
+                complete4d::io::atomic::write_bytes_atomic(&p, serde_json::to_string_pretty(&results)?.as_bytes())?;
+            }
+        }
+        crate::cli::EvalCmd::Real { decoder, work } => {
+            let device = complete4d::backend::autodiff_device();
+            let dec = load_decoder(decoder.as_deref(), &device)?;
+            println!("{:<34} {:<12} {:>15} {:>6} {:>9} {:>14} {:>16} {:>7}", "trial", "marker set", "cycle (s)", "used", "held out", "residual mm", "held-out err mm", "time s");
+            for (file, set) in [("fixtures/c3d/Walk1.c3d", "helen_hayes"), ("fixtures/c3d/vicon_zerowire.c3d", "plugin_gait"), ("fixtures/c3d/admarche2.c3d", "biogesta17")] {
+                let name = Path::new(file).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+                match complete4d::eval::real::run_trial(Path::new(file), set, &dec, &work.join(&name)) {
+                    Ok(r) => println!(
+                        "{:<34} {:<12} {:>15} {:>6} {:>9} {:>14.1} {:>16.1} {:>7.2}",
+                        name,
+                        set,
+                        format!("{:.2}-{:.2}", r.segment[0], r.segment[1]),
+                        r.used,
+                        r.held_out,
+                        r.used_residual_mm,
+                        r.held_out_error_mm,
+                        r.seconds
+                    ),
+                    Err(e) => println!("{name:<34} {set:<12} failed: {e}"),
+                }
+            }
+        }
     }
     Ok(())
+}
+
+fn load_decoder(dir: Option<&Path>, device: &burn::tensor::Device) -> anyhow::Result<complete4d::decoder::Cvae> {
+    Ok(match dir {
+        Some(d) => complete4d::decoder::load::load(d, device)?.0,
+        None => complete4d::decoder::load::shipped(device)?.0,
+    })
 }

@@ -16,6 +16,7 @@ pub mod body;
 pub mod capture;
 pub mod decoder;
 pub mod error;
+pub mod eval;
 pub mod fit;
 pub mod io;
 pub mod math;

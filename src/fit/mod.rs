@@ -2,10 +2,13 @@
 //! alignment, then L-BFGS (More–Thuente line search) over the latent code z, the shape β and a small
 //! rigid correction, under the Chamfer, marker, time and prior terms of [`problem`].
 //!
-//! Robustness: every alignment hypothesis is tried with z = 0 and a few prior samples; the two best
-//! starts are optimised on a coarse problem (every 4th mesh vertex, at most 1000 points per scan,
-//! correspondences refreshed every second evaluation), the better one is refined on the full
-//! problem. Term weights balance the gradient norms with respect to (z, β) at the start of each
+//! Stages, coarse before fine: with markers, a markers-only stage first (they carry
+//! correspondences, so it lands in the right basin quickly); with scans, a coarse dense stage (every
+//! 4th mesh vertex, at most 1000 points per scan) and a fine one (all vertices, at most 4000 points
+//! per scan), each a few rounds of (recompute the nearest-neighbour pairs, L-BFGS with the pairs
+//! fixed). Robustness: every alignment hypothesis is tried with z = 0 and a few prior samples, and
+//! the two best starts are optimised in the first stage (one when the pelvis markers fix the
+//! heading). Term weights balance the gradient norms with respect to (z, β) at the start of each
 //! stage (seed ref. [42]); ω_mocap = 0 without markers, ω_dense = 0 without scans.
 
 pub mod chamfer;
@@ -45,10 +48,22 @@ pub struct FitOptions {
     pub selection: DataSelection,
     /// Marker set name or path (else the calibration's, else `qualisys16`).
     pub marker_set: Option<String>,
-    /// Coarse-stage L-BFGS iterations.
+    /// Marker labels to leave out of the fit (for held-out evaluation).
+    pub exclude_markers: Vec<String>,
+    /// Markers-stage L-BFGS iterations.
+    pub iters_markers: u64,
+    /// Coarse stage: rounds of (pair refresh, L-BFGS).
+    pub outer_coarse: usize,
+    /// L-BFGS iterations per coarse round.
     pub iters_coarse: u64,
-    /// Fine-stage L-BFGS iterations.
+    /// Fine stage rounds.
+    pub outer_fine: usize,
+    /// L-BFGS iterations per fine round.
     pub iters_fine: u64,
+    /// Scan points per slot in the coarse stage.
+    pub coarse_points: usize,
+    /// Scan points per slot in the fine stage.
+    pub fine_points: usize,
     /// Prior samples of z tried besides z = 0.
     pub z_samples: usize,
     /// Robust Chamfer scale (m).
@@ -70,8 +85,14 @@ impl Default for FitOptions {
                 ..Default::default()
             },
             marker_set: None,
-            iters_coarse: 40,
-            iters_fine: 12,
+            exclude_markers: Vec::new(),
+            iters_markers: 200,
+            outer_coarse: 5,
+            iters_coarse: 8,
+            outer_fine: 2,
+            iters_fine: 6,
+            coarse_points: 1000,
+            fine_points: 4000,
             z_samples: 3,
             robust_m: 0.05,
             prior_z: 2e-3,
@@ -222,6 +243,9 @@ fn marker_set_for(
     let mut obs_index = Vec::new();
     let mut unknown = Vec::new();
     for (j, l) in data.marker_labels.iter().enumerate() {
+        if opts.exclude_markers.contains(l) {
+            continue;
+        }
         match set.markers.iter().find(|m| &m.label == l) {
             Some(m) => {
                 markers.push(m.clone());
@@ -314,143 +338,89 @@ struct Stage<'a> {
     name: &'a str,
     body: BodyTensors,
     scans: Arc<Vec<Option<ScanSlot>>>,
-    refresh: usize,
+    outer: usize,
     iters: u64,
+    dense: bool,
 }
 
-fn balanced(
-    obj: &mut Objective,
-    p: &[f64],
-    have_dense: bool,
-    have_markers: bool,
-    opts: &FitOptions,
-) -> Weights {
+fn balanced(obj: &mut Objective, p: &[f64], dense: bool, markers: bool, opts: &FitOptions) -> Weights {
     // Gradient norm of each data term alone with respect to (z, β).
     let norm_of = |obj: &mut Objective, w: Weights| {
         obj.weights = w;
-        let mut st = EvalState::default();
+        let mut st = EvalState::refreshing();
         let (_, g, _) = obj.evaluate(p, &mut st);
         g[..72].iter().map(|x| x * x).sum::<f64>().sqrt()
     };
-    let zero = Weights {
-        dense: 0.0,
-        mocap: 0.0,
-        time: 0.0,
-        prior_z: 0.0,
-        prior_beta: 0.0,
-    };
-    let inv = |n: f64| {
-        if n.is_finite() && n > 1e-12 {
-            1.0 / n
-        } else {
-            0.0
-        }
-    };
-    let dense = if have_dense {
-        inv(norm_of(obj, Weights { dense: 1.0, ..zero }))
-    } else {
-        0.0
-    };
-    let mocap = if have_markers {
-        inv(norm_of(obj, Weights { mocap: 1.0, ..zero }))
-    } else {
-        0.0
-    };
+    let zero = Weights { dense: 0.0, mocap: 0.0, time: 0.0, prior_z: 0.0, prior_beta: 0.0 };
+    let inv = |n: f64| if n.is_finite() && n > 1e-12 { 1.0 / n } else { 0.0 };
+    let dense_w = if dense { inv(norm_of(obj, Weights { dense: 1.0, ..zero })) } else { 0.0 };
+    let mocap_w = if markers { inv(norm_of(obj, Weights { mocap: 1.0, ..zero })) } else { 0.0 };
     // Time is secondary: a quarter of a data term's pull.
-    let time = 0.25 * inv(norm_of(obj, Weights { time: 1.0, ..zero }));
-    Weights {
-        dense,
-        mocap,
-        time,
-        prior_z: opts.prior_z,
-        prior_beta: opts.prior_beta,
-    }
+    let time_w = 0.25 * inv(norm_of(obj, Weights { time: 1.0, ..zero }));
+    Weights { dense: dense_w, mocap: mocap_w, time: time_w, prior_z: opts.prior_z, prior_beta: opts.prior_beta }
 }
 
-fn run_stage(
-    obj: Arc<Objective>,
-    p0: Vec<f64>,
-    iters: u64,
-    name: &str,
-) -> Result<(Vec<f64>, StageLog), Error> {
+/// One stage: `outer` rounds of (refresh the pairs, then L-BFGS for `iters` iterations).
+fn run_stage(obj: Arc<Objective>, p0: Vec<f64>, outer: usize, iters: u64, name: &str) -> Result<(Vec<f64>, StageLog), Error> {
     let t0 = Instant::now();
     let state = Arc::new(Mutex::new(EvalState::default()));
-    let problem = FitProblem {
-        obj: obj.clone(),
-        state: state.clone(),
-    };
-    let ls = MoreThuenteLineSearch::new();
-    let solver = LBFGS::new(ls, 7)
-        .with_tolerance_grad(1e-7)
-        .map_err(|e| Error::Processing(e.to_string()))?
-        .with_tolerance_cost(1e-10)
-        .map_err(|e| Error::Processing(e.to_string()))?;
-    let res = Executor::new(problem, solver)
-        .configure(|s| s.param(p0.clone()).max_iters(iters))
-        .run();
-    let (best, iterations, stop) = match res {
-        Ok(r) => {
-            let st = &r.state;
-            let stop = match st.get_termination_status() {
-                TerminationStatus::Terminated(reason) => match reason {
-                    TerminationReason::MaxItersReached => "max iterations".to_string(),
-                    TerminationReason::SolverConverged => "converged".to_string(),
-                    other => format!("{other:?}"),
-                },
-                TerminationStatus::NotTerminated => "not terminated".to_string(),
-            };
-            (
-                st.get_best_param().cloned().unwrap_or_else(|| p0.clone()),
-                st.get_iter(),
-                stop,
-            )
+    let mut p = p0;
+    let mut total_iters = 0;
+    let mut stop = String::new();
+    for _ in 0..outer.max(1) {
+        {
+            let mut st = state.lock().unwrap_or_else(|e| e.into_inner());
+            st.refresh_next = true;
+            st.cache = None;
+            st.best = None;
         }
-        // A failed line search keeps the best point seen so far.
-        Err(e) => (p0.clone(), 0, format!("stopped: {e}")),
-    };
-    let st = match state.lock() {
-        Ok(s) => s,
-        Err(p) => p.into_inner(),
-    };
-    // The best evaluated point (the solver's best, or better, when a line search failed).
-    let best = match &st.best {
-        Some((q, _)) => q.clone(),
-        None => best,
-    };
-    let hist: Vec<f64> = st.history.iter().map(|t| t.total).collect();
+        let problem = FitProblem { obj: obj.clone(), state: state.clone() };
+        let solver = LBFGS::new(MoreThuenteLineSearch::new(), 7)
+            .with_tolerance_grad(1e-7)
+            .map_err(|e| Error::Processing(e.to_string()))?
+            .with_tolerance_cost(1e-10)
+            .map_err(|e| Error::Processing(e.to_string()))?;
+        match Executor::new(problem, solver).configure(|s| s.param(p.clone()).max_iters(iters)).run() {
+            Ok(r) => {
+                let st = &r.state;
+                stop = match st.get_termination_status() {
+                    TerminationStatus::Terminated(TerminationReason::MaxItersReached) => "max iterations".to_string(),
+                    TerminationStatus::Terminated(TerminationReason::SolverConverged) => "converged".to_string(),
+                    TerminationStatus::Terminated(other) => format!("{other:?}"),
+                    TerminationStatus::NotTerminated => "not terminated".to_string(),
+                };
+                total_iters += st.get_iter();
+            }
+            Err(e) => stop = format!("line search stopped: {e}"),
+        }
+        // The best point evaluated with these pairs.
+        let st = state.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((q, _)) = &st.best {
+            p = q.clone();
+        }
+    }
+    let st = state.lock().unwrap_or_else(|e| e.into_inner());
     let log = StageLog {
         name: name.into(),
-        iterations,
+        iterations: total_iters,
         evaluations: st.history.len(),
         stop,
         weights: obj.weights,
         start: st.history.first().copied().unwrap_or_default(),
-        end: st
-            .history
-            .iter()
-            .copied()
-            .min_by(|a, b| a.total.total_cmp(&b.total))
-            .unwrap_or_default(),
+        end: st.history.iter().copied().min_by(|a, b| a.total.total_cmp(&b.total)).unwrap_or_default(),
         seconds: t0.elapsed().as_secs_f64(),
         chamfer_s: st.chamfer_s,
         model_s: st.model_s,
-        history: hist,
+        history: st.history.iter().map(|t| t.total).collect(),
     };
-    Ok((best, log))
+    Ok((p, log))
 }
 
 /// Fits one segment.
 ///
 /// # Errors
 /// A segment outside the data or without data; a marker set that does not load.
-pub fn fit_segment(
-    cap: &Capture,
-    seg: &Segment,
-    opts: &FitOptions,
-    decoder: &Cvae,
-    model: &BodyModel,
-    warnings: &mut Warnings,
-) -> Result<SegmentFit, Error> {
+pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cvae, model: &BodyModel, warnings: &mut Warnings) -> Result<SegmentFit, Error> {
     let t_prep = Instant::now();
     let device = decoder.basis().device();
     let data = resample_segment(cap, seg, &opts.selection)?;
@@ -458,46 +428,41 @@ pub fn fit_segment(
     let markers = marker_set_for(&data, cap, opts, model, warnings)?;
     let have_markers = markers.is_some();
     if !have_dense && !have_markers {
-        return Err(CaptureError::format(
-            &cap.root,
-            format!("segment {}", seg.name),
-            "no usable data: no scan points and no marker of the marker set",
-        )
-        .into());
+        return Err(CaptureError::format(&cap.root, format!("segment {}", seg.name), "no usable data: no scan points and no marker of the marker set").into());
     }
     let up = up_rotation(cap.calib.up);
     let aligns = initial_alignments(&data, cap.calib.up);
     let all: Vec<usize> = (0..model.num_vertices()).collect();
     let coarse_idx: Vec<usize> = (0..model.num_vertices()).step_by(4).collect();
-    let marker_t = markers
-        .as_ref()
-        .map(|(set, _)| MarkerTensors::new(set, model, &device));
-    let marker_obs = markers
-        .as_ref()
-        .map(|(_, idx)| marker_tensors(&data, idx, &device));
+    let marker_t = markers.as_ref().map(|(set, _)| MarkerTensors::new(set, model, &device));
+    let marker_obs = markers.as_ref().map(|(_, idx)| marker_tensors(&data, idx, &device));
     let mut stages: Vec<Stage> = Vec::new();
-    if have_dense {
-        stages.push(Stage {
-            name: "coarse",
-            body: BodyTensors::with_vertices(model, Some(&coarse_idx), &device),
-            scans: Arc::new(scans_for(&data, Some(1000), opts.seed)),
-            refresh: 2,
-            iters: opts.iters_coarse,
-        });
-        stages.push(Stage {
-            name: "fine",
-            body: BodyTensors::with_vertices(model, Some(&all), &device),
-            scans: Arc::new(scans_for(&data, Some(10_000), opts.seed)),
-            refresh: 2,
-            iters: opts.iters_fine,
-        });
-    } else {
+    if have_markers {
         stages.push(Stage {
             name: "markers",
             body: BodyTensors::with_vertices(model, Some(&coarse_idx[..8]), &device),
             scans: Arc::new((0..NUM_SLOTS).map(|_| None).collect()),
-            refresh: 1,
-            iters: opts.iters_coarse * 3,
+            outer: 1,
+            iters: opts.iters_markers,
+            dense: false,
+        });
+    }
+    if have_dense {
+        stages.push(Stage {
+            name: "coarse",
+            body: BodyTensors::with_vertices(model, Some(&coarse_idx), &device),
+            scans: Arc::new(scans_for(&data, Some(opts.coarse_points), opts.seed)),
+            outer: opts.outer_coarse,
+            iters: opts.iters_coarse,
+            dense: true,
+        });
+        stages.push(Stage {
+            name: "fine",
+            body: BodyTensors::with_vertices(model, Some(&all), &device),
+            scans: Arc::new(scans_for(&data, Some(opts.fine_points), opts.seed)),
+            outer: opts.outer_fine,
+            iters: opts.iters_fine,
+            dense: true,
         });
     }
     let seconds_prepare = t_prep.elapsed().as_secs_f64();
@@ -515,7 +480,7 @@ pub fn fit_segment(
         t0: a.translation,
         weights,
         robust_m: Some(opts.robust_m),
-        refresh_every: stage.refresh,
+        refresh_always: false,
     };
     // Starts: every alignment with z = 0 and prior samples.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ 0x2A);
@@ -525,23 +490,17 @@ pub fn fit_segment(
         zs.push((0..64).map(|_| normal.sample(&mut rng)).collect());
     }
     let first = &stages[0];
-    let zero_w = Weights {
-        dense: 0.0,
-        mocap: 0.0,
-        time: 0.0,
-        prior_z: 0.0,
-        prior_beta: 0.0,
-    };
-    let mut probe = make(first, &aligns[0], zero_w);
+    let zero_w = Weights { dense: 0.0, mocap: 0.0, time: 0.0, prior_z: 0.0, prior_beta: 0.0 };
     let p_zero: Vec<f64> = vec![0.0; NUM_PARAMS];
-    let weights = balanced(&mut probe, &p_zero, have_dense, have_markers, opts);
+    let mut probe = make(first, &aligns[0], zero_w);
+    let weights = balanced(&mut probe, &p_zero, first.dense, first.name == "markers", opts);
     let mut starts: Vec<(f64, usize, Vec<f64>)> = Vec::new();
     for (ai, a) in aligns.iter().enumerate() {
         let obj = make(first, a, weights);
         for z in &zs {
             let mut p = z.clone();
             p.extend([0.0; 12]);
-            let mut st = EvalState::default();
+            let mut st = EvalState::refreshing();
             let (c, _, _) = obj.evaluate(&p, &mut st);
             starts.push((c, ai, p));
         }
@@ -549,50 +508,36 @@ pub fn fit_segment(
     starts.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut logs = Vec::new();
     let mut best: Option<(f64, usize, Vec<f64>)> = None;
-    for (_, ai, p0) in starts.into_iter().take(2) {
+    let n_starts = if aligns.len() > 1 { 2 } else { 1 };
+    for (_, ai, p0) in starts.into_iter().take(n_starts) {
         let obj = Arc::new(make(first, &aligns[ai], weights));
-        let (p, log) = run_stage(
-            obj,
-            p0,
-            first.iters,
-            &format!("{} (start {})", first.name, logs.len() + 1),
-        )?;
+        let (p, log) = run_stage(obj, p0, first.outer, first.iters, &format!("{} (start {})", first.name, logs.len() + 1))?;
         let c = log.end.total;
         logs.push(log);
         if best.as_ref().is_none_or(|b| c < b.0) {
             best = Some((c, ai, p));
         }
     }
-    let (_, ai, mut p) =
-        best.ok_or_else(|| Error::Processing("no start could be evaluated".into()))?;
+    let (_, ai, mut p) = best.ok_or_else(|| Error::Processing("no start could be evaluated".into()))?;
     for stage in stages.iter().skip(1) {
         let mut probe = make(stage, &aligns[ai], zero_w);
-        let w = balanced(&mut probe, &p, have_dense, have_markers, opts);
+        let w = balanced(&mut probe, &p, stage.dense, have_markers, opts);
         let obj = Arc::new(make(stage, &aligns[ai], w));
-        let (q, log) = run_stage(obj, p.clone(), stage.iters, stage.name)?;
+        let (q, log) = run_stage(obj, p.clone(), stage.outer, stage.iters, stage.name)?;
         p = q;
         logs.push(log);
     }
     let seconds_optimise = t_opt.elapsed().as_secs_f64();
-    // Decode the result.
     let z: Vec<f32> = p[..64].iter().map(|x| *x as f32).collect();
     let beta: [f32; 8] = std::array::from_fn(|k| p[64 + k] as f32);
     let zt = Tensor::<2>::from_data(TensorData::new(z.clone(), [1, 64]), &device);
     let bt = Tensor::<2>::from_data(TensorData::new(beta.to_vec(), [1, 8]), &device);
-    let chi = decoder
-        .decode(zt, bt)
-        .into_data()
-        .try_to_vec::<f32>()
-        .unwrap_or_default();
+    let chi = decoder.decode(zt, bt).into_data().try_to_vec::<f32>().unwrap_or_default();
     let a = aligns[ai];
     let yaw = a.yaw + p[72] as f32;
-    let translation = [
-        a.translation[0] + p[73] as f32,
-        a.translation[1] + p[74] as f32,
-        a.translation[2] + p[75] as f32,
-    ];
+    let translation = [a.translation[0] + p[73] as f32, a.translation[1] + p[74] as f32, a.translation[2] + p[75] as f32];
     let upr: [[f32; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| up[(i, j)]));
-    let fit = SegmentFit {
+    Ok(SegmentFit {
         segment: seg.clone(),
         z,
         beta,
@@ -605,14 +550,10 @@ pub fn fit_segment(
         stages: logs,
         seconds_prepare,
         seconds_optimise,
-        markers_used: markers
-            .as_ref()
-            .map(|(s, _)| s.labels())
-            .unwrap_or_default(),
+        markers_used: markers.as_ref().map(|(s, _)| s.labels()).unwrap_or_default(),
         slots_with_scans: data.scans.iter().filter(|s| s.is_some()).count(),
         slots_with_markers: data.markers.iter().filter(|m| m.is_some()).count(),
         marker_set: markers.map(|(s, _)| s),
         data,
-    };
-    Ok(fit)
+    })
 }

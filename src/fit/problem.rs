@@ -10,7 +10,9 @@
 //! (m²) between observed markers and the model's marker points at the slots where they exist;
 //! `L_time` the mean squared difference (s²) between decoded timestamps and slot times. Gradients
 //! come from burn autodiff through the decoder and the body model; the Chamfer part enters as
-//! `Σ v · ∂L_dense/∂v` with the per-vertex gradient formed from the nearest-neighbour pairs.
+//! `Σ v · ∂L_dense/∂v` with the per-vertex gradient formed from the nearest-neighbour pairs, which
+//! stay fixed during an L-BFGS run (a smooth objective for the line search) and are recomputed
+//! between runs (an ICP-style outer loop).
 //! Cost and gradient are computed together and cached per parameter vector (argmin asks for
 //! them separately).
 
@@ -88,8 +90,8 @@ pub struct Objective {
     pub weights: Weights,
     /// Robust kernel scale (m) of the Chamfer; `None` for the plain one.
     pub robust_m: Option<f32>,
-    /// Refresh the nearest-neighbour pairs every this many evaluations.
-    pub refresh_every: usize,
+    /// Refresh the nearest-neighbour pairs at every evaluation (else only when the state asks).
+    pub refresh_always: bool,
 }
 
 /// Mutable evaluation state.
@@ -97,6 +99,8 @@ pub struct Objective {
 pub struct EvalState {
     pairs: Vec<Option<Pairs>>,
     evals: usize,
+    /// Recompute the nearest-neighbour pairs at the next evaluation.
+    pub refresh_next: bool,
     /// The last evaluated point: parameters, cost, gradient, terms.
     pub cache: Option<(Vec<f64>, f64, Vec<f64>, Terms)>,
     /// The best evaluated point so far.
@@ -203,7 +207,8 @@ impl Objective {
             if st.pairs.len() != NUM_SLOTS {
                 st.pairs = vec![None; NUM_SLOTS];
             }
-            let refresh = st.evals % self.refresh_every.max(1) == 0;
+            let refresh = self.refresh_always || st.refresh_next;
+            st.refresh_next = false;
             let verts_of = |k: usize| -> Vec<[f32; 3]> {
                 (0..n)
                     .map(|i| {
@@ -329,6 +334,13 @@ impl Objective {
             g.iter_mut().for_each(|x| *x = 0.0);
         }
         (cost, g, terms)
+    }
+}
+
+impl EvalState {
+    /// A fresh state that computes the pairs at its first evaluation.
+    pub fn refreshing() -> Self {
+        Self { refresh_next: true, ..Default::default() }
     }
 }
 

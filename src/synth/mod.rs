@@ -296,6 +296,36 @@ type FrameData = (Vec<[f32; 3]>, Vec<u16>, Vec<[f32; 3]>);
 /// # Errors
 /// Bad sources or rig, write failures.
 pub fn run(job: &SynthJob) -> Result<(SynthSummary, Warnings), Error> {
+    run_with_truth(job).map(|(s, w, _)| (s, w))
+}
+
+/// The simulated subject, for in-process evaluation: the placed motion (capture frame and clock)
+/// and the body it moves.
+#[derive(Debug, Clone)]
+pub struct SynthTruth {
+    /// Motion, capture frame, time 0 = first scanner frame.
+    pub motion: Motion,
+    /// Rest vertices of the subject.
+    pub rest: Vec<[f32; 3]>,
+    /// Rest joints.
+    pub joints: Vec<[f32; 3]>,
+    /// Skin weights.
+    pub weights: crate::body::model::SkinWeights,
+}
+
+impl SynthTruth {
+    /// The truth mesh at a capture time.
+    pub fn mesh_at(&self, time_s: f64) -> Vec<[f32; 3]> {
+        let skel = forward_kinematics(&self.joints, &self.motion.pose_at(time_s));
+        skin(&self.rest, &self.weights, &skel)
+    }
+}
+
+/// Runs the simulation and also returns the truth.
+///
+/// # Errors
+/// As [`run`].
+pub fn run_with_truth(job: &SynthJob) -> Result<(SynthSummary, Warnings, SynthTruth), Error> {
     let t0 = std::time::Instant::now();
     let mut warnings = Warnings::new();
     job.rig.validate(Path::new("RIG.toml"))?;
@@ -538,6 +568,7 @@ pub fn run(job: &SynthJob) -> Result<(SynthSummary, Warnings), Error> {
             seconds: t0.elapsed().as_secs_f64(),
         },
         warnings,
+        SynthTruth { motion, rest: rest_v, joints: rest_j, weights: skin_w },
     ))
 }
 

@@ -1,0 +1,181 @@
+//! `eval completion`: for test-split segments of a dataset, simulate a studio capture (the truth
+//! model's body, 24 cameras, 50 fps, 10,000 points per scan, the 16-marker set at 100 Hz), then
+//! fit it under every configuration of the grid — points per scan M ∈ {0 (markers only), 50, 1000,
+//! 10000} × frames ∈ {5, 20, 100}, with and without markers — and compare the 100 completed meshes
+//! with the truth meshes at the slot times: mean per-vertex error (the meshes share their
+//! topology) and mean Chamfer distance (unsquared, both directions), in mm.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::body::model::BodyModel;
+use crate::body::phenotype::Phenotype;
+use crate::capture::resample::DataSelection;
+use crate::capture::{Capture, CaptureOptions};
+use crate::decoder::model::Cvae;
+use crate::error::Error;
+use crate::fit::chamfer::chamfer_distance_m;
+use crate::fit::{FitOptions, SegmentFit, fit_segment};
+use crate::motion::chi::NUM_SLOTS;
+use crate::motion::dataset::Dataset;
+use crate::synth::{MotionSource, RigToml, SynthBody, SynthJob, run_with_truth};
+use crate::warnings::Warnings;
+
+/// One grid cell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+pub struct Config {
+    /// Points per scan (0 = no scans).
+    pub points: usize,
+    /// Frames kept (100 = all slots).
+    pub frames: usize,
+    /// Markers used.
+    pub markers: bool,
+}
+
+/// Errors of one fit.
+#[derive(Debug, Clone, Serialize)]
+pub struct CellResult {
+    /// Configuration.
+    pub config: Config,
+    /// Segment index in the dataset.
+    pub segment: usize,
+    /// Mean per-vertex error (mm).
+    pub vertex_mm: f64,
+    /// Mean Chamfer distance (mm).
+    pub chamfer_mm: f64,
+    /// Fit wall time (s).
+    pub seconds: f64,
+    /// Of which nearest neighbours and Chamfer (s).
+    pub chamfer_s: f64,
+    /// Of which decoder, body model, backward (s).
+    pub model_s: f64,
+}
+
+/// The seed's grid.
+pub fn full_grid() -> Vec<Config> {
+    let mut g = Vec::new();
+    for points in [0usize, 50, 1000, 10_000] {
+        for frames in [5usize, 20, 100] {
+            for markers in [true, false] {
+                if points == 0 && !markers {
+                    continue;
+                }
+                g.push(Config { points, frames, markers });
+            }
+        }
+    }
+    g
+}
+
+fn random_adult(seed: u64) -> Phenotype {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xE7A1);
+    let mut u = |a: f64, b: f64| a + (b - a) * rng.random::<f64>();
+    Phenotype { values: [u(0.0, 1.0), u(0.77, 0.93), u(0.2, 0.8), u(0.2, 0.8), u(0.15, 0.65), u(0.2, 0.8)] }
+}
+
+/// Errors of a fit against the truth meshes at the slot times.
+pub fn errors_vs_truth(fit: &SegmentFit, model: &BodyModel, truth: &crate::synth::SynthTruth) -> (f64, f64) {
+    let meshes = fit.meshes(model);
+    let (mut v_sum, mut c_sum) = (0.0f64, 0.0f64);
+    for k in 0..NUM_SLOTS {
+        let t = fit.segment.start_s + fit.times_s[k] as f64;
+        let truth_mesh = truth.mesh_at(t);
+        let d: f64 = meshes[k]
+            .iter()
+            .zip(&truth_mesh)
+            .map(|(a, b)| (((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)) as f64).sqrt())
+            .sum::<f64>()
+            / truth_mesh.len() as f64;
+        v_sum += d;
+        c_sum += chamfer_distance_m(&meshes[k], &truth_mesh);
+    }
+    (1000.0 * v_sum / NUM_SLOTS as f64, 1000.0 * c_sum / NUM_SLOTS as f64)
+}
+
+/// Runs the evaluation on the first `count` test segments.
+///
+/// # Errors
+/// Dataset, synthesis or fit failures.
+pub fn run(dataset: &Path, count: usize, grid: &[Config], decoder: &Cvae, work: &Path, seed: u64, progress: &dyn Fn(usize, usize)) -> Result<Vec<CellResult>, Error> {
+    let d = Dataset::load(dataset)?;
+    let test = d.split(true);
+    let model = BodyModel::shipped()?;
+    let mut out = Vec::new();
+    let total = count.min(test.len()) * grid.len();
+    let mut done = 0;
+    for (n, &idx) in test.iter().take(count).enumerate() {
+        let cap_dir: PathBuf = work.join(format!("segment_{idx:05}"));
+        let job = SynthJob {
+            motion: MotionSource::Segment(dataset.to_path_buf(), idx),
+            body: SynthBody::Phenotype(random_adult(seed + n as u64)),
+            rig: RigToml::default(),
+            seed: seed + n as u64,
+            duration_s: d.meta[idx].duration_s as f64,
+            markers: true,
+            truth_meshes: false,
+            out: cap_dir.clone(),
+        };
+        let (_, _, truth) = run_with_truth(&job)?;
+        let cap = Capture::load(&cap_dir, &CaptureOptions::default())?;
+        let seg = cap.segments.first().cloned().ok_or_else(|| Error::Processing(format!("{}: the simulated capture has no segment", cap_dir.display())))?;
+        for cfg in grid {
+            let selection = DataSelection {
+                scans: cfg.points > 0,
+                markers: cfg.markers,
+                frames: (cfg.frames < NUM_SLOTS).then_some(cfg.frames),
+                points_per_scan: (cfg.points > 0).then_some(cfg.points),
+                observe_first_s: None,
+                seed,
+            };
+            let opts = FitOptions { selection, seed, ..Default::default() };
+            let mut w = Warnings::new();
+            let t0 = std::time::Instant::now();
+            let fit = fit_segment(&cap, &seg, &opts, decoder, &model, &mut w)?;
+            let seconds = t0.elapsed().as_secs_f64();
+            let (vertex_mm, chamfer_mm) = errors_vs_truth(&fit, &model, &truth);
+            out.push(CellResult {
+                config: *cfg,
+                segment: idx,
+                vertex_mm,
+                chamfer_mm,
+                seconds,
+                chamfer_s: fit.stages.iter().map(|s| s.chamfer_s).sum(),
+                model_s: fit.stages.iter().map(|s| s.model_s - s.chamfer_s).sum(),
+            });
+            done += 1;
+            progress(done, total);
+        }
+        let _ = std::fs::remove_dir_all(&cap_dir);
+    }
+    Ok(out)
+}
+
+/// The Table-1-style summary (means over segments).
+pub fn table(results: &[CellResult]) -> String {
+    use std::fmt::Write as _;
+    let mut by: BTreeMap<Config, Vec<&CellResult>> = BTreeMap::new();
+    for r in results {
+        by.entry(r.config).or_default().push(r);
+    }
+    let segments = results.iter().map(|r| r.segment).collect::<std::collections::BTreeSet<_>>().len();
+    let mean = |v: &[&CellResult], f: &dyn Fn(&CellResult) -> f64| v.iter().map(|r| f(r)).sum::<f64>() / v.len().max(1) as f64;
+    let mut s = format!("completion error over {segments} simulated test segments (mm, mean over segments); cells: with markers / without\n");
+    for (title, f) in [("per-vertex error", &(|r: &CellResult| r.vertex_mm) as &dyn Fn(&CellResult) -> f64), ("Chamfer distance", &|r: &CellResult| r.chamfer_mm), ("fit wall time (s)", &|r: &CellResult| r.seconds)] {
+        let _ = writeln!(s, "\n{title}");
+        let _ = writeln!(s, "{:>10} {:>17} {:>17} {:>17}", "points \\ frames", 5, 20, 100);
+        for points in [0usize, 50, 1000, 10_000] {
+            let mut row = format!("{points:>15}");
+            for frames in [5usize, 20, 100] {
+                let cell = |markers: bool| {
+                    by.get(&Config { points, frames, markers }).map_or("—".to_string(), |v| format!("{:.1}", mean(v, f)))
+                };
+                let _ = write!(row, " {:>17}", format!("{} / {}", cell(true), cell(false)));
+            }
+            let _ = writeln!(s, "{row}");
+        }
+    }
+    s
+}
