@@ -43,6 +43,10 @@ pub enum Command {
     Eval(EvalCmd),
     /// Train the motion decoder (two phases) on a dataset.
     Train(TrainArgs),
+    /// Decode random motions from the latent prior for a body shape.
+    Sample(SampleArgs),
+    /// Encode two motions, interpolate z and β linearly, decode.
+    Interpolate(InterpolateArgs),
     /// Build, summarise or look at motion datasets.
     #[command(subcommand)]
     Dataset(DatasetCmd),
@@ -89,6 +93,9 @@ pub enum EvalCmd {
         /// Also write every result as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Fit tuning.
+        #[command(flatten)]
+        tuning: TuningArgs,
     },
     /// Markers-only completion of the real gait trials in fixtures/c3d, with held-out markers.
     Real {
@@ -98,6 +105,9 @@ pub enum EvalCmd {
         /// Work folder.
         #[arg(long, default_value = "target/eval-real")]
         work: PathBuf,
+        /// Fit tuning.
+        #[command(flatten)]
+        tuning: TuningArgs,
     },
 }
 
@@ -133,9 +143,77 @@ pub struct FitArgs {
     /// Decoder folder; default: the shipped decoder.
     #[arg(long)]
     pub decoder: Option<PathBuf>,
+    /// Fit tuning.
+    #[command(flatten)]
+    pub tuning: TuningArgs,
     /// Seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+}
+
+/// Fit tuning shared by `fit` and the evaluations (defaults: the fit's).
+#[derive(Debug, Clone, Default, Args)]
+pub struct TuningArgs {
+    /// Weight of the latent prior ‖z‖² (default: the fit's).
+    #[arg(long)]
+    pub prior_z: Option<f64>,
+    /// Weight of the shape prior ‖β‖² (default: the fit's).
+    #[arg(long)]
+    pub prior_beta: Option<f64>,
+    /// Estimate the subject's marker placement (a displacement per marker) with this prior weight
+    /// relative to the marker term (e.g. 0.05; larger keeps markers nearer the set's placement).
+    #[arg(long)]
+    pub placement: Option<f64>,
+    /// After the prior fit, refine χ per slot for this many L-BFGS iterations (0: off).
+    #[arg(long)]
+    pub refine: Option<u64>,
+    /// Refinement: weight of the temporal smoothness (mean squared second difference of χ).
+    #[arg(long)]
+    pub refine_smooth: Option<f64>,
+    /// Refinement: weight of the pull towards the prior fit's χ.
+    #[arg(long)]
+    pub refine_anchor: Option<f64>,
+}
+
+/// `sample` arguments.
+#[derive(Debug, Args)]
+pub struct SampleArgs {
+    /// Body shape: 8 comma-separated coefficients (default: the mean shape).
+    #[arg(long, allow_hyphen_values = true)]
+    pub beta: Option<String>,
+    /// Number of motions.
+    #[arg(long, default_value_t = 4)]
+    pub count: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Decoder folder; default: the shipped decoder.
+    #[arg(long)]
+    pub decoder: Option<PathBuf>,
+    /// Output folder (sample_NN/ per motion).
+    #[arg(short, long)]
+    pub out: PathBuf,
+}
+
+/// `interpolate` arguments.
+#[derive(Debug, Args)]
+pub struct InterpolateArgs {
+    /// First motion: DATASET:INDEX, a BVH file, or gen:key=value,… (as `synth --motion`).
+    pub a: String,
+    /// Second motion.
+    pub b: String,
+    /// Points along the path, both ends included.
+    #[arg(long, default_value_t = 8)]
+    pub steps: usize,
+    /// Body shape for BVH and generator motions (dataset segments carry their own).
+    #[arg(long, allow_hyphen_values = true)]
+    pub beta: Option<String>,
+    /// Decoder folder; default: the shipped decoder.
+    #[arg(long)]
+    pub decoder: Option<PathBuf>,
+    /// Output folder (step_NN/ per point).
+    #[arg(short, long)]
+    pub out: PathBuf,
 }
 
 /// `train` arguments.

@@ -53,6 +53,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Dataset(c) => commands::dataset(c, quiet)?,
         Command::Synth(a) => commands::synth(a)?,
         Command::Train(a) => commands::train(a, quiet)?,
+        Command::Sample(a) => commands::sample(a)?,
+        Command::Interpolate(a) => commands::interpolate(a)?,
         Command::Fit(a) => commands::fit(a, quiet)?,
         Command::Eval(c) => commands::eval(c, quiet)?,
         Command::Inspect(a) => {

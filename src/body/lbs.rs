@@ -386,6 +386,15 @@ impl MarkerTensors {
         BodyTensors::skin(self.rest(beta), self.weights.clone(), skel)
     }
 
+    /// Posed marker positions with per-marker displacements of their rest positions (a subject's
+    /// own marker placement: the displacement moves with the marker's skin weights).
+    ///
+    /// # Shapes
+    /// `beta`: `[NUM_BETAS]`, `delta`: `[M, 3]`; returns `[F, M, 3]`.
+    pub fn posed_displaced(&self, beta: Tensor<1>, delta: Tensor<2>, skel: &PosedSkeleton) -> Tensor<3> {
+        BodyTensors::skin(self.rest(beta) + delta, self.weights.clone(), skel)
+    }
+
     /// Number of markers.
     pub fn len(&self) -> usize {
         self.num_markers

@@ -2,6 +2,7 @@
 //! baseline, weight files, evaluation and latent-space uses.
 
 pub mod eval;
+pub mod latent;
 pub mod load;
 pub mod model;
 pub mod pca;

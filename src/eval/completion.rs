@@ -95,17 +95,19 @@ pub fn errors_vs_truth(fit: &SegmentFit, model: &BodyModel, truth: &crate::synth
     (1000.0 * v_sum / NUM_SLOTS as f64, 1000.0 * c_sum / NUM_SLOTS as f64)
 }
 
-/// Runs the evaluation on the first `count` test segments.
+/// Runs the evaluation on the first `count` test segments, fitting with `base` (its data
+/// selection replaced by each grid cell's).
 ///
 /// # Errors
 /// Dataset, synthesis or fit failures.
-pub fn run(dataset: &Path, count: usize, grid: &[Config], decoder: &Cvae, work: &Path, seed: u64, progress: &dyn Fn(usize, usize)) -> Result<Vec<CellResult>, Error> {
+pub fn run(dataset: &Path, count: usize, grid: &[Config], decoder: &Cvae, work: &Path, base: &FitOptions, progress: &dyn Fn(usize, usize)) -> Result<Vec<CellResult>, Error> {
     let d = Dataset::load(dataset)?;
     let test = d.split(true);
     let model = BodyModel::shipped()?;
     let mut out = Vec::new();
     let total = count.min(test.len()) * grid.len();
     let mut done = 0;
+    let seed = base.seed;
     for (n, &idx) in test.iter().take(count).enumerate() {
         let cap_dir: PathBuf = work.join(format!("segment_{idx:05}"));
         let job = SynthJob {
@@ -130,7 +132,7 @@ pub fn run(dataset: &Path, count: usize, grid: &[Config], decoder: &Cvae, work: 
                 observe_first_s: None,
                 seed,
             };
-            let opts = FitOptions { selection, seed, ..Default::default() };
+            let opts = FitOptions { selection, ..base.clone() };
             let mut w = Warnings::new();
             let t0 = std::time::Instant::now();
             let fit = fit_segment(&cap, &seg, &opts, decoder, &model, &mut w)?;

@@ -80,11 +80,11 @@ pub fn cycle_from_markers(cap: &Capture) -> Result<Segment, Error> {
     Err(CaptureError::format(&cap.root, "", format!("no two left-foot stance onsets 0.6-2 s apart (found {})", onsets.len())).into())
 }
 
-/// Runs the evaluation on one trial.
+/// Runs the evaluation on one trial, fitting with `base` (markers only).
 ///
 /// # Errors
 /// Unreadable C3D, no cycle found, fit failures.
-pub fn run_trial(c3d: &Path, set_name: &str, decoder: &Cvae, work: &Path) -> Result<RealResult, Error> {
+pub fn run_trial(c3d: &Path, set_name: &str, decoder: &Cvae, work: &Path, base: &FitOptions) -> Result<RealResult, Error> {
     let model = BodyModel::shipped()?;
     let set = MarkerSet::resolve(set_name, Path::new("."), model.num_vertices())?;
     std::fs::create_dir_all(work).map_err(|source| crate::error::WriteError { path: work.to_path_buf(), source })?;
@@ -95,7 +95,7 @@ pub fn run_trial(c3d: &Path, set_name: &str, decoder: &Cvae, work: &Path) -> Res
     let seg = cycle_from_markers(&cap)?;
     let present: Vec<String> = set.labels().into_iter().filter(|l| cap.markers.as_ref().is_some_and(|m| m.labels.contains(l))).collect();
     let held: Vec<String> = present.iter().enumerate().filter(|(i, _)| i % 4 == 3).map(|(_, l)| l.clone()).collect();
-    let mut opts = FitOptions::default();
+    let mut opts = base.clone();
     opts.selection.scans = false;
     opts.marker_set = Some(set_name.to_string());
     opts.exclude_markers = held.clone();
@@ -108,6 +108,7 @@ pub fn run_trial(c3d: &Path, set_name: &str, decoder: &Cvae, work: &Path) -> Res
     let held_set = MarkerSet { name: set.name.clone(), description: String::new(), markers: set.markers.iter().filter(|m| held.contains(&m.label)).cloned().collect() };
     let mut probe = fit.clone();
     probe.marker_set = Some(held_set.clone());
+    probe.marker_offsets.clear();
     let pos = probe.marker_positions(&model);
     let mk = cap.markers.as_ref().ok_or_else(|| Error::Processing("markers vanished".into()))?;
     let (mut s, mut cnt) = (0.0f64, 0usize);

@@ -35,9 +35,9 @@ use crate::capture::{Capture, Segment};
 use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
 use crate::fit::chamfer::ScanSlot;
-use crate::fit::problem::{EvalState, FitProblem, NUM_PARAMS, Objective, Terms, Weights};
+use crate::fit::problem::{EvalState, FitProblem, FreeChi, NUM_PARAMS, Objective, Terms, Weights};
 use crate::math::{Mat3, Vec3};
-use crate::motion::chi::{NUM_SLOTS, decode};
+use crate::motion::chi::{CHI_DIM, NUM_SLOTS, decode};
 use crate::warnings::Warnings;
 
 /// Fit settings.
@@ -52,6 +52,13 @@ pub struct FitOptions {
     pub exclude_markers: Vec<String>,
     /// Markers-stage L-BFGS iterations.
     pub iters_markers: u64,
+    /// Dense-only initial stage (no markers to start from): rounds, iterations per round and
+    /// scan points per slot.
+    pub outer_init: usize,
+    /// Iterations per initial round.
+    pub iters_init: u64,
+    /// Scan points per slot in the initial stage.
+    pub init_points: usize,
     /// Coarse stage: rounds of (pair refresh, L-BFGS).
     pub outer_coarse: usize,
     /// L-BFGS iterations per coarse round.
@@ -72,6 +79,16 @@ pub struct FitOptions {
     pub prior_z: f64,
     /// Shape prior weight.
     pub prior_beta: f64,
+    /// Estimate the subject's marker placement (a displacement per marker, rest frame) after the
+    /// first markers stage: weight of its Gaussian prior relative to the marker term, per m² of
+    /// mean squared displacement (`None`: use the marker set as placed).
+    pub placement: Option<f64>,
+    /// Per-slot refinement after the prior fit: L-BFGS iterations (0: off).
+    pub refine_iters: u64,
+    /// Refinement: weight of the mean squared second difference of χ.
+    pub refine_smooth: f64,
+    /// Refinement: weight of the mean squared distance to the prior fit's χ.
+    pub refine_anchor: f64,
     /// Seed.
     pub seed: u64,
 }
@@ -87,6 +104,9 @@ impl Default for FitOptions {
             marker_set: None,
             exclude_markers: Vec::new(),
             iters_markers: 200,
+            outer_init: 16,
+            iters_init: 15,
+            init_points: 300,
             outer_coarse: 5,
             iters_coarse: 8,
             outer_fine: 2,
@@ -97,6 +117,10 @@ impl Default for FitOptions {
             robust_m: 0.05,
             prior_z: 2e-3,
             prior_beta: 2e-3,
+            placement: None,
+            refine_iters: 0,
+            refine_smooth: 10.0,
+            refine_anchor: 0.1,
             seed: 1,
         }
     }
@@ -169,6 +193,9 @@ pub struct SegmentFit {
     /// The marker set used (matched to the observed labels).
     #[serde(skip)]
     pub marker_set: Option<MarkerSet>,
+    /// Estimated placement displacement per marker of `marker_set` (m, rest frame); empty when
+    /// the placement was not estimated.
+    pub marker_offsets: Vec<[f32; 3]>,
 }
 
 impl SegmentFit {
@@ -206,10 +233,17 @@ impl SegmentFit {
         let m = slots.to_motion(self.beta);
         let (rest, j) = model.rest(&self.beta);
         let (r, t) = self.rigid();
+        let mut at_rest = set.rest_positions(&rest);
+        for (p, d) in at_rest.iter_mut().zip(&self.marker_offsets) {
+            for a in 0..3 {
+                p[a] += d[a];
+            }
+        }
+        let w = set.skin_weights(&model.weights, rest.len());
         (0..NUM_SLOTS)
             .map(|k| {
                 let skel = crate::body::model::forward_kinematics(&j, &m.pose(k));
-                set.posed_positions(&rest, &model.weights, &skel)
+                crate::body::model::skin(&at_rest, &w, &skel)
                     .iter()
                     .map(|p| {
                         let q = r * Vec3::from(*p) + t;
@@ -341,6 +375,8 @@ struct Stage<'a> {
     outer: usize,
     iters: u64,
     dense: bool,
+    /// Robust scale (m) of the first and last rounds (geometric in between).
+    robust: (f32, f32),
 }
 
 fn balanced(obj: &mut Objective, p: &[f64], dense: bool, markers: bool, opts: &FitOptions) -> Weights {
@@ -360,16 +396,20 @@ fn balanced(obj: &mut Objective, p: &[f64], dense: bool, markers: bool, opts: &F
     Weights { dense: dense_w, mocap: mocap_w, time: time_w, prior_z: opts.prior_z, prior_beta: opts.prior_beta }
 }
 
-/// One stage: `outer` rounds of (refresh the pairs, then L-BFGS for `iters` iterations).
-fn run_stage(obj: Arc<Objective>, p0: Vec<f64>, outer: usize, iters: u64, name: &str) -> Result<(Vec<f64>, StageLog), Error> {
+/// One stage: `outer` rounds of (refresh the pairs, then L-BFGS for `iters` iterations), the
+/// robust scale going geometrically from `robust.0` to `robust.1` over the rounds.
+fn run_stage(obj: Arc<Objective>, p0: Vec<f64>, outer: usize, iters: u64, robust: (f32, f32), name: &str) -> Result<(Vec<f64>, StageLog), Error> {
     let t0 = Instant::now();
     let state = Arc::new(Mutex::new(EvalState::default()));
     let mut p = p0;
     let mut total_iters = 0;
     let mut stop = String::new();
-    for _ in 0..outer.max(1) {
+    let rounds = outer.max(1);
+    for round in 0..rounds {
         {
             let mut st = state.lock().unwrap_or_else(|e| e.into_inner());
+            let f = if rounds > 1 { round as f32 / (rounds - 1) as f32 } else { 1.0 };
+            st.robust_override = Some(robust.0 * (robust.1 / robust.0).powf(f));
             st.refresh_next = true;
             st.cache = None;
             st.best = None;
@@ -445,6 +485,20 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
             outer: 1,
             iters: opts.iters_markers,
             dense: false,
+            robust: (opts.robust_m, opts.robust_m),
+        });
+    }
+    if have_dense && !have_markers {
+        // Without markers the start is far: a cheap, long, wide-kernel stage first.
+        let init_idx: Vec<usize> = (0..model.num_vertices()).step_by(8).collect();
+        stages.push(Stage {
+            name: "init",
+            body: BodyTensors::with_vertices(model, Some(&init_idx), &device),
+            scans: Arc::new(scans_for(&data, Some(opts.init_points), opts.seed)),
+            outer: opts.outer_init,
+            iters: opts.iters_init,
+            dense: true,
+            robust: (6.0 * opts.robust_m, 2.0 * opts.robust_m),
         });
     }
     if have_dense {
@@ -455,6 +509,7 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
             outer: opts.outer_coarse,
             iters: opts.iters_coarse,
             dense: true,
+            robust: (2.0 * opts.robust_m, opts.robust_m),
         });
         stages.push(Stage {
             name: "fine",
@@ -463,6 +518,7 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
             outer: opts.outer_fine,
             iters: opts.iters_fine,
             dense: true,
+            robust: (opts.robust_m, opts.robust_m),
         });
     }
     let seconds_prepare = t_prep.elapsed().as_secs_f64();
@@ -481,6 +537,8 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
         weights,
         robust_m: Some(opts.robust_m),
         refresh_always: false,
+        free: None,
+        placement: None,
     };
     // Starts: every alignment with z = 0 and prior samples.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ 0x2A);
@@ -511,7 +569,7 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
     let n_starts = if aligns.len() > 1 { 2 } else { 1 };
     for (_, ai, p0) in starts.into_iter().take(n_starts) {
         let obj = Arc::new(make(first, &aligns[ai], weights));
-        let (p, log) = run_stage(obj, p0, first.outer, first.iters, &format!("{} (start {})", first.name, logs.len() + 1))?;
+        let (p, log) = run_stage(obj, p0, first.outer, first.iters, first.robust, &format!("{} (start {})", first.name, logs.len() + 1))?;
         let c = log.end.total;
         logs.push(log);
         if best.as_ref().is_none_or(|b| c < b.0) {
@@ -519,23 +577,72 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
         }
     }
     let (_, ai, mut p) = best.ok_or_else(|| Error::Processing("no start could be evaluated".into()))?;
-    for stage in stages.iter().skip(1) {
-        let mut probe = make(stage, &aligns[ai], zero_w);
-        let w = balanced(&mut probe, &p, stage.dense, have_markers, opts);
-        let obj = Arc::new(make(stage, &aligns[ai], w));
-        let (q, log) = run_stage(obj, p.clone(), stage.outer, stage.iters, stage.name)?;
+    // Placement: the prior weight relative to the balanced marker weight.
+    let placement = match (opts.placement, &marker_t) {
+        (Some(r), Some(mt)) if r > 0.0 && !mt.is_empty() => Some(r),
+        _ => None,
+    };
+    if let (Some(r), Some(mt)) = (placement, &marker_t) {
+        let mut probe = make(first, &aligns[ai], zero_w);
+        let w = balanced(&mut probe, &p, first.dense, have_markers, opts);
+        let mut obj = make(first, &aligns[ai], w);
+        obj.placement = Some(r * w.mocap);
+        p.extend(std::iter::repeat_n(0.0, 3 * mt.len()));
+        let (q, log) = run_stage(Arc::new(obj), p, first.outer, first.iters, first.robust, "placement")?;
         p = q;
         logs.push(log);
     }
-    let seconds_optimise = t_opt.elapsed().as_secs_f64();
+    let with_placement = |obj: &mut Objective| {
+        if let Some(r) = placement {
+            obj.placement = Some(r * obj.weights.mocap);
+        }
+    };
+    for stage in stages.iter().skip(1) {
+        let mut probe = make(stage, &aligns[ai], zero_w);
+        with_placement(&mut probe);
+        let w = balanced(&mut probe, &p, stage.dense, have_markers, opts);
+        let mut obj = make(stage, &aligns[ai], w);
+        with_placement(&mut obj);
+        let obj = Arc::new(obj);
+        let (q, log) = run_stage(obj, p.clone(), stage.outer, stage.iters, stage.robust, stage.name)?;
+        p = q;
+        logs.push(log);
+    }
     let z: Vec<f32> = p[..64].iter().map(|x| *x as f32).collect();
     let beta: [f32; 8] = std::array::from_fn(|k| p[64 + k] as f32);
     let zt = Tensor::<2>::from_data(TensorData::new(z.clone(), [1, 64]), &device);
     let bt = Tensor::<2>::from_data(TensorData::new(beta.to_vec(), [1, 8]), &device);
-    let chi = decoder.decode(zt, bt).into_data().try_to_vec::<f32>().unwrap_or_default();
+    let mut chi = decoder.decode(zt, bt).into_data().try_to_vec::<f32>().unwrap_or_default();
+    let mut beta = beta;
+    let mut rigid: [f64; 4] = std::array::from_fn(|k| p[72 + k]);
+    if opts.refine_iters > 0 {
+        // Per-slot refinement: χ itself, starting from and held near the prior fit's.
+        let last = stages.last().unwrap_or(first);
+        let mut probe = make(last, &aligns[ai], zero_w);
+        with_placement(&mut probe);
+        let mut w = balanced(&mut probe, &p, last.dense, have_markers, opts);
+        w.prior_z = 0.0;
+        let mut obj = make(last, &aligns[ai], w);
+        with_placement(&mut obj);
+        obj.free = Some(FreeChi { anchor: chi.clone(), smooth: opts.refine_smooth, anchor_w: opts.refine_anchor });
+        let mut q: Vec<f64> = chi.iter().map(|x| *x as f64).collect();
+        q.extend_from_slice(&p[64..]);
+        debug_assert_eq!(q.len(), obj.num_params());
+        let outer = if last.dense { 2 } else { 1 };
+        let (q, log) = run_stage(Arc::new(obj), q, outer, opts.refine_iters, (opts.robust_m, opts.robust_m), "refine")?;
+        let n = NUM_SLOTS * CHI_DIM;
+        chi = q[..n].iter().map(|x| *x as f32).collect();
+        beta = std::array::from_fn(|k| q[n + k] as f32);
+        rigid = std::array::from_fn(|k| q[n + 8 + k]);
+        p.truncate(76);
+        p.extend_from_slice(&q[n + 12..]);
+        logs.push(log);
+    }
+    let marker_offsets: Vec<[f32; 3]> = p[76..].chunks_exact(3).map(|c| [c[0] as f32, c[1] as f32, c[2] as f32]).collect();
+    let seconds_optimise = t_opt.elapsed().as_secs_f64();
     let a = aligns[ai];
-    let yaw = a.yaw + p[72] as f32;
-    let translation = [a.translation[0] + p[73] as f32, a.translation[1] + p[74] as f32, a.translation[2] + p[75] as f32];
+    let yaw = a.yaw + rigid[0] as f32;
+    let translation = [a.translation[0] + rigid[1] as f32, a.translation[1] + rigid[2] as f32, a.translation[2] + rigid[3] as f32];
     let upr: [[f32; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| up[(i, j)]));
     Ok(SegmentFit {
         segment: seg.clone(),
@@ -554,6 +661,7 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
         slots_with_scans: data.scans.iter().filter(|s| s.is_some()).count(),
         slots_with_markers: data.markers.iter().filter(|m| m.is_some()).count(),
         marker_set: markers.map(|(s, _)| s),
+        marker_offsets,
         data,
     })
 }

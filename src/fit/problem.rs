@@ -29,8 +29,22 @@ use crate::fit::chamfer::{Pairs, ScanSlot, chamfer_with_pairs, pairs};
 use crate::math::Mat3;
 use crate::motion::chi::{CHI_DIM, MAX_DURATION_S, NUM_SLOTS};
 
-/// Parameter count.
+/// Parameter count of the prior fit: `[z (64), β (8), δyaw, δt (3)]`.
 pub const NUM_PARAMS: usize = 64 + NUM_BETAS + 4;
+/// Parameter count of the per-slot refinement: `[χ (100 × 124), β (8), δyaw, δt (3)]`.
+pub const NUM_FREE_PARAMS: usize = NUM_SLOTS * CHI_DIM + NUM_BETAS + 4;
+
+/// Per-slot refinement: χ itself is the unknown (no decoder), held near the prior fit's χ₀ and
+/// smooth in time.
+#[derive(Debug, Clone)]
+pub struct FreeChi {
+    /// χ₀ `[100 × 124]`: the prior fit's motion.
+    pub anchor: Vec<f32>,
+    /// Weight of the mean squared second difference of χ over the slots.
+    pub smooth: f64,
+    /// Weight of the mean squared distance to χ₀.
+    pub anchor_w: f64,
+}
 
 /// Weights of the terms.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -60,6 +74,10 @@ pub struct Terms {
     pub z2: f64,
     /// ‖β‖².
     pub beta2: f64,
+    /// Refinement only: mean squared second difference of χ plus weighted distance to χ₀.
+    pub smooth: f64,
+    /// Mean squared length of the marker placement displacements (m²).
+    pub placement: f64,
     /// Weighted total.
     pub total: f64,
 }
@@ -92,6 +110,24 @@ pub struct Objective {
     pub robust_m: Option<f32>,
     /// Refresh the nearest-neighbour pairs at every evaluation (else only when the state asks).
     pub refresh_always: bool,
+    /// Per-slot refinement instead of the decoder (parameters `[χ, β, δyaw, δt]`).
+    pub free: Option<FreeChi>,
+    /// Estimate per-marker placement displacements (rest frame, 3 per marker, appended to the
+    /// parameters) under a Gaussian prior with this weight on their mean squared length (m²);
+    /// `None`: the marker set's placement is used as is.
+    pub placement: Option<f64>,
+}
+
+impl Objective {
+    /// Length of the parameter vector.
+    pub fn num_params(&self) -> usize {
+        let core = if self.free.is_some() { NUM_SLOTS * CHI_DIM } else { 64 };
+        let m = match (&self.placement, &self.markers) {
+            (Some(_), Some(mt)) => 3 * mt.len(),
+            _ => 0,
+        };
+        core + NUM_BETAS + 4 + m
+    }
 }
 
 /// Mutable evaluation state.
@@ -101,6 +137,8 @@ pub struct EvalState {
     evals: usize,
     /// Recompute the nearest-neighbour pairs at the next evaluation.
     pub refresh_next: bool,
+    /// Robust kernel scale for this round (graduated: large first), replacing the objective's.
+    pub robust_override: Option<f32>,
     /// The last evaluated point: parameters, cost, gradient, terms.
     pub cache: Option<(Vec<f64>, f64, Vec<f64>, Terms)>,
     /// The best evaluated point so far.
@@ -168,13 +206,19 @@ impl Objective {
     pub fn evaluate(&self, p: &[f64], st: &mut EvalState) -> (f64, Vec<f64>, Terms) {
         let t_model = std::time::Instant::now();
         let d = &self.device;
-        let z = t1(&p[..64], d).reshape([1, 64]).require_grad();
-        let beta = t1(&p[64..72], d).require_grad();
-        let dyaw = t1(&p[72..73], d).require_grad();
-        let dt = t1(&p[73..76], d).require_grad();
-        let chi = self
-            .decoder
-            .decode(z.clone(), beta.clone().reshape([1, NUM_BETAS]));
+        let zn = if self.free.is_some() { NUM_SLOTS * CHI_DIM } else { 64 };
+        let z = t1(&p[..zn], d).require_grad();
+        let beta = t1(&p[zn..zn + 8], d).require_grad();
+        let dyaw = t1(&p[zn + 8..zn + 9], d).require_grad();
+        let dt = t1(&p[zn + 9..zn + 12], d).require_grad();
+        let nd = p.len().saturating_sub(zn + 12);
+        let delta = (nd > 0).then(|| t1(&p[zn + 12..], d).require_grad());
+        let chi = match &self.free {
+            Some(_) => z.clone().reshape([1, NUM_SLOTS, CHI_DIM]),
+            None => self
+                .decoder
+                .decode(z.clone().reshape([1, 64]), beta.clone().reshape([1, NUM_BETAS])),
+        };
         let (rot, tr) = chi_to_pose(chi.clone());
         let shaped = self.body.shape(beta.clone());
         let skel = BodyTensors::skeleton(shaped.joints.clone(), rot, tr);
@@ -208,6 +252,7 @@ impl Objective {
                 st.pairs = vec![None; NUM_SLOTS];
             }
             let refresh = self.refresh_always || st.refresh_next;
+            let robust = self.robust_m.map(|c| st.robust_override.unwrap_or(c));
             st.refresh_next = false;
             let verts_of = |k: usize| -> Vec<[f32; 3]> {
                 (0..n)
@@ -244,7 +289,7 @@ impl Objective {
                                         };
                                         let pr = fresh.as_ref().or(old[k].as_ref())?;
                                         let (val, g) =
-                                            chamfer_with_pairs(scan, &verts, pr, self.robust_m);
+                                            chamfer_with_pairs(scan, &verts, pr, robust);
                                         Some((k, val, g, fresh))
                                     })
                                     .collect::<Vec<_>>()
@@ -277,7 +322,10 @@ impl Objective {
         }
         if let (Some(mt), Some((obs, mask, count))) = (&self.markers, &self.marker_obs) {
             if self.weights.mocap > 0.0 {
-                let m = to_capture(mt.posed(beta.clone(), &skel));
+                let m = to_capture(match &delta {
+                    Some(dl) => mt.posed_displaced(beta.clone(), dl.clone().reshape([mt.len(), 3]), &skel),
+                    None => mt.posed(beta.clone(), &skel),
+                });
                 let r = (m - obs.clone()) * mask.clone();
                 let l = (r.clone() * r).sum().div_scalar(count.max(1.0));
                 terms.mocap = values(l.clone().detach())[0] as f64;
@@ -286,6 +334,7 @@ impl Objective {
         }
         if self.weights.time > 0.0 {
             let phi = chi
+                .clone()
                 .narrow(2, CHI_DIM - 1, 1)
                 .reshape([NUM_SLOTS])
                 .mul_scalar(MAX_DURATION_S);
@@ -298,20 +347,44 @@ impl Objective {
             terms.time = values(l.clone().detach())[0] as f64;
             total = total + l.mul_scalar(self.weights.time as f32);
         }
-        let z2 = (z.clone() * z.clone()).sum();
         let b2 = (beta.clone() * beta.clone()).sum();
-        terms.z2 = values(z2.clone().detach())[0] as f64;
         terms.beta2 = values(b2.clone().detach())[0] as f64;
-        total = total
-            + z2.mul_scalar(self.weights.prior_z as f32)
-            + b2.mul_scalar(self.weights.prior_beta as f32);
+        total = total + b2.mul_scalar(self.weights.prior_beta as f32);
+        match &self.free {
+            None => {
+                let z2 = (z.clone() * z.clone()).sum();
+                terms.z2 = values(z2.clone().detach())[0] as f64;
+                total = total + z2.mul_scalar(self.weights.prior_z as f32);
+            }
+            Some(f) => {
+                let c = chi.reshape([NUM_SLOTS, CHI_DIM]);
+                let acc = c.clone().narrow(0, 2, NUM_SLOTS - 2)
+                    - c.clone().narrow(0, 1, NUM_SLOTS - 2).mul_scalar(2.0)
+                    + c.clone().narrow(0, 0, NUM_SLOTS - 2);
+                let anchor = Tensor::<2>::from_data(
+                    TensorData::new(f.anchor.clone(), [NUM_SLOTS, CHI_DIM]),
+                    d,
+                );
+                let dev = c - anchor;
+                let l = (acc.clone() * acc).mean().mul_scalar(f.smooth as f32)
+                    + (dev.clone() * dev).mean().mul_scalar(f.anchor_w as f32);
+                terms.smooth = values(l.clone().detach())[0] as f64;
+                total = total + l;
+            }
+        }
+        if let (Some(dl), Some(w)) = (&delta, self.placement) {
+            let l = (dl.clone() * dl.clone()).sum().div_scalar((nd / 3).max(1) as f32);
+            terms.placement = values(l.clone().detach())[0] as f64;
+            total = total + l.mul_scalar(w as f32);
+        }
         let grads = total.backward();
-        let mut g = Vec::with_capacity(NUM_PARAMS);
+        let mut g = Vec::with_capacity(p.len());
         for (tensor, len) in [
-            (z.grad(&grads).map(|x| x.reshape([64])), 64),
+            (z.grad(&grads), zn),
             (beta.grad(&grads), 8),
             (dyaw.grad(&grads), 1),
             (dt.grad(&grads), 3),
+            (delta.as_ref().and_then(|x| x.grad(&grads)), nd),
         ] {
             match tensor {
                 Some(x) => g.extend(values(x).into_iter().map(|v| v as f64)),
@@ -322,7 +395,9 @@ impl Objective {
             + self.weights.mocap * terms.mocap
             + self.weights.time * terms.time
             + self.weights.prior_z * terms.z2
-            + self.weights.prior_beta * terms.beta2;
+            + self.weights.prior_beta * terms.beta2
+            + terms.smooth
+            + self.placement.unwrap_or(0.0) * terms.placement;
         st.evals += 1;
         st.model_s += t_model.elapsed().as_secs_f64();
         let cost = if terms.total.is_finite() {

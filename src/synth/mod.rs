@@ -197,12 +197,16 @@ pub struct SynthSummary {
     pub seconds: f64,
 }
 
-fn source_motion(
-    job: &SynthJob,
+/// The motion of a source and its gait cycles (start, end in seconds from its first frame).
+///
+/// # Errors
+/// Unreadable BVH or dataset, a dataset index out of range.
+pub fn source_motion(
+    source: &MotionSource,
     model: &BodyModel,
     beta: [f32; 8],
 ) -> Result<(Motion, Vec<(f64, f64)>), Error> {
-    match &job.motion {
+    match source {
         MotionSource::Generator(p) => {
             let template = shipped_template()?;
             let g = generate(&template, model, beta, p, 12);
@@ -249,6 +253,29 @@ fn source_motion(
             Ok((slots.to_motion(beta), vec![(0.0, dur)]))
         }
     }
+}
+
+/// One segment of a source as χ (`NUM_SLOTS × CHI_DIM`) in the canonical frame: a dataset
+/// segment as stored, else the source's second gait cycle (its first when it has one only; the
+/// generator's cycles are whole strides).
+///
+/// # Errors
+/// As [`source_motion`]; a BVH without a gait cycle.
+pub fn segment_chi(source: &MotionSource, model: &BodyModel, beta: [f32; 8], what: &str) -> Result<Vec<f32>, Error> {
+    if let MotionSource::Segment(p, i) = source {
+        let d = Dataset::load(p)?;
+        return match d.len() > *i {
+            true => Ok(d.chi_of(*i).to_vec()),
+            false => Err(ConfigError::format(p, "", format!("segment {i} out of range ({} segments)", d.len())).into()),
+        };
+    }
+    let (motion, cycles) = source_motion(source, model, beta)?;
+    let (a, b) = cycles
+        .get(1)
+        .or(cycles.first())
+        .copied()
+        .ok_or_else(|| Error::Usage(format!("{what}: no gait cycle found in the motion")))?;
+    Ok(crate::motion::chi::encode(&crate::motion::chi::resample_canonical(&motion, model, a, b)))
 }
 
 /// Places the motion in the capture volume: a heading and an offset so that the root path is
@@ -336,7 +363,7 @@ pub fn run_with_truth(job: &SynthJob) -> Result<(SynthSummary, Warnings, SynthTr
         SynthBody::Beta(b) => (*b, None),
     };
     let mut rng = ChaCha8Rng::seed_from_u64(job.seed);
-    let (motion, cycles) = source_motion(job, &model, beta)?;
+    let (motion, cycles) = source_motion(&job.motion, &model, beta)?;
     let duration = job.duration_s.min(motion.duration_s());
     if duration + 1e-9 < job.duration_s {
         warnings.push(
