@@ -183,15 +183,21 @@ pub fn gradnorm_update(
 ) {
     let n = weights.len();
     let g: Vec<f32> = weights.iter().zip(norms).map(|(w, g)| w * g).collect();
-    let gbar = g.iter().sum::<f32>() / n as f32;
     let rel: Vec<f32> = losses
         .iter()
         .zip(initial)
         .map(|(l, l0)| l / l0.max(1e-12))
         .collect();
-    let rbar = rel.iter().sum::<f32>() / n as f32;
+    // Terms with a non-finite norm or loss keep their weight and are left out of the means.
+    let valid: Vec<bool> = (0..n).map(|i| g[i].is_finite() && rel[i].is_finite()).collect();
+    let nv = valid.iter().filter(|v| **v).count();
+    if nv == 0 {
+        return;
+    }
+    let gbar = (0..n).filter(|&i| valid[i]).map(|i| g[i]).sum::<f32>() / nv as f32;
+    let rbar = (0..n).filter(|&i| valid[i]).map(|i| rel[i]).sum::<f32>() / nv as f32;
     for i in 0..n {
-        if !(g[i].is_finite() && rel[i].is_finite() && gbar.is_finite() && gbar > 0.0) {
+        if !(valid[i] && gbar.is_finite() && gbar > 0.0) {
             continue;
         }
         let target = gbar * (rel[i] / rbar.max(1e-12)).powf(alpha);
