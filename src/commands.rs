@@ -267,7 +267,12 @@ pub fn fit(a: crate::cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
         observe_first_s: a.observe_first,
         seed: a.seed,
     };
-    let mut options = FitOptions { selection, marker_set: a.marker_set, seed: a.seed, ..Default::default() };
+    let mut options = FitOptions {
+        selection,
+        marker_set: a.marker_set,
+        seed: a.seed,
+        ..Default::default()
+    };
     apply_tuning(&a.tuning, &mut options)?;
     let job = FitJob {
         capture: a.capture,
@@ -365,15 +370,30 @@ pub fn eval(cmd: crate::cli::EvalCmd, quiet: bool) -> anyhow::Result<()> {
                 complete4d::io::atomic::write_bytes_atomic(&p, text.as_bytes())?;
             }
         }
-        crate::cli::EvalCmd::Completion { dataset, count, decoder, grid, work, seed, json, tuning } => {
-            let mut base = complete4d::fit::FitOptions { seed, ..Default::default() };
+        crate::cli::EvalCmd::Completion {
+            dataset,
+            count,
+            decoder,
+            grid,
+            work,
+            seed,
+            json,
+            tuning,
+        } => {
+            let mut base = complete4d::fit::FitOptions {
+                seed,
+                ..Default::default()
+            };
             apply_tuning(&tuning, &mut base)?;
             use complete4d::eval::completion::{Config, full_grid, run, table};
             let device = complete4d::backend::autodiff_device();
             let dec = load_decoder(decoder.as_deref(), &device)?;
             let grid: Vec<Config> = match grid.as_str() {
                 "full" => full_grid(),
-                "quick" => full_grid().into_iter().filter(|c| c.frames == 100 && (c.points == 0 || c.points == 10_000)).collect(),
+                "quick" => full_grid()
+                    .into_iter()
+                    .filter(|c| c.frames == 100 && (c.points == 0 || c.points == 10_000))
+                    .collect(),
                 other => return Err(Error::Usage(format!("--grid {other}: full or quick")).into()),
             };
             let bar = crate::progress_bar(0, "fits", quiet);
@@ -384,18 +404,48 @@ pub fn eval(cmd: crate::cli::EvalCmd, quiet: bool) -> anyhow::Result<()> {
             bar.finish_and_clear();
             print!("{}", table(&results));
             if let Some(p) = json {
-                complete4d::io::atomic::write_bytes_atomic(&p, serde_json::to_string_pretty(&results)?.as_bytes())?;
+                complete4d::io::atomic::write_bytes_atomic(
+                    &p,
+                    serde_json::to_string_pretty(&results)?.as_bytes(),
+                )?;
             }
         }
-        crate::cli::EvalCmd::Real { decoder, work, tuning } => {
+        crate::cli::EvalCmd::Real {
+            decoder,
+            work,
+            tuning,
+        } => {
             let mut base = complete4d::fit::FitOptions::default();
             apply_tuning(&tuning, &mut base)?;
             let device = complete4d::backend::autodiff_device();
             let dec = load_decoder(decoder.as_deref(), &device)?;
-            println!("{:<34} {:<12} {:>15} {:>6} {:>9} {:>14} {:>16} {:>7}", "trial", "marker set", "cycle (s)", "used", "held out", "residual mm", "held-out err mm", "time s");
-            for (file, set) in [("fixtures/c3d/Walk1.c3d", "helen_hayes"), ("fixtures/c3d/vicon_zerowire.c3d", "plugin_gait"), ("fixtures/c3d/admarche2.c3d", "biogesta17")] {
-                let name = Path::new(file).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-                match complete4d::eval::real::run_trial(Path::new(file), set, &dec, &work.join(&name), &base) {
+            println!(
+                "{:<34} {:<12} {:>15} {:>6} {:>9} {:>14} {:>16} {:>7}",
+                "trial",
+                "marker set",
+                "cycle (s)",
+                "used",
+                "held out",
+                "residual mm",
+                "held-out err mm",
+                "time s"
+            );
+            for (file, set) in [
+                ("fixtures/c3d/Walk1.c3d", "helen_hayes"),
+                ("fixtures/c3d/vicon_zerowire.c3d", "plugin_gait"),
+                ("fixtures/c3d/admarche2.c3d", "biogesta17"),
+            ] {
+                let name = Path::new(file)
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                match complete4d::eval::real::run_trial(
+                    Path::new(file),
+                    set,
+                    &dec,
+                    &work.join(&name),
+                    &base,
+                ) {
                     Ok(r) => println!(
                         "{:<34} {:<12} {:>15} {:>6} {:>9} {:>14.1} {:>16.1} {:>7.2}",
                         name,
@@ -416,7 +466,10 @@ pub fn eval(cmd: crate::cli::EvalCmd, quiet: bool) -> anyhow::Result<()> {
 }
 
 /// Applies the tuning flags to fit options.
-fn apply_tuning(t: &crate::cli::TuningArgs, o: &mut complete4d::fit::FitOptions) -> Result<(), Error> {
+fn apply_tuning(
+    t: &crate::cli::TuningArgs,
+    o: &mut complete4d::fit::FitOptions,
+) -> Result<(), Error> {
     for (name, v) in [
         ("--prior-z", t.prior_z),
         ("--prior-beta", t.prior_beta),
@@ -425,7 +478,9 @@ fn apply_tuning(t: &crate::cli::TuningArgs, o: &mut complete4d::fit::FitOptions)
         ("--placement", t.placement),
     ] {
         if let Some(v) = v.filter(|v| !(v.is_finite() && *v >= 0.0)) {
-            return Err(Error::Usage(format!("{name} {v}: must be a non-negative number")));
+            return Err(Error::Usage(format!(
+                "{name} {v}: must be a non-negative number"
+            )));
         }
     }
     o.prior_z = t.prior_z.unwrap_or(o.prior_z);
@@ -441,7 +496,10 @@ fn apply_tuning(t: &crate::cli::TuningArgs, o: &mut complete4d::fit::FitOptions)
     Ok(())
 }
 
-fn load_decoder(dir: Option<&Path>, device: &burn::tensor::Device) -> anyhow::Result<complete4d::decoder::Cvae> {
+fn load_decoder(
+    dir: Option<&Path>,
+    device: &burn::tensor::Device,
+) -> anyhow::Result<complete4d::decoder::Cvae> {
     Ok(match dir {
         Some(d) => complete4d::decoder::load::load(d, device)?.0,
         None => complete4d::decoder::load::shipped(device)?.0,
@@ -453,7 +511,12 @@ pub fn sample(a: crate::cli::SampleArgs) -> anyhow::Result<()> {
     if a.count == 0 || a.count > 1000 {
         return Err(Error::Usage(format!("--count {}: must be 1-1000", a.count)).into());
     }
-    let beta = a.beta.as_deref().map(crate::parse_beta).transpose()?.unwrap_or([0.0; 8]);
+    let beta = a
+        .beta
+        .as_deref()
+        .map(crate::parse_beta)
+        .transpose()?
+        .unwrap_or([0.0; 8]);
     let device = complete4d::backend::autodiff_device();
     let dec = load_decoder(a.decoder.as_deref(), &device)?;
     let model = complete4d::body::BodyModel::shipped()?;
@@ -461,7 +524,12 @@ pub fn sample(a: crate::cli::SampleArgs) -> anyhow::Result<()> {
     let dirs = write_sequences(&a.out, "sample", &seqs, &model)?;
     println!("{:<40} {:>12} {:>12}", "sample", "duration s", "speed m/s");
     for (d, s) in dirs.iter().zip(&seqs) {
-        println!("{:<40} {:>12.3} {:>12.3}", d.display(), s.duration_s, s.speed_m_s);
+        println!(
+            "{:<40} {:>12.3} {:>12.3}",
+            d.display(),
+            s.duration_s,
+            s.speed_m_s
+        );
     }
     Ok(())
 }
@@ -469,7 +537,12 @@ pub fn sample(a: crate::cli::SampleArgs) -> anyhow::Result<()> {
 pub fn interpolate(a: crate::cli::InterpolateArgs) -> anyhow::Result<()> {
     use complete4d::decoder::latent::{interpolate, monotone, write_sequences};
     use complete4d::synth::{MotionSource, segment_chi};
-    let beta = a.beta.as_deref().map(crate::parse_beta).transpose()?.unwrap_or([0.0; 8]);
+    let beta = a
+        .beta
+        .as_deref()
+        .map(crate::parse_beta)
+        .transpose()?
+        .unwrap_or([0.0; 8]);
     let device = complete4d::backend::autodiff_device();
     let dec = load_decoder(a.decoder.as_deref(), &device)?;
     let model = complete4d::body::BodyModel::shipped()?;
@@ -480,7 +553,11 @@ pub fn interpolate(a: crate::cli::InterpolateArgs) -> anyhow::Result<()> {
             MotionSource::Segment(p, i) => {
                 let d = complete4d::motion::dataset::Dataset::load(p)?;
                 if *i >= d.len() {
-                    return Err(Error::Usage(format!("{text}: segment {i} out of range ({} segments)", d.len())).into());
+                    return Err(Error::Usage(format!(
+                        "{text}: segment {i} out of range ({} segments)",
+                        d.len()
+                    ))
+                    .into());
                 }
                 d.beta_of(*i)
             }
@@ -488,15 +565,38 @@ pub fn interpolate(a: crate::cli::InterpolateArgs) -> anyhow::Result<()> {
         };
         ends.push((segment_chi(&src, &model, b, text)?, b));
     }
-    let seqs = interpolate(&dec, (&ends[0].0, ends[0].1), (&ends[1].0, ends[1].1), a.steps)?;
+    let seqs = interpolate(
+        &dec,
+        (&ends[0].0, ends[0].1),
+        (&ends[1].0, ends[1].1),
+        a.steps,
+    )?;
     let dirs = write_sequences(&a.out, "step", &seqs, &model)?;
     let ref_dur = |chi: &[f32]| complete4d::motion::chi::decode(chi).duration_s();
-    println!("A: {} (duration {:.3} s), B: {} (duration {:.3} s)", a.a, ref_dur(&ends[0].0), a.b, ref_dur(&ends[1].0));
-    println!("{:<40} {:>6} {:>12} {:>12}", "step", "t", "duration s", "speed m/s");
+    println!(
+        "A: {} (duration {:.3} s), B: {} (duration {:.3} s)",
+        a.a,
+        ref_dur(&ends[0].0),
+        a.b,
+        ref_dur(&ends[1].0)
+    );
+    println!(
+        "{:<40} {:>6} {:>12} {:>12}",
+        "step", "t", "duration s", "speed m/s"
+    );
     for (k, (d, s)) in dirs.iter().zip(&seqs).enumerate() {
-        println!("{:<40} {:>6.3} {:>12.3} {:>12.3}", d.display(), k as f64 / (a.steps - 1) as f64, s.duration_s, s.speed_m_s);
+        println!(
+            "{:<40} {:>6.3} {:>12.3} {:>12.3}",
+            d.display(),
+            k as f64 / (a.steps - 1) as f64,
+            s.duration_s,
+            s.speed_m_s
+        );
     }
     let durs: Vec<f32> = seqs.iter().map(|s| s.duration_s).collect();
-    println!("duration monotone along the path: {}", if monotone(&durs) { "yes" } else { "no" });
+    println!(
+        "duration monotone along the path: {}",
+        if monotone(&durs) { "yes" } else { "no" }
+    );
     Ok(())
 }

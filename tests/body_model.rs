@@ -200,7 +200,7 @@ fn burn_forward_matches_plain_rust() {
         let (_, worst) = errors_mm(&cpu, &v[m.num_vertices() * 3..]);
         assert!(worst < 0.01, "case {i}: burn vs cpu {worst} mm");
         let markers = mt
-            .posed(shaped.vertices, &sk)
+            .posed(b.clone(), &sk)
             .into_data()
             .try_to_vec::<f32>()
             .unwrap();

@@ -9,5 +9,6 @@ mod body_cli;
 mod body_model;
 mod c3d_files;
 mod capture_folder;
+mod decoder;
 mod motion;
 mod synth;

@@ -391,7 +391,12 @@ impl MarkerTensors {
     ///
     /// # Shapes
     /// `beta`: `[NUM_BETAS]`, `delta`: `[M, 3]`; returns `[F, M, 3]`.
-    pub fn posed_displaced(&self, beta: Tensor<1>, delta: Tensor<2>, skel: &PosedSkeleton) -> Tensor<3> {
+    pub fn posed_displaced(
+        &self,
+        beta: Tensor<1>,
+        delta: Tensor<2>,
+        skel: &PosedSkeleton,
+    ) -> Tensor<3> {
         BodyTensors::skin(self.rest(beta) + delta, self.weights.clone(), skel)
     }
 

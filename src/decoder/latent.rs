@@ -46,9 +46,21 @@ pub fn decode_batch(decoder: &Cvae, codes: &[(Vec<f32>, [f32; NUM_BETAS])]) -> V
     let device = decoder.basis().device();
     let latent = codes[0].0.len();
     let n = codes.len();
-    let z = tensor2(codes.iter().flat_map(|c| c.0.clone()).collect(), [n, latent], &device);
-    let b = tensor2(codes.iter().flat_map(|c| c.1).collect(), [n, NUM_BETAS], &device);
-    let chi = decoder.decode(z, b).into_data().try_to_vec::<f32>().unwrap_or_default();
+    let z = tensor2(
+        codes.iter().flat_map(|c| c.0.clone()).collect(),
+        [n, latent],
+        &device,
+    );
+    let b = tensor2(
+        codes.iter().flat_map(|c| c.1).collect(),
+        [n, NUM_BETAS],
+        &device,
+    );
+    let chi = decoder
+        .decode(z, b)
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap_or_default();
     codes
         .iter()
         .enumerate()
@@ -58,7 +70,13 @@ pub fn decode_batch(decoder: &Cvae, codes: &[(Vec<f32>, [f32; NUM_BETAS])]) -> V
             let duration_s = s.duration_s();
             let (a, e) = (s.translation[0], s.translation[NUM_SLOTS - 1]);
             let travel = ((e.x - a.x).powi(2) + (e.y - a.y).powi(2)).sqrt();
-            Decoded { z: z.clone(), beta: *beta, chi: c, duration_s, speed_m_s: travel / duration_s.max(1e-3) }
+            Decoded {
+                z: z.clone(),
+                beta: *beta,
+                chi: c,
+                duration_s,
+                speed_m_s: travel / duration_s.max(1e-3),
+            }
         })
         .collect()
 }
@@ -68,7 +86,14 @@ pub fn sample(decoder: &Cvae, beta: [f32; NUM_BETAS], count: usize, seed: u64) -
     let latent = decoder.config.latent;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5A3E);
     let codes: Vec<_> = (0..count)
-        .map(|_| ((0..latent).map(|_| StandardNormal.sample(&mut rng)).collect::<Vec<f32>>(), beta))
+        .map(|_| {
+            (
+                (0..latent)
+                    .map(|_| StandardNormal.sample(&mut rng))
+                    .collect::<Vec<f32>>(),
+                beta,
+            )
+        })
         .collect();
     decode_batch(decoder, &codes)
 }
@@ -76,8 +101,16 @@ pub fn sample(decoder: &Cvae, beta: [f32; NUM_BETAS], count: usize, seed: u64) -
 /// The posterior mean of z for a motion (χ, `NUM_SLOTS × CHI_DIM`).
 pub fn encode_mean(decoder: &Cvae, chi: &[f32]) -> Vec<f32> {
     let device = decoder.basis().device();
-    let x = Tensor::<3>::from_data(TensorData::new(chi.to_vec(), [1, NUM_SLOTS, CHI_DIM]), &device);
-    decoder.encode(x).0.into_data().try_to_vec::<f32>().unwrap_or_default()
+    let x = Tensor::<3>::from_data(
+        TensorData::new(chi.to_vec(), [1, NUM_SLOTS, CHI_DIM]),
+        &device,
+    );
+    decoder
+        .encode(x)
+        .0
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap_or_default()
 }
 
 /// Encodes A and B, interpolates z and β linearly in `steps` points from A to B (both included),
@@ -85,7 +118,12 @@ pub fn encode_mean(decoder: &Cvae, chi: &[f32]) -> Vec<f32> {
 ///
 /// # Errors
 /// Fewer than two steps.
-pub fn interpolate(decoder: &Cvae, a: (&[f32], [f32; NUM_BETAS]), b: (&[f32], [f32; NUM_BETAS]), steps: usize) -> Result<Vec<Decoded>, Error> {
+pub fn interpolate(
+    decoder: &Cvae,
+    a: (&[f32], [f32; NUM_BETAS]),
+    b: (&[f32], [f32; NUM_BETAS]),
+    steps: usize,
+) -> Result<Vec<Decoded>, Error> {
     if steps < 2 {
         return Err(Error::Usage(format!("--steps {steps}: need at least 2")));
     }
@@ -107,20 +145,35 @@ pub fn interpolate(decoder: &Cvae, a: (&[f32], [f32; NUM_BETAS]), b: (&[f32], [f
 ///
 /// # Errors
 /// Write failures.
-pub fn write_sequences(out: &Path, prefix: &str, seqs: &[Decoded], model: &BodyModel) -> Result<Vec<PathBuf>, Error> {
-    std::fs::create_dir_all(out).map_err(|source| WriteError { path: out.to_path_buf(), source })?;
+pub fn write_sequences(
+    out: &Path,
+    prefix: &str,
+    seqs: &[Decoded],
+    model: &BodyModel,
+) -> Result<Vec<PathBuf>, Error> {
+    std::fs::create_dir_all(out).map_err(|source| WriteError {
+        path: out.to_path_buf(),
+        source,
+    })?;
     let mut dirs = Vec::new();
     for (i, s) in seqs.iter().enumerate() {
         let name = format!("{prefix}_{i:02}");
         let dir = out.join(&name);
         let tmp = out.join(format!(".{name}.partial"));
         let _ = std::fs::remove_dir_all(&tmp);
-        std::fs::create_dir_all(tmp.join("meshes")).map_err(|source| WriteError { path: tmp.clone(), source })?;
+        std::fs::create_dir_all(tmp.join("meshes")).map_err(|source| WriteError {
+            path: tmp.clone(),
+            source,
+        })?;
         let slots = decode(&s.chi);
         let motion = slots.to_motion(s.beta);
         for k in 0..NUM_SLOTS {
             let (v, _) = model.posed(&s.beta, &motion.pose(k));
-            write_mesh(&tmp.join(format!("meshes/slot_{k:03}.ply")), &v, &model.faces)?;
+            write_mesh(
+                &tmp.join(format!("meshes/slot_{k:03}.ply")),
+                &v,
+                &model.faces,
+            )?;
         }
         write_npz(
             &tmp.join("params.npz"),
@@ -134,7 +187,10 @@ pub fn write_sequences(out: &Path, prefix: &str, seqs: &[Decoded], model: &BodyM
         let text = serde_json::to_string_pretty(s).map_err(|e| Error::Processing(e.to_string()))?;
         write_bytes_atomic(&tmp.join("summary.json"), text.as_bytes())?;
         let _ = std::fs::remove_dir_all(&dir);
-        std::fs::rename(&tmp, &dir).map_err(|source| WriteError { path: dir.clone(), source })?;
+        std::fs::rename(&tmp, &dir).map_err(|source| WriteError {
+            path: dir.clone(),
+            source,
+        })?;
         dirs.push(dir);
     }
     Ok(dirs)
@@ -153,7 +209,10 @@ mod tests {
     #[test]
     fn sampling_is_seeded_and_interpolation_hits_the_ends() {
         let device = crate::backend::autodiff_device();
-        let cfg = DecoderConfig { hidden: [32, 32], ..Default::default() };
+        let cfg = DecoderConfig {
+            hidden: [32, 32],
+            ..Default::default()
+        };
         let dec = Cvae::new(&cfg, &device);
         let a = sample(&dec, [0.0; 8], 3, 7);
         let b = sample(&dec, [0.0; 8], 3, 7);

@@ -40,6 +40,7 @@ pub fn save(model: &Cvae, training: serde_json::Value, dir: &Path) -> Result<(),
     let bytes = store
         .get_bytes()
         .map_err(|e| Error::Processing(format!("saving the decoder: {e}")))?;
+    let bytes = canonical_header(&bytes)?;
     write_bytes_atomic(&dir.join("decoder.safetensors"), &bytes)?;
     let card = DecoderCard {
         config: model.config.clone(),
@@ -48,7 +49,76 @@ pub fn save(model: &Cvae, training: serde_json::Value, dir: &Path) -> Result<(),
     };
     let text = serde_json::to_string_pretty(&card).map_err(|e| Error::Processing(e.to_string()))?;
     write_bytes_atomic(&dir.join("decoder.json"), text.as_bytes())?;
+    let reference = serde_json::to_string(&reference_output(model))
+        .map_err(|e| Error::Processing(e.to_string()))?;
+    write_bytes_atomic(&dir.join("reference.json"), reference.as_bytes())?;
     Ok(())
+}
+
+/// A fixed input and the decoder's output for it, stored beside the weights so that a build can
+/// check it decodes them as they were trained.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceOutput {
+    /// Latent code (a seeded N(0, I) draw).
+    pub z: Vec<f32>,
+    /// Body shape.
+    pub beta: Vec<f32>,
+    /// Every `stride`-th value of χ̂ (row-major `NUM_SLOTS × CHI_DIM`).
+    pub stride: usize,
+    /// Those values.
+    pub chi: Vec<f32>,
+}
+
+/// The reference input and the model's output for it.
+pub fn reference_output(model: &Cvae) -> ReferenceOutput {
+    use burn::tensor::{Tensor, TensorData};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+    let device = model.basis().device();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x2EF);
+    let z: Vec<f32> = (0..model.config.latent)
+        .map(|_| StandardNormal.sample(&mut rng))
+        .collect();
+    let beta: Vec<f32> = (0..8).map(|k| 0.5 - 0.125 * k as f32).collect();
+    let out = model
+        .decode(
+            Tensor::from_data(TensorData::new(z.clone(), [1, z.len()]), &device),
+            Tensor::from_data(TensorData::new(beta.clone(), [1, 8]), &device),
+        )
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap_or_default();
+    let stride = 7;
+    ReferenceOutput {
+        z,
+        beta,
+        stride,
+        chi: out.into_iter().step_by(stride).collect(),
+    }
+}
+
+/// Rewrites a safetensors header with its keys sorted (the writer's metadata order varies between
+/// runs), so that the same weights always give the same bytes.
+fn canonical_header(bytes: &[u8]) -> Result<Vec<u8>, Error> {
+    let bad = || Error::Processing("saving the decoder: malformed safetensors output".into());
+    let n = bytes
+        .get(..8)
+        .and_then(|b| <[u8; 8]>::try_from(b).ok())
+        .map(u64::from_le_bytes)
+        .ok_or_else(bad)? as usize;
+    let header = bytes.get(8..8 + n).ok_or_else(bad)?;
+    let value: serde_json::Value = serde_json::from_slice(header).map_err(|_| bad())?;
+    let mut text = serde_json::to_string(&value)
+        .map_err(|_| bad())?
+        .into_bytes();
+    while text.len() % 8 != 0 {
+        text.push(b' ');
+    }
+    let mut out = Vec::with_capacity(bytes.len());
+    out.extend_from_slice(&(text.len() as u64).to_le_bytes());
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&bytes[8 + n..]);
+    Ok(out)
 }
 
 fn from_parts(
@@ -99,13 +169,20 @@ pub fn load(dir: &Path, device: &Device) -> Result<(Cvae, DecoderCard), Error> {
     from_parts(bytes, &text, dir, device)
 }
 
-/// The shipped decoder (embedded in the binary).
+const SHIPPED_WEIGHTS: &[u8] = include_bytes!("../../models/decoder/decoder.safetensors");
+const SHIPPED_CARD: &str = include_str!("../../models/decoder/decoder.json");
+/// The shipped decoder's reference output (see [`reference_output`]).
+pub const SHIPPED_REFERENCE: &str = include_str!("../../models/decoder/reference.json");
+
+/// The shipped decoder (embedded in the binary from `models/decoder/`).
 ///
 /// # Errors
 /// Only if the embedded files are corrupt.
 pub fn shipped(device: &Device) -> Result<(Cvae, DecoderCard), Error> {
-    load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("models/decoder"),
+    from_parts(
+        SHIPPED_WEIGHTS.to_vec(),
+        SHIPPED_CARD,
+        Path::new("models/decoder (embedded)"),
         device,
     )
 }

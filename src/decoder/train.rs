@@ -189,7 +189,9 @@ pub fn gradnorm_update(
         .map(|(l, l0)| l / l0.max(1e-12))
         .collect();
     // Terms with a non-finite norm or loss keep their weight and are left out of the means.
-    let valid: Vec<bool> = (0..n).map(|i| g[i].is_finite() && rel[i].is_finite()).collect();
+    let valid: Vec<bool> = (0..n)
+        .map(|i| g[i].is_finite() && rel[i].is_finite())
+        .collect();
     let nv = valid.iter().filter(|v| **v).count();
     if nv == 0 {
         return;

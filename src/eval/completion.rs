@@ -62,7 +62,11 @@ pub fn full_grid() -> Vec<Config> {
                 if points == 0 && !markers {
                     continue;
                 }
-                g.push(Config { points, frames, markers });
+                g.push(Config {
+                    points,
+                    frames,
+                    markers,
+                });
             }
         }
     }
@@ -73,11 +77,24 @@ fn random_adult(seed: u64) -> Phenotype {
     use rand::{Rng, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xE7A1);
     let mut u = |a: f64, b: f64| a + (b - a) * rng.random::<f64>();
-    Phenotype { values: [u(0.0, 1.0), u(0.77, 0.93), u(0.2, 0.8), u(0.2, 0.8), u(0.15, 0.65), u(0.2, 0.8)] }
+    Phenotype {
+        values: [
+            u(0.0, 1.0),
+            u(0.77, 0.93),
+            u(0.2, 0.8),
+            u(0.2, 0.8),
+            u(0.15, 0.65),
+            u(0.2, 0.8),
+        ],
+    }
 }
 
 /// Errors of a fit against the truth meshes at the slot times.
-pub fn errors_vs_truth(fit: &SegmentFit, model: &BodyModel, truth: &crate::synth::SynthTruth) -> (f64, f64) {
+pub fn errors_vs_truth(
+    fit: &SegmentFit,
+    model: &BodyModel,
+    truth: &crate::synth::SynthTruth,
+) -> (f64, f64) {
     let meshes = fit.meshes(model);
     let (mut v_sum, mut c_sum) = (0.0f64, 0.0f64);
     for k in 0..NUM_SLOTS {
@@ -86,13 +103,19 @@ pub fn errors_vs_truth(fit: &SegmentFit, model: &BodyModel, truth: &crate::synth
         let d: f64 = meshes[k]
             .iter()
             .zip(&truth_mesh)
-            .map(|(a, b)| (((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)) as f64).sqrt())
+            .map(|(a, b)| {
+                (((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)) as f64)
+                    .sqrt()
+            })
             .sum::<f64>()
             / truth_mesh.len() as f64;
         v_sum += d;
         c_sum += chamfer_distance_m(&meshes[k], &truth_mesh);
     }
-    (1000.0 * v_sum / NUM_SLOTS as f64, 1000.0 * c_sum / NUM_SLOTS as f64)
+    (
+        1000.0 * v_sum / NUM_SLOTS as f64,
+        1000.0 * c_sum / NUM_SLOTS as f64,
+    )
 }
 
 /// Runs the evaluation on the first `count` test segments, fitting with `base` (its data
@@ -100,7 +123,15 @@ pub fn errors_vs_truth(fit: &SegmentFit, model: &BodyModel, truth: &crate::synth
 ///
 /// # Errors
 /// Dataset, synthesis or fit failures.
-pub fn run(dataset: &Path, count: usize, grid: &[Config], decoder: &Cvae, work: &Path, base: &FitOptions, progress: &dyn Fn(usize, usize)) -> Result<Vec<CellResult>, Error> {
+pub fn run(
+    dataset: &Path,
+    count: usize,
+    grid: &[Config],
+    decoder: &Cvae,
+    work: &Path,
+    base: &FitOptions,
+    progress: &dyn Fn(usize, usize),
+) -> Result<Vec<CellResult>, Error> {
     let d = Dataset::load(dataset)?;
     let test = d.split(true);
     let model = BodyModel::shipped()?;
@@ -122,7 +153,12 @@ pub fn run(dataset: &Path, count: usize, grid: &[Config], decoder: &Cvae, work: 
         };
         let (_, _, truth) = run_with_truth(&job)?;
         let cap = Capture::load(&cap_dir, &CaptureOptions::default())?;
-        let seg = cap.segments.first().cloned().ok_or_else(|| Error::Processing(format!("{}: the simulated capture has no segment", cap_dir.display())))?;
+        let seg = cap.segments.first().cloned().ok_or_else(|| {
+            Error::Processing(format!(
+                "{}: the simulated capture has no segment",
+                cap_dir.display()
+            ))
+        })?;
         for cfg in grid {
             let selection = DataSelection {
                 scans: cfg.points > 0,
@@ -132,7 +168,10 @@ pub fn run(dataset: &Path, count: usize, grid: &[Config], decoder: &Cvae, work: 
                 observe_first_s: None,
                 seed,
             };
-            let opts = FitOptions { selection, ..base.clone() };
+            let opts = FitOptions {
+                selection,
+                ..base.clone()
+            };
             let mut w = Warnings::new();
             let t0 = std::time::Instant::now();
             let fit = fit_segment(&cap, &seg, &opts, decoder, &model, &mut w)?;
@@ -162,17 +201,41 @@ pub fn table(results: &[CellResult]) -> String {
     for r in results {
         by.entry(r.config).or_default().push(r);
     }
-    let segments = results.iter().map(|r| r.segment).collect::<std::collections::BTreeSet<_>>().len();
-    let mean = |v: &[&CellResult], f: &dyn Fn(&CellResult) -> f64| v.iter().map(|r| f(r)).sum::<f64>() / v.len().max(1) as f64;
-    let mut s = format!("completion error over {segments} simulated test segments (mm, mean over segments); cells: with markers / without\n");
-    for (title, f) in [("per-vertex error", &(|r: &CellResult| r.vertex_mm) as &dyn Fn(&CellResult) -> f64), ("Chamfer distance", &|r: &CellResult| r.chamfer_mm), ("fit wall time (s)", &|r: &CellResult| r.seconds)] {
+    let segments = results
+        .iter()
+        .map(|r| r.segment)
+        .collect::<std::collections::BTreeSet<_>>()
+        .len();
+    let mean = |v: &[&CellResult], f: &dyn Fn(&CellResult) -> f64| {
+        v.iter().map(|r| f(r)).sum::<f64>() / v.len().max(1) as f64
+    };
+    let mut s = format!(
+        "completion error over {segments} simulated test segments (mm, mean over segments); cells: with markers / without\n"
+    );
+    for (title, f) in [
+        (
+            "per-vertex error",
+            &(|r: &CellResult| r.vertex_mm) as &dyn Fn(&CellResult) -> f64,
+        ),
+        ("Chamfer distance", &|r: &CellResult| r.chamfer_mm),
+        ("fit wall time (s)", &|r: &CellResult| r.seconds),
+    ] {
         let _ = writeln!(s, "\n{title}");
-        let _ = writeln!(s, "{:>10} {:>17} {:>17} {:>17}", "points \\ frames", 5, 20, 100);
+        let _ = writeln!(
+            s,
+            "{:>10} {:>17} {:>17} {:>17}",
+            "points \\ frames", 5, 20, 100
+        );
         for points in [0usize, 50, 1000, 10_000] {
             let mut row = format!("{points:>15}");
             for frames in [5usize, 20, 100] {
                 let cell = |markers: bool| {
-                    by.get(&Config { points, frames, markers }).map_or("—".to_string(), |v| format!("{:.1}", mean(v, f)))
+                    by.get(&Config {
+                        points,
+                        frames,
+                        markers,
+                    })
+                    .map_or("—".to_string(), |v| format!("{:.1}", mean(v, f)))
                 };
                 let _ = write!(row, " {:>17}", format!("{} / {}", cell(true), cell(false)));
             }

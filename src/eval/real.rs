@@ -43,11 +43,20 @@ pub struct RealResult {
 /// # Errors
 /// No foot marker, or no two stance onsets 0.6–2 s apart.
 pub fn cycle_from_markers(cap: &Capture) -> Result<Segment, Error> {
-    let m = cap.markers.as_ref().ok_or_else(|| CaptureError::format(&cap.root, "", "no markers"))?;
+    let m = cap
+        .markers
+        .as_ref()
+        .ok_or_else(|| CaptureError::format(&cap.root, "", "no markers"))?;
     let j = ["LHEE", "LANK", "CG", "PG"]
         .iter()
         .find_map(|l| m.labels.iter().position(|x| x == l))
-        .ok_or_else(|| CaptureError::format(&cap.root, "", "no left foot marker (LHEE, LANK, CG or PG) to cut a gait cycle"))?;
+        .ok_or_else(|| {
+            CaptureError::format(
+                &cap.root,
+                "",
+                "no left foot marker (LHEE, LANK, CG or PG) to cut a gait cycle",
+            )
+        })?;
     let n = m.data.num_frames;
     let dt = 1.0 / m.data.rate_hz;
     let half = ((0.04 / dt).round() as usize).max(1);
@@ -77,24 +86,53 @@ pub fn cycle_from_markers(cap: &Capture) -> Result<Segment, Error> {
             return Segment::new("cycle", w[0], w[1]).map_err(|e| Error::Processing(e));
         }
     }
-    Err(CaptureError::format(&cap.root, "", format!("no two left-foot stance onsets 0.6-2 s apart (found {})", onsets.len())).into())
+    Err(CaptureError::format(
+        &cap.root,
+        "",
+        format!(
+            "no two left-foot stance onsets 0.6-2 s apart (found {})",
+            onsets.len()
+        ),
+    )
+    .into())
 }
 
 /// Runs the evaluation on one trial, fitting with `base` (markers only).
 ///
 /// # Errors
 /// Unreadable C3D, no cycle found, fit failures.
-pub fn run_trial(c3d: &Path, set_name: &str, decoder: &Cvae, work: &Path, base: &FitOptions) -> Result<RealResult, Error> {
+pub fn run_trial(
+    c3d: &Path,
+    set_name: &str,
+    decoder: &Cvae,
+    work: &Path,
+    base: &FitOptions,
+) -> Result<RealResult, Error> {
     let model = BodyModel::shipped()?;
     let set = MarkerSet::resolve(set_name, Path::new("."), model.num_vertices())?;
-    std::fs::create_dir_all(work).map_err(|source| crate::error::WriteError { path: work.to_path_buf(), source })?;
-    std::fs::copy(c3d, work.join("markers.c3d")).map_err(|source| crate::error::WriteError { path: work.join("markers.c3d"), source })?;
+    std::fs::create_dir_all(work).map_err(|source| crate::error::WriteError {
+        path: work.to_path_buf(),
+        source,
+    })?;
+    std::fs::copy(c3d, work.join("markers.c3d")).map_err(|source| crate::error::WriteError {
+        path: work.join("markers.c3d"),
+        source,
+    })?;
     let calib = format!("[scanner]\nrate_hz = 50.0\n[mocap]\nmarker_set = \"{set_name}\"\n");
     write_bytes_atomic(&work.join("calib.toml"), calib.as_bytes())?;
     let cap = Capture::load(work, &CaptureOptions::default())?;
     let seg = cycle_from_markers(&cap)?;
-    let present: Vec<String> = set.labels().into_iter().filter(|l| cap.markers.as_ref().is_some_and(|m| m.labels.contains(l))).collect();
-    let held: Vec<String> = present.iter().enumerate().filter(|(i, _)| i % 4 == 3).map(|(_, l)| l.clone()).collect();
+    let present: Vec<String> = set
+        .labels()
+        .into_iter()
+        .filter(|l| cap.markers.as_ref().is_some_and(|m| m.labels.contains(l)))
+        .collect();
+    let held: Vec<String> = present
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| i % 4 == 3)
+        .map(|(_, l)| l.clone())
+        .collect();
     let mut opts = base.clone();
     opts.selection.scans = false;
     opts.marker_set = Some(set_name.to_string());
@@ -105,12 +143,24 @@ pub fn run_trial(c3d: &Path, set_name: &str, decoder: &Cvae, work: &Path, base: 
     let seconds = t0.elapsed().as_secs_f64();
     let (_, used_mean, _) = crate::report::fit::residuals(&fit, &[], &model);
     // Held-out markers: the model's points of those labels against the observations.
-    let held_set = MarkerSet { name: set.name.clone(), description: String::new(), markers: set.markers.iter().filter(|m| held.contains(&m.label)).cloned().collect() };
+    let held_set = MarkerSet {
+        name: set.name.clone(),
+        description: String::new(),
+        markers: set
+            .markers
+            .iter()
+            .filter(|m| held.contains(&m.label))
+            .cloned()
+            .collect(),
+    };
     let mut probe = fit.clone();
     probe.marker_set = Some(held_set.clone());
     probe.marker_offsets.clear();
     let pos = probe.marker_positions(&model);
-    let mk = cap.markers.as_ref().ok_or_else(|| Error::Processing("markers vanished".into()))?;
+    let mk = cap
+        .markers
+        .as_ref()
+        .ok_or_else(|| Error::Processing("markers vanished".into()))?;
     let (mut s, mut cnt) = (0.0f64, 0usize);
     for k in 0..NUM_SLOTS {
         let t = seg.start_s + fit.times_s[k] as f64;
@@ -122,7 +172,10 @@ pub fn run_trial(c3d: &Path, set_name: &str, decoder: &Cvae, work: &Path, base: 
             if let Some(j) = mk.labels.iter().position(|l| l == &m.label) {
                 if let Some(o) = mk.position(f as usize, j) {
                     let p = pos[k][i];
-                    s += (((o[0] - p[0]).powi(2) + (o[1] - p[1]).powi(2) + (o[2] - p[2]).powi(2)) as f64).sqrt() * 1000.0;
+                    s += (((o[0] - p[0]).powi(2) + (o[1] - p[1]).powi(2) + (o[2] - p[2]).powi(2))
+                        as f64)
+                        .sqrt()
+                        * 1000.0;
                     cnt += 1;
                 }
             }

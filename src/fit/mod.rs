@@ -379,7 +379,13 @@ struct Stage<'a> {
     robust: (f32, f32),
 }
 
-fn balanced(obj: &mut Objective, p: &[f64], dense: bool, markers: bool, opts: &FitOptions) -> Weights {
+fn balanced(
+    obj: &mut Objective,
+    p: &[f64],
+    dense: bool,
+    markers: bool,
+    opts: &FitOptions,
+) -> Weights {
     // Gradient norm of each data term alone with respect to (z, β).
     let norm_of = |obj: &mut Objective, w: Weights| {
         obj.weights = w;
@@ -387,18 +393,51 @@ fn balanced(obj: &mut Objective, p: &[f64], dense: bool, markers: bool, opts: &F
         let (_, g, _) = obj.evaluate(p, &mut st);
         g[..72].iter().map(|x| x * x).sum::<f64>().sqrt()
     };
-    let zero = Weights { dense: 0.0, mocap: 0.0, time: 0.0, prior_z: 0.0, prior_beta: 0.0 };
-    let inv = |n: f64| if n.is_finite() && n > 1e-12 { 1.0 / n } else { 0.0 };
-    let dense_w = if dense { inv(norm_of(obj, Weights { dense: 1.0, ..zero })) } else { 0.0 };
-    let mocap_w = if markers { inv(norm_of(obj, Weights { mocap: 1.0, ..zero })) } else { 0.0 };
+    let zero = Weights {
+        dense: 0.0,
+        mocap: 0.0,
+        time: 0.0,
+        prior_z: 0.0,
+        prior_beta: 0.0,
+    };
+    let inv = |n: f64| {
+        if n.is_finite() && n > 1e-12 {
+            1.0 / n
+        } else {
+            0.0
+        }
+    };
+    let dense_w = if dense {
+        inv(norm_of(obj, Weights { dense: 1.0, ..zero }))
+    } else {
+        0.0
+    };
+    let mocap_w = if markers {
+        inv(norm_of(obj, Weights { mocap: 1.0, ..zero }))
+    } else {
+        0.0
+    };
     // Time is secondary: a quarter of a data term's pull.
     let time_w = 0.25 * inv(norm_of(obj, Weights { time: 1.0, ..zero }));
-    Weights { dense: dense_w, mocap: mocap_w, time: time_w, prior_z: opts.prior_z, prior_beta: opts.prior_beta }
+    Weights {
+        dense: dense_w,
+        mocap: mocap_w,
+        time: time_w,
+        prior_z: opts.prior_z,
+        prior_beta: opts.prior_beta,
+    }
 }
 
 /// One stage: `outer` rounds of (refresh the pairs, then L-BFGS for `iters` iterations), the
 /// robust scale going geometrically from `robust.0` to `robust.1` over the rounds.
-fn run_stage(obj: Arc<Objective>, p0: Vec<f64>, outer: usize, iters: u64, robust: (f32, f32), name: &str) -> Result<(Vec<f64>, StageLog), Error> {
+fn run_stage(
+    obj: Arc<Objective>,
+    p0: Vec<f64>,
+    outer: usize,
+    iters: u64,
+    robust: (f32, f32),
+    name: &str,
+) -> Result<(Vec<f64>, StageLog), Error> {
     let t0 = Instant::now();
     let state = Arc::new(Mutex::new(EvalState::default()));
     let mut p = p0;
@@ -408,24 +447,38 @@ fn run_stage(obj: Arc<Objective>, p0: Vec<f64>, outer: usize, iters: u64, robust
     for round in 0..rounds {
         {
             let mut st = state.lock().unwrap_or_else(|e| e.into_inner());
-            let f = if rounds > 1 { round as f32 / (rounds - 1) as f32 } else { 1.0 };
+            let f = if rounds > 1 {
+                round as f32 / (rounds - 1) as f32
+            } else {
+                1.0
+            };
             st.robust_override = Some(robust.0 * (robust.1 / robust.0).powf(f));
             st.refresh_next = true;
             st.cache = None;
             st.best = None;
         }
-        let problem = FitProblem { obj: obj.clone(), state: state.clone() };
+        let problem = FitProblem {
+            obj: obj.clone(),
+            state: state.clone(),
+        };
         let solver = LBFGS::new(MoreThuenteLineSearch::new(), 7)
             .with_tolerance_grad(1e-7)
             .map_err(|e| Error::Processing(e.to_string()))?
             .with_tolerance_cost(1e-10)
             .map_err(|e| Error::Processing(e.to_string()))?;
-        match Executor::new(problem, solver).configure(|s| s.param(p.clone()).max_iters(iters)).run() {
+        match Executor::new(problem, solver)
+            .configure(|s| s.param(p.clone()).max_iters(iters))
+            .run()
+        {
             Ok(r) => {
                 let st = &r.state;
                 stop = match st.get_termination_status() {
-                    TerminationStatus::Terminated(TerminationReason::MaxItersReached) => "max iterations".to_string(),
-                    TerminationStatus::Terminated(TerminationReason::SolverConverged) => "converged".to_string(),
+                    TerminationStatus::Terminated(TerminationReason::MaxItersReached) => {
+                        "max iterations".to_string()
+                    }
+                    TerminationStatus::Terminated(TerminationReason::SolverConverged) => {
+                        "converged".to_string()
+                    }
                     TerminationStatus::Terminated(other) => format!("{other:?}"),
                     TerminationStatus::NotTerminated => "not terminated".to_string(),
                 };
@@ -447,7 +500,12 @@ fn run_stage(obj: Arc<Objective>, p0: Vec<f64>, outer: usize, iters: u64, robust
         stop,
         weights: obj.weights,
         start: st.history.first().copied().unwrap_or_default(),
-        end: st.history.iter().copied().min_by(|a, b| a.total.total_cmp(&b.total)).unwrap_or_default(),
+        end: st
+            .history
+            .iter()
+            .copied()
+            .min_by(|a, b| a.total.total_cmp(&b.total))
+            .unwrap_or_default(),
         seconds: t0.elapsed().as_secs_f64(),
         chamfer_s: st.chamfer_s,
         model_s: st.model_s,
@@ -460,7 +518,14 @@ fn run_stage(obj: Arc<Objective>, p0: Vec<f64>, outer: usize, iters: u64, robust
 ///
 /// # Errors
 /// A segment outside the data or without data; a marker set that does not load.
-pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cvae, model: &BodyModel, warnings: &mut Warnings) -> Result<SegmentFit, Error> {
+pub fn fit_segment(
+    cap: &Capture,
+    seg: &Segment,
+    opts: &FitOptions,
+    decoder: &Cvae,
+    model: &BodyModel,
+    warnings: &mut Warnings,
+) -> Result<SegmentFit, Error> {
     let t_prep = Instant::now();
     let device = decoder.basis().device();
     let data = resample_segment(cap, seg, &opts.selection)?;
@@ -468,14 +533,23 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
     let markers = marker_set_for(&data, cap, opts, model, warnings)?;
     let have_markers = markers.is_some();
     if !have_dense && !have_markers {
-        return Err(CaptureError::format(&cap.root, format!("segment {}", seg.name), "no usable data: no scan points and no marker of the marker set").into());
+        return Err(CaptureError::format(
+            &cap.root,
+            format!("segment {}", seg.name),
+            "no usable data: no scan points and no marker of the marker set",
+        )
+        .into());
     }
     let up = up_rotation(cap.calib.up);
     let aligns = initial_alignments(&data, cap.calib.up);
     let all: Vec<usize> = (0..model.num_vertices()).collect();
     let coarse_idx: Vec<usize> = (0..model.num_vertices()).step_by(4).collect();
-    let marker_t = markers.as_ref().map(|(set, _)| MarkerTensors::new(set, model, &device));
-    let marker_obs = markers.as_ref().map(|(_, idx)| marker_tensors(&data, idx, &device));
+    let marker_t = markers
+        .as_ref()
+        .map(|(set, _)| MarkerTensors::new(set, model, &device));
+    let marker_obs = markers
+        .as_ref()
+        .map(|(_, idx)| marker_tensors(&data, idx, &device));
     let mut stages: Vec<Stage> = Vec::new();
     if have_markers {
         stages.push(Stage {
@@ -548,10 +622,22 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
         zs.push((0..64).map(|_| normal.sample(&mut rng)).collect());
     }
     let first = &stages[0];
-    let zero_w = Weights { dense: 0.0, mocap: 0.0, time: 0.0, prior_z: 0.0, prior_beta: 0.0 };
+    let zero_w = Weights {
+        dense: 0.0,
+        mocap: 0.0,
+        time: 0.0,
+        prior_z: 0.0,
+        prior_beta: 0.0,
+    };
     let p_zero: Vec<f64> = vec![0.0; NUM_PARAMS];
     let mut probe = make(first, &aligns[0], zero_w);
-    let weights = balanced(&mut probe, &p_zero, first.dense, first.name == "markers", opts);
+    let weights = balanced(
+        &mut probe,
+        &p_zero,
+        first.dense,
+        first.name == "markers",
+        opts,
+    );
     let mut starts: Vec<(f64, usize, Vec<f64>)> = Vec::new();
     for (ai, a) in aligns.iter().enumerate() {
         let obj = make(first, a, weights);
@@ -569,14 +655,22 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
     let n_starts = if aligns.len() > 1 { 2 } else { 1 };
     for (_, ai, p0) in starts.into_iter().take(n_starts) {
         let obj = Arc::new(make(first, &aligns[ai], weights));
-        let (p, log) = run_stage(obj, p0, first.outer, first.iters, first.robust, &format!("{} (start {})", first.name, logs.len() + 1))?;
+        let (p, log) = run_stage(
+            obj,
+            p0,
+            first.outer,
+            first.iters,
+            first.robust,
+            &format!("{} (start {})", first.name, logs.len() + 1),
+        )?;
         let c = log.end.total;
         logs.push(log);
         if best.as_ref().is_none_or(|b| c < b.0) {
             best = Some((c, ai, p));
         }
     }
-    let (_, ai, mut p) = best.ok_or_else(|| Error::Processing("no start could be evaluated".into()))?;
+    let (_, ai, mut p) =
+        best.ok_or_else(|| Error::Processing("no start could be evaluated".into()))?;
     // Placement: the prior weight relative to the balanced marker weight.
     let placement = match (opts.placement, &marker_t) {
         (Some(r), Some(mt)) if r > 0.0 && !mt.is_empty() => Some(r),
@@ -588,7 +682,14 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
         let mut obj = make(first, &aligns[ai], w);
         obj.placement = Some(r * w.mocap);
         p.extend(std::iter::repeat_n(0.0, 3 * mt.len()));
-        let (q, log) = run_stage(Arc::new(obj), p, first.outer, first.iters, first.robust, "placement")?;
+        let (q, log) = run_stage(
+            Arc::new(obj),
+            p,
+            first.outer,
+            first.iters,
+            first.robust,
+            "placement",
+        )?;
         p = q;
         logs.push(log);
     }
@@ -604,7 +705,14 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
         let mut obj = make(stage, &aligns[ai], w);
         with_placement(&mut obj);
         let obj = Arc::new(obj);
-        let (q, log) = run_stage(obj, p.clone(), stage.outer, stage.iters, stage.robust, stage.name)?;
+        let (q, log) = run_stage(
+            obj,
+            p.clone(),
+            stage.outer,
+            stage.iters,
+            stage.robust,
+            stage.name,
+        )?;
         p = q;
         logs.push(log);
     }
@@ -612,7 +720,11 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
     let beta: [f32; 8] = std::array::from_fn(|k| p[64 + k] as f32);
     let zt = Tensor::<2>::from_data(TensorData::new(z.clone(), [1, 64]), &device);
     let bt = Tensor::<2>::from_data(TensorData::new(beta.to_vec(), [1, 8]), &device);
-    let mut chi = decoder.decode(zt, bt).into_data().try_to_vec::<f32>().unwrap_or_default();
+    let mut chi = decoder
+        .decode(zt, bt)
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap_or_default();
     let mut beta = beta;
     let mut rigid: [f64; 4] = std::array::from_fn(|k| p[72 + k]);
     if opts.refine_iters > 0 {
@@ -624,12 +736,23 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
         w.prior_z = 0.0;
         let mut obj = make(last, &aligns[ai], w);
         with_placement(&mut obj);
-        obj.free = Some(FreeChi { anchor: chi.clone(), smooth: opts.refine_smooth, anchor_w: opts.refine_anchor });
+        obj.free = Some(FreeChi {
+            anchor: chi.clone(),
+            smooth: opts.refine_smooth,
+            anchor_w: opts.refine_anchor,
+        });
         let mut q: Vec<f64> = chi.iter().map(|x| *x as f64).collect();
         q.extend_from_slice(&p[64..]);
         debug_assert_eq!(q.len(), obj.num_params());
         let outer = if last.dense { 2 } else { 1 };
-        let (q, log) = run_stage(Arc::new(obj), q, outer, opts.refine_iters, (opts.robust_m, opts.robust_m), "refine")?;
+        let (q, log) = run_stage(
+            Arc::new(obj),
+            q,
+            outer,
+            opts.refine_iters,
+            (opts.robust_m, opts.robust_m),
+            "refine",
+        )?;
         let n = NUM_SLOTS * CHI_DIM;
         chi = q[..n].iter().map(|x| *x as f32).collect();
         beta = std::array::from_fn(|k| q[n + k] as f32);
@@ -638,11 +761,18 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
         p.extend_from_slice(&q[n + 12..]);
         logs.push(log);
     }
-    let marker_offsets: Vec<[f32; 3]> = p[76..].chunks_exact(3).map(|c| [c[0] as f32, c[1] as f32, c[2] as f32]).collect();
+    let marker_offsets: Vec<[f32; 3]> = p[76..]
+        .chunks_exact(3)
+        .map(|c| [c[0] as f32, c[1] as f32, c[2] as f32])
+        .collect();
     let seconds_optimise = t_opt.elapsed().as_secs_f64();
     let a = aligns[ai];
     let yaw = a.yaw + rigid[0] as f32;
-    let translation = [a.translation[0] + rigid[1] as f32, a.translation[1] + rigid[2] as f32, a.translation[2] + rigid[3] as f32];
+    let translation = [
+        a.translation[0] + rigid[1] as f32,
+        a.translation[1] + rigid[2] as f32,
+        a.translation[2] + rigid[3] as f32,
+    ];
     let upr: [[f32; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| up[(i, j)]));
     Ok(SegmentFit {
         segment: seg.clone(),
@@ -657,7 +787,10 @@ pub fn fit_segment(cap: &Capture, seg: &Segment, opts: &FitOptions, decoder: &Cv
         stages: logs,
         seconds_prepare,
         seconds_optimise,
-        markers_used: markers.as_ref().map(|(s, _)| s.labels()).unwrap_or_default(),
+        markers_used: markers
+            .as_ref()
+            .map(|(s, _)| s.labels())
+            .unwrap_or_default(),
         slots_with_scans: data.scans.iter().filter(|s| s.is_some()).count(),
         slots_with_markers: data.markers.iter().filter(|m| m.is_some()).count(),
         marker_set: markers.map(|(s, _)| s),

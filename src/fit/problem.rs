@@ -121,7 +121,11 @@ pub struct Objective {
 impl Objective {
     /// Length of the parameter vector.
     pub fn num_params(&self) -> usize {
-        let core = if self.free.is_some() { NUM_SLOTS * CHI_DIM } else { 64 };
+        let core = if self.free.is_some() {
+            NUM_SLOTS * CHI_DIM
+        } else {
+            64
+        };
         let m = match (&self.placement, &self.markers) {
             (Some(_), Some(mt)) => 3 * mt.len(),
             _ => 0,
@@ -206,7 +210,11 @@ impl Objective {
     pub fn evaluate(&self, p: &[f64], st: &mut EvalState) -> (f64, Vec<f64>, Terms) {
         let t_model = std::time::Instant::now();
         let d = &self.device;
-        let zn = if self.free.is_some() { NUM_SLOTS * CHI_DIM } else { 64 };
+        let zn = if self.free.is_some() {
+            NUM_SLOTS * CHI_DIM
+        } else {
+            64
+        };
         let z = t1(&p[..zn], d).require_grad();
         let beta = t1(&p[zn..zn + 8], d).require_grad();
         let dyaw = t1(&p[zn + 8..zn + 9], d).require_grad();
@@ -215,9 +223,10 @@ impl Objective {
         let delta = (nd > 0).then(|| t1(&p[zn + 12..], d).require_grad());
         let chi = match &self.free {
             Some(_) => z.clone().reshape([1, NUM_SLOTS, CHI_DIM]),
-            None => self
-                .decoder
-                .decode(z.clone().reshape([1, 64]), beta.clone().reshape([1, NUM_BETAS])),
+            None => self.decoder.decode(
+                z.clone().reshape([1, 64]),
+                beta.clone().reshape([1, NUM_BETAS]),
+            ),
         };
         let (rot, tr) = chi_to_pose(chi.clone());
         let shaped = self.body.shape(beta.clone());
@@ -288,8 +297,7 @@ impl Objective {
                                             None
                                         };
                                         let pr = fresh.as_ref().or(old[k].as_ref())?;
-                                        let (val, g) =
-                                            chamfer_with_pairs(scan, &verts, pr, robust);
+                                        let (val, g) = chamfer_with_pairs(scan, &verts, pr, robust);
                                         Some((k, val, g, fresh))
                                     })
                                     .collect::<Vec<_>>()
@@ -323,7 +331,9 @@ impl Objective {
         if let (Some(mt), Some((obs, mask, count))) = (&self.markers, &self.marker_obs) {
             if self.weights.mocap > 0.0 {
                 let m = to_capture(match &delta {
-                    Some(dl) => mt.posed_displaced(beta.clone(), dl.clone().reshape([mt.len(), 3]), &skel),
+                    Some(dl) => {
+                        mt.posed_displaced(beta.clone(), dl.clone().reshape([mt.len(), 3]), &skel)
+                    }
                     None => mt.posed(beta.clone(), &skel),
                 });
                 let r = (m - obs.clone()) * mask.clone();
@@ -373,7 +383,9 @@ impl Objective {
             }
         }
         if let (Some(dl), Some(w)) = (&delta, self.placement) {
-            let l = (dl.clone() * dl.clone()).sum().div_scalar((nd / 3).max(1) as f32);
+            let l = (dl.clone() * dl.clone())
+                .sum()
+                .div_scalar((nd / 3).max(1) as f32);
             terms.placement = values(l.clone().detach())[0] as f64;
             total = total + l.mul_scalar(w as f32);
         }
@@ -415,7 +427,10 @@ impl Objective {
 impl EvalState {
     /// A fresh state that computes the pairs at its first evaluation.
     pub fn refreshing() -> Self {
-        Self { refresh_next: true, ..Default::default() }
+        Self {
+            refresh_next: true,
+            ..Default::default()
+        }
     }
 }
 

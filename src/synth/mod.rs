@@ -261,12 +261,22 @@ pub fn source_motion(
 ///
 /// # Errors
 /// As [`source_motion`]; a BVH without a gait cycle.
-pub fn segment_chi(source: &MotionSource, model: &BodyModel, beta: [f32; 8], what: &str) -> Result<Vec<f32>, Error> {
+pub fn segment_chi(
+    source: &MotionSource,
+    model: &BodyModel,
+    beta: [f32; 8],
+    what: &str,
+) -> Result<Vec<f32>, Error> {
     if let MotionSource::Segment(p, i) = source {
         let d = Dataset::load(p)?;
         return match d.len() > *i {
             true => Ok(d.chi_of(*i).to_vec()),
-            false => Err(ConfigError::format(p, "", format!("segment {i} out of range ({} segments)", d.len())).into()),
+            false => Err(ConfigError::format(
+                p,
+                "",
+                format!("segment {i} out of range ({} segments)", d.len()),
+            )
+            .into()),
         };
     }
     let (motion, cycles) = source_motion(source, model, beta)?;
@@ -275,7 +285,9 @@ pub fn segment_chi(source: &MotionSource, model: &BodyModel, beta: [f32; 8], wha
         .or(cycles.first())
         .copied()
         .ok_or_else(|| Error::Usage(format!("{what}: no gait cycle found in the motion")))?;
-    Ok(crate::motion::chi::encode(&crate::motion::chi::resample_canonical(&motion, model, a, b)))
+    Ok(crate::motion::chi::encode(
+        &crate::motion::chi::resample_canonical(&motion, model, a, b),
+    ))
 }
 
 /// Places the motion in the capture volume: a heading and an offset so that the root path is
@@ -595,7 +607,12 @@ pub fn run_with_truth(job: &SynthJob) -> Result<(SynthSummary, Warnings, SynthTr
             seconds: t0.elapsed().as_secs_f64(),
         },
         warnings,
-        SynthTruth { motion, rest: rest_v, joints: rest_j, weights: skin_w },
+        SynthTruth {
+            motion,
+            rest: rest_v,
+            joints: rest_j,
+            weights: skin_w,
+        },
     ))
 }
 

@@ -1,0 +1,158 @@
+//! The motion decoder: weight files, training, the shipped weights.
+
+use burn::tensor::{Tensor, TensorData};
+use complete4d::body::BodyModel;
+use complete4d::decoder::load::{ReferenceOutput, load, reference_output, save, shipped};
+use complete4d::decoder::model::{Cvae, DecoderConfig};
+use complete4d::decoder::train::{TrainConfig, train};
+use complete4d::motion::chi::{CHI_DIM, NUM_SLOTS};
+use complete4d::motion::dataset::{BuildOptions, build};
+
+use crate::common::fixture;
+
+fn small() -> DecoderConfig {
+    DecoderConfig {
+        latent: 16,
+        hidden: [32, 24],
+        basis: 8,
+    }
+}
+
+fn decode(m: &Cvae, seed: f32) -> Vec<f32> {
+    let device = m.basis().device();
+    let l = m.config.latent;
+    let z: Vec<f32> = (0..l).map(|i| ((i as f32 + seed) * 0.37).sin()).collect();
+    let b: Vec<f32> = (0..8).map(|i| 0.1 * i as f32 - 0.3).collect();
+    m.decode(
+        Tensor::from_data(TensorData::new(z, [1, l]), &device),
+        Tensor::from_data(TensorData::new(b, [1, 8]), &device),
+    )
+    .into_data()
+    .try_to_vec::<f32>()
+    .unwrap()
+}
+
+#[test]
+fn forward_shapes_hold() {
+    let device = complete4d::backend::autodiff_device();
+    let m = Cvae::new(&small(), &device);
+    let out = decode(&m, 0.0);
+    assert_eq!(out.len(), NUM_SLOTS * CHI_DIM);
+    let chi = Tensor::<3>::from_data(
+        TensorData::new(out.repeat(3), [3, NUM_SLOTS, CHI_DIM]),
+        &device,
+    );
+    let (mu, logvar) = m.encode(chi);
+    assert_eq!(mu.dims(), [3, 16]);
+    assert_eq!(logvar.dims(), [3, 16]);
+}
+
+#[test]
+fn save_load_round_trip_is_bit_exact() {
+    let device = complete4d::backend::autodiff_device();
+    let m = Cvae::new(&small(), &device);
+    let dir = tempfile::tempdir().unwrap();
+    save(&m, serde_json::json!({"note": "test"}), dir.path()).unwrap();
+    let (back, card) = load(dir.path(), &device).unwrap();
+    assert_eq!(card.config, small());
+    for s in [0.0, 1.5, -3.0] {
+        let (a, b) = (decode(&m, s), decode(&back, s));
+        assert!(
+            a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "decoded outputs differ"
+        );
+    }
+    // Saving the loaded model gives the same bytes.
+    let dir2 = tempfile::tempdir().unwrap();
+    save(&back, serde_json::json!({"note": "test"}), dir2.path()).unwrap();
+    let bytes = |d: &std::path::Path| std::fs::read(d.join("decoder.safetensors")).unwrap();
+    assert_eq!(bytes(dir.path()), bytes(dir2.path()));
+}
+
+#[test]
+fn loading_another_architecture_fails_clearly() {
+    let device = complete4d::backend::autodiff_device();
+    let m = Cvae::new(&small(), &device);
+    let dir = tempfile::tempdir().unwrap();
+    save(&m, serde_json::json!({}), dir.path()).unwrap();
+    let card = dir.path().join("decoder.json");
+    let text = std::fs::read_to_string(&card).unwrap();
+    std::fs::write(&card, text.replacen("32", "48", 1)).unwrap();
+    let e = load(dir.path(), &device).unwrap_err().to_string();
+    assert!(e.contains("does not match the architecture"), "{e}");
+    assert!(e.contains("decoder.safetensors"), "{e}");
+    // A card for another χ representation.
+    std::fs::write(
+        &card,
+        text.replace("\"num_slots\": 100", "\"num_slots\": 50"),
+    )
+    .unwrap();
+    let e = load(dir.path(), &device).unwrap_err().to_string();
+    assert!(e.contains("χ constants"), "{e}");
+    // No weights at all.
+    std::fs::remove_file(dir.path().join("decoder.safetensors")).unwrap();
+    let e = load(dir.path(), &device).unwrap_err().to_string();
+    assert!(e.contains("decoder.safetensors"), "{e}");
+}
+
+#[test]
+fn a_tiny_training_run_lowers_the_loss() {
+    let model = BodyModel::shipped().unwrap();
+    let opts = BuildOptions {
+        count: 40,
+        seed: 3,
+        calibration_bvh: vec![fixture("bvh/02_01.bvh")],
+        real_copies: 2,
+        threads: 2,
+    };
+    let (data, _) = build(&model, &opts, &|_| {}).unwrap();
+    let cfg = TrainConfig {
+        model: small(),
+        epochs_phase1: 12,
+        epochs_phase2: 1,
+        batch_phase1: 8,
+        batch_phase2: 8,
+        mesh_vertex_stride: 50,
+        checkpoint_every: 100,
+        ..Default::default()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let (_, state) = train(&data, &cfg, dir.path(), None, &|_, _, _, _| {}).unwrap();
+    let p1: Vec<_> = state.history.iter().filter(|e| e.phase == 1).collect();
+    assert_eq!(p1.len(), 12);
+    let (first, last) = (&p1[0].losses, &p1[p1.len() - 1].losses);
+    // Pose and translation reconstruction both fall.
+    assert!(last[0] < 0.8 * first[0], "pose {first:?} -> {last:?}");
+    assert!(last[1] < first[1], "translation {first:?} -> {last:?}");
+    let p2: Vec<_> = state.history.iter().filter(|e| e.phase == 2).collect();
+    assert_eq!(p2.len(), 1);
+    assert!(p2[0].losses.iter().all(|x| x.is_finite()));
+    assert!(
+        state
+            .history
+            .iter()
+            .all(|e| e.weights.iter().all(|w| w.is_finite() && *w > 0.0))
+    );
+}
+
+#[test]
+fn the_shipped_weights_reproduce_their_reference_output() {
+    let device = complete4d::backend::autodiff_device();
+    let (m, card) = shipped(&device).unwrap();
+    assert_eq!(card.config, DecoderConfig::default());
+    let stored: ReferenceOutput =
+        serde_json::from_str(complete4d::decoder::load::SHIPPED_REFERENCE).unwrap();
+    let now = reference_output(&m);
+    assert_eq!(now.z, stored.z);
+    assert_eq!(now.chi.len(), stored.chi.len());
+    let worst = now
+        .chi
+        .iter()
+        .zip(&stored.chi)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-4, "largest difference {worst}");
+    // The output is a motion: finite, and not constant.
+    assert!(now.chi.iter().all(|x| x.is_finite()));
+    assert!(now.chi.iter().any(|x| (x - now.chi[0]).abs() > 1e-3));
+}
