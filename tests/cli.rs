@@ -10,5 +10,6 @@ mod body_model;
 mod c3d_files;
 mod capture_folder;
 mod decoder;
+mod fit;
 mod motion;
 mod synth;

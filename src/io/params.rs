@@ -21,6 +21,9 @@ pub fn encode_npz(arrays: &[NamedArray]) -> std::io::Result<Vec<u8>> {
     let mut buf = Cursor::new(Vec::new());
     {
         let mut npz = NpzWriter::new(&mut buf);
+        // A fixed member time (the DOS epoch) so that equal arrays give equal files.
+        let options = npyz::zip::write::FileOptions::default()
+            .last_modified_time(npyz::zip::DateTime::default());
         for (name, shape, data) in arrays {
             if shape.iter().product::<u64>() != data.len() as u64 {
                 return Err(std::io::Error::other(format!(
@@ -29,7 +32,7 @@ pub fn encode_npz(arrays: &[NamedArray]) -> std::io::Result<Vec<u8>> {
                 )));
             }
             let mut w = npz
-                .array::<f32>(name, npyz::zip::write::FileOptions::default())?
+                .array::<f32>(name, options)?
                 .default_dtype()
                 .shape(shape)
                 .begin_nd()?;

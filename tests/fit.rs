@@ -1,0 +1,298 @@
+//! Completion (`fit`): recovery of a simulated truth, bad inputs, interrupted runs.
+
+use std::path::Path;
+
+use predicates::prelude::PredicateBooleanExt;
+
+use complete4d::body::BodyModel;
+use complete4d::capture::resample::DataSelection;
+use complete4d::eval::completion::errors_vs_truth;
+use complete4d::fit::{FitOptions, fit_segment};
+use complete4d::io::c3d_write::{C3dMarkers, write_c3d};
+use complete4d::synth::{MotionSource, RigToml, SynthBody, SynthJob, run_with_truth};
+use complete4d::warnings::Warnings;
+use complete4d::{Capture, CaptureOptions};
+
+use crate::common::{bin, fixture};
+
+/// A short simulated capture like the shipped sample: 13 scans at 10 fps, 300 points each.
+fn simulated(out: &Path, seed: u64) -> complete4d::synth::SynthTruth {
+    let mut rig = RigToml::default();
+    rig.scanner.rate_hz = 10.0;
+    rig.scanner.points_per_frame = 300;
+    let job = SynthJob {
+        motion: MotionSource::parse("gen:speed=1.3").unwrap(),
+        body: SynthBody::Beta([0.4, -0.3, 0.2, 0.0, 0.1, 0.0, -0.2, 0.0]),
+        rig,
+        seed,
+        duration_s: 1.2,
+        markers: true,
+        truth_meshes: false,
+        out: out.to_path_buf(),
+    };
+    run_with_truth(&job).unwrap().2
+}
+
+#[test]
+fn a_fit_recovers_the_simulated_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth = simulated(dir.path(), 5);
+    let cap = Capture::load(dir.path(), &CaptureOptions::default()).unwrap();
+    let seg = cap.segments[0].clone();
+    let device = complete4d::backend::autodiff_device();
+    let (decoder, _) = complete4d::decoder::load::shipped(&device).unwrap();
+    let model = BodyModel::shipped().unwrap();
+    let mut w = Warnings::new();
+    // Dense + markers, and markers only.
+    let both = fit_segment(&cap, &seg, &FitOptions::default(), &decoder, &model, &mut w).unwrap();
+    let (v_both, c_both) = errors_vs_truth(&both, &model, &truth);
+    let markers_only = FitOptions {
+        selection: DataSelection {
+            scans: false,
+            markers: true,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let mk = fit_segment(&cap, &seg, &markers_only, &decoder, &model, &mut w).unwrap();
+    let (v_mk, _) = errors_vs_truth(&mk, &model, &truth);
+    eprintln!(
+        "dense+markers: vertex {v_both:.1} mm, chamfer {c_both:.1} mm; markers only: vertex {v_mk:.1} mm"
+    );
+    assert!(
+        v_both < 45.0,
+        "dense+markers per-vertex error {v_both:.1} mm"
+    );
+    assert!(c_both < 25.0, "dense+markers Chamfer {c_both:.1} mm");
+    assert!(v_mk < 55.0, "markers-only per-vertex error {v_mk:.1} mm");
+    // A fit far off the data would not pass: the zero-motion decode is much worse.
+    let mut zero = both.clone();
+    zero.chi = complete4d::decoder::latent::decode_batch(&decoder, &[(vec![0.0; 64], [0.0; 8])])[0]
+        .chi
+        .clone();
+    zero.beta = [0.0; 8];
+    let (v_zero, _) = errors_vs_truth(&zero, &model, &truth);
+    assert!(
+        v_zero > v_both + 10.0,
+        "z = 0 gives {v_zero:.1} mm, the fit {v_both:.1} mm"
+    );
+}
+
+#[test]
+fn fit_writes_the_report_folders_and_the_run_is_deterministic() {
+    let out = tempfile::tempdir().unwrap();
+    let run = |o: &Path| {
+        bin()
+            .args(["-q", "fit"])
+            .arg(fixture("sample_capture"))
+            .args(["--no-scans", "-o"])
+            .arg(o)
+            .assert()
+            .success();
+    };
+    run(out.path());
+    let seg = out.path().join("cycle_01");
+    let meshes = std::fs::read_dir(seg.join("meshes")).unwrap().count();
+    assert_eq!(meshes, 100);
+    for f in ["params.npz", "report.json", "fit.png"] {
+        assert!(seg.join(f).is_file(), "{f}");
+    }
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(seg.join("report.json")).unwrap()).unwrap();
+    let per_marker = report["marker_residuals_mm"].as_object().unwrap();
+    assert_eq!(per_marker.len(), 16, "qualisys16 markers");
+    assert!(
+        report["fit"]["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|s| s["iterations"].as_u64().is_some())
+    );
+    let again = tempfile::tempdir().unwrap();
+    run(again.path());
+    let a = std::fs::read(seg.join("params.npz")).unwrap();
+    let b = std::fs::read(again.path().join("cycle_01/params.npz")).unwrap();
+    assert_eq!(a, b, "same inputs, same parameters");
+}
+
+fn capture_with(dir: &Path, calib: &str) {
+    std::fs::create_dir_all(dir).unwrap();
+    std::fs::write(dir.join("calib.toml"), calib).unwrap();
+}
+
+#[test]
+fn bad_inputs_give_clear_errors() {
+    let out = tempfile::tempdir().unwrap();
+    // An empty segment.
+    bin()
+        .args(["fit"])
+        .arg(fixture("sample_capture"))
+        .args(["--segment", "0.5:0.5", "-o"])
+        .arg(out.path())
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains("must be after start_s 0.5"));
+    // A segment outside the data: that segment fails, the others are written.
+    bin()
+        .args(["-q", "fit"])
+        .arg(fixture("sample_capture"))
+        .args([
+            "--no-scans",
+            "--segment",
+            "30:31",
+            "--segment",
+            "0:1.1",
+            "-o",
+        ])
+        .arg(out.path())
+        .assert()
+        .code(1)
+        .stderr(
+            predicates::str::contains("seg_01")
+                .and(predicates::str::contains("1 of 2 segments failed")),
+        );
+    assert!(!out.path().join("seg_01").exists());
+    assert!(out.path().join("seg_02/report.json").is_file());
+
+    // No data at all: a calibration and nothing else.
+    let empty = tempfile::tempdir().unwrap();
+    capture_with(empty.path(), "[scanner]\nrate_hz = 50.0\n");
+    bin()
+        .args(["fit"])
+        .arg(empty.path())
+        .args(["--segment", "0:1", "-o"])
+        .arg(out.path().join("empty"))
+        .assert()
+        .failure()
+        .stderr(predicates::str::contains(
+            "holds neither scans/ nor markers.c3d",
+        ));
+
+    // Markers all missing.
+    let gone = tempfile::tempdir().unwrap();
+    capture_with(
+        gone.path(),
+        "[scanner]\nrate_hz = 50.0\n[mocap]\nmarker_set = \"qualisys16\"\n",
+    );
+    let labels: Vec<String> = ["LFHD", "RFHD", "LASI", "RASI"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let frames = 100;
+    write_c3d(
+        &gone.path().join("markers.c3d"),
+        &C3dMarkers {
+            labels: &labels,
+            positions_m: &vec![[0.0; 3]; frames * labels.len()],
+            valid: &vec![false; frames * labels.len()],
+            rate_hz: 100.0,
+            first_frame: 1,
+            company: "test",
+            software: "test",
+        },
+    )
+    .unwrap();
+    bin()
+        .args(["fit"])
+        .arg(gone.path())
+        .args(["--segment", "0:0.9", "-o"])
+        .arg(out.path().join("gone"))
+        .assert()
+        .failure()
+        .stderr(
+            predicates::str::contains("markers.c3d")
+                .and(predicates::str::contains("no usable marker data")),
+        );
+
+    // NaN points: dropped and reported; a scan of NaN only leaves no data.
+    let nan = tempfile::tempdir().unwrap();
+    capture_with(nan.path(), "[scanner]\nrate_hz = 10.0\n");
+    std::fs::create_dir_all(nan.path().join("scans")).unwrap();
+    for k in 0..10 {
+        let body = "nan nan nan\n".repeat(20);
+        let ply = format!(
+            "ply\nformat ascii 1.0\nelement vertex 20\nproperty float x\nproperty float y\nproperty float z\nend_header\n{body}"
+        );
+        std::fs::write(nan.path().join(format!("scans/frame_{k:05}.ply")), ply).unwrap();
+    }
+    bin()
+        .args(["fit"])
+        .arg(nan.path())
+        .args(["--segment", "0:0.9", "-o"])
+        .arg(out.path().join("nan"))
+        .assert()
+        .failure()
+        .stderr(
+            predicates::str::contains("non-finite coordinates dropped")
+                .and(predicates::str::contains("no observation falls inside")),
+        );
+}
+
+#[test]
+fn an_interrupted_run_leaves_no_partial_segment() {
+    let out = tempfile::tempdir().unwrap();
+    let exe = assert_cmd::cargo::cargo_bin("complete4d");
+    let mut child = std::process::Command::new(exe)
+        .args(["-q", "fit"])
+        .arg(fixture("sample_capture"))
+        .args([
+            "--no-scans",
+            "--segment",
+            "0:1.1",
+            "--segment",
+            "0.05:1.15",
+            "-o",
+        ])
+        .arg(out.path())
+        .spawn()
+        .unwrap();
+    // Stop it while the first segment is being written or fitted.
+    let t0 = std::time::Instant::now();
+    while t0.elapsed().as_secs() < 60 {
+        let started = std::fs::read_dir(out.path())
+            .map(|d| d.count() > 0)
+            .unwrap_or(false);
+        if started {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let _ = child.kill();
+    let _ = child.wait();
+    // Every visible segment folder is complete; unfinished work only sits under a hidden name.
+    for e in std::fs::read_dir(out.path()).unwrap() {
+        let e = e.unwrap();
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with('.') || !e.path().is_dir() {
+            continue;
+        }
+        let meshes = std::fs::read_dir(e.path().join("meshes")).unwrap().count();
+        assert_eq!(meshes, 100, "{name}");
+        assert!(e.path().join("report.json").is_file(), "{name}");
+    }
+    // A rerun completes and clears the leftovers.
+    bin()
+        .args(["-q", "fit"])
+        .arg(fixture("sample_capture"))
+        .args([
+            "--no-scans",
+            "--segment",
+            "0:1.1",
+            "--segment",
+            "0.05:1.15",
+            "-o",
+        ])
+        .arg(out.path())
+        .assert()
+        .success();
+    let names: Vec<String> = std::fs::read_dir(out.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.ends_with(".partial")), "{names:?}");
+    assert!(
+        out.path().join("seg_01/report.json").is_file()
+            && out.path().join("seg_02/report.json").is_file()
+    );
+}
