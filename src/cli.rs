@@ -60,7 +60,7 @@ pub enum EvalCmd {
         /// Dataset.
         #[arg(long)]
         dataset: PathBuf,
-        /// Decoder folders to compare (label=DIR or DIR; default: the shipped decoder).
+        /// Decoder folders to compare (label=DIR or DIR; `shipped` is the embedded decoder, the default).
         #[arg(long)]
         decoder: Vec<String>,
         /// Evaluate at most this many test segments.
@@ -81,7 +81,8 @@ pub enum EvalCmd {
         /// Decoder folder; default: the shipped decoder.
         #[arg(long)]
         decoder: Option<PathBuf>,
-        /// Grid: full (the seed's), or quick (100 frames, M = 0 and 10000 only).
+        /// Grid: full (the seed's), quick (100 frames, M = 0 and 10000 only), or cells
+        /// POINTS:FRAMES:m|n separated by commas (m: with markers, n: without).
         #[arg(long, default_value = "full")]
         grid: String,
         /// Work folder for the simulated captures.

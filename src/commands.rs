@@ -335,7 +335,7 @@ pub fn eval(cmd: crate::cli::EvalCmd, quiet: bool) -> anyhow::Result<()> {
             tracing::info!("PCA fitted in {:.1} s", t0.elapsed().as_secs_f64());
             let mut decoders = Vec::new();
             let specs = if decoder.is_empty() {
-                vec!["decoder=models/decoder".to_string()]
+                vec!["decoder (shipped)=shipped".to_string()]
             } else {
                 decoder
             };
@@ -343,7 +343,11 @@ pub fn eval(cmd: crate::cli::EvalCmd, quiet: bool) -> anyhow::Result<()> {
                 let (label, dir) = spec
                     .split_once('=')
                     .map_or((spec.as_str(), spec.as_str()), |(a, b)| (a, b));
-                let (m, _) = complete4d::decoder::load::load(Path::new(dir), &device)?;
+                let (m, _) = if dir == "shipped" {
+                    complete4d::decoder::load::shipped(&device)?
+                } else {
+                    complete4d::decoder::load::load(Path::new(dir), &device)?
+                };
                 decoders.push((label.to_string(), m));
             }
             let mut methods: Vec<(String, Method)> =
@@ -394,7 +398,29 @@ pub fn eval(cmd: crate::cli::EvalCmd, quiet: bool) -> anyhow::Result<()> {
                     .into_iter()
                     .filter(|c| c.frames == 100 && (c.points == 0 || c.points == 10_000))
                     .collect(),
-                other => return Err(Error::Usage(format!("--grid {other}: full or quick")).into()),
+                cells => cells
+                    .split(',')
+                    .map(|c| {
+                        let f: Vec<&str> = c.trim().split(':').collect();
+                        let bad = || {
+                            Error::Usage(format!(
+                                "--grid: cell {c:?} is not POINTS:FRAMES:m|n (or full, quick)"
+                            ))
+                        };
+                        match f.as_slice() {
+                            [p, fr, m] if *m == "m" || *m == "n" => Ok(Config {
+                                points: p.parse().map_err(|_| bad())?,
+                                frames: fr
+                                    .parse::<usize>()
+                                    .ok()
+                                    .filter(|k| (2..=100).contains(k))
+                                    .ok_or_else(bad)?,
+                                markers: *m == "m",
+                            }),
+                            _ => Err(bad()),
+                        }
+                    })
+                    .collect::<Result<Vec<_>, _>>()?,
             };
             let bar = crate::progress_bar(0, "fits", quiet);
             let results = run(&dataset, count, &grid, &dec, &work, &base, &|i, n| {

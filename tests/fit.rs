@@ -296,3 +296,42 @@ fn an_interrupted_run_leaves_no_partial_segment() {
             && out.path().join("seg_02/report.json").is_file()
     );
 }
+
+#[test]
+fn a_low_frame_rate_selection_keeps_that_many_slots() {
+    use complete4d::capture::resample::resample_segment;
+    let dir = tempfile::tempdir().unwrap();
+    simulated(dir.path(), 2);
+    let cap = Capture::load(dir.path(), &CaptureOptions::default()).unwrap();
+    let seg = cap.segments[0].clone();
+    for k in [2usize, 5, 8] {
+        let sel = DataSelection {
+            scans: true,
+            markers: true,
+            frames: Some(k),
+            ..Default::default()
+        };
+        let d = resample_segment(&cap, &seg, &sel).unwrap();
+        let scan_slots: Vec<usize> = (0..100).filter(|&i| d.scans[i].is_some()).collect();
+        let marker_slots: Vec<usize> = (0..100).filter(|&i| d.markers[i].is_some()).collect();
+        assert_eq!(scan_slots.len(), k, "{k} frames: {scan_slots:?}");
+        assert_eq!(
+            marker_slots, scan_slots,
+            "markers use the kept frames' slots"
+        );
+        assert_eq!(scan_slots[0], 0);
+    }
+    // Without a selection the 10 fps scans fill about one slot in eight.
+    let d = resample_segment(
+        &cap,
+        &seg,
+        &DataSelection {
+            scans: true,
+            markers: false,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let n = d.scans.iter().filter(|s| s.is_some()).count();
+    assert!((10..=14).contains(&n), "{n} slots");
+}

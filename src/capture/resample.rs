@@ -145,7 +145,7 @@ pub fn resample_segment(
         }
         _ => vec![true; NUM_SLOTS],
     };
-    let allowed: Vec<bool> = allowed
+    let mut allowed: Vec<bool> = allowed
         .iter()
         .enumerate()
         .map(|(k, a)| *a && seg.start_s + (times[k] as f64) <= observe_until + 1e-9)
@@ -182,10 +182,35 @@ pub fn resample_segment(
                 }
             }
         }
-        for (fi, f) in frames.iter().enumerate() {
-            let k = (((f.time_s - seg.start_s) / dur) * (NUM_SLOTS - 1) as f64).round();
-            if (0.0..NUM_SLOTS as f64).contains(&k) {
-                chosen.entry(k as usize).or_insert(fi);
+        let slot_of = |t: f64| {
+            let k = (((t - seg.start_s) / dur) * (NUM_SLOTS - 1) as f64).round();
+            (0.0..NUM_SLOTS as f64).contains(&k).then_some(k as usize)
+        };
+        if sel.frames.is_some() {
+            // K frames: the frame nearest to each of the K uniformly spaced slots, placed at the
+            // slot nearest to its own time; the markers then use the same slots.
+            let mut kept = vec![false; NUM_SLOTS];
+            for k in (0..NUM_SLOTS).filter(|&k| allowed[k]) {
+                let t = seg.start_s + times[k] as f64;
+                let nearest = frames
+                    .iter()
+                    .enumerate()
+                    .min_by(|a, b| (a.1.time_s - t).abs().total_cmp(&(b.1.time_s - t).abs()));
+                if let Some((fi, f)) = nearest {
+                    if let Some(k2) = slot_of(f.time_s) {
+                        chosen.entry(k2).or_insert(fi);
+                        kept[k2] = seg.start_s + (times[k2] as f64) <= observe_until + 1e-9;
+                    }
+                }
+            }
+            if !frames.is_empty() {
+                allowed = kept;
+            }
+        } else {
+            for (fi, f) in frames.iter().enumerate() {
+                if let Some(k) = slot_of(f.time_s) {
+                    chosen.entry(k).or_insert(fi);
+                }
             }
         }
         for (k, fi) in chosen {

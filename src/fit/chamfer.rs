@@ -7,7 +7,9 @@
 //! between the scan points S and the model vertices V of one time slot: both directions, squared
 //! distances, means (so both directions weigh the same whatever the point counts). ρ(x) = x for
 //! the plain Chamfer; the robust variant is Geman–McClure, ρ(x) = c²x / (c² + x) with c = 5 cm, so
-//! that outliers, clutter and holes in the scan pull with a bounded force. The fit's data term
+//! that outliers, clutter and holes in the scan pull with a bounded force (graduated: the first
+//! rounds of the early fit stages use a wider c, up to 30 cm, so that a far start still feels the
+//! whole scan). The fit's data term
 //! is the mean of CD over the slots that have a scan. Reports quote the plain, unsquared variant in
 //! mm: the mean over both directions of the nearest-neighbour distance.
 //!

@@ -115,10 +115,10 @@ impl Default for FitOptions {
             fine_points: 4000,
             z_samples: 3,
             robust_m: 0.05,
-            prior_z: 2e-3,
-            prior_beta: 2e-3,
+            prior_z: 2e-4,
+            prior_beta: 2e-4,
             placement: None,
-            refine_iters: 0,
+            refine_iters: 150,
             refine_smooth: 10.0,
             refine_anchor: 0.1,
             seed: 1,
@@ -728,8 +728,13 @@ pub fn fit_segment(
     let mut beta = beta;
     let mut rigid: [f64; 4] = std::array::from_fn(|k| p[72 + k]);
     if opts.refine_iters > 0 {
-        // Per-slot refinement: χ itself, starting from and held near the prior fit's.
-        let last = stages.last().unwrap_or(first);
+        // Per-slot refinement: χ itself, starting from and held near the prior fit's; with scans
+        // at the coarse stage's resolution (12,400 unknowns make each evaluation heavier).
+        let last = stages
+            .iter()
+            .find(|s| s.name == "coarse")
+            .or(stages.last())
+            .unwrap_or(first);
         let mut probe = make(last, &aligns[ai], zero_w);
         with_placement(&mut probe);
         let mut w = balanced(&mut probe, &p, last.dense, have_markers, opts);
@@ -744,12 +749,12 @@ pub fn fit_segment(
         let mut q: Vec<f64> = chi.iter().map(|x| *x as f64).collect();
         q.extend_from_slice(&p[64..]);
         debug_assert_eq!(q.len(), obj.num_params());
-        let outer = if last.dense { 2 } else { 1 };
+        let outer = if last.dense { 3 } else { 1 };
         let (q, log) = run_stage(
             Arc::new(obj),
             q,
             outer,
-            opts.refine_iters,
+            opts.refine_iters.div_ceil(outer as u64),
             (opts.robust_m, opts.robust_m),
             "refine",
         )?;
