@@ -43,21 +43,22 @@ fn centre(data: &SlotData, k: usize, pelvis_only: bool) -> Option<Vec3> {
     let mut pts = Vec::new();
     if let Some(m) = &data.markers[k] {
         for (j, o) in m.iter().enumerate() {
-            if let Some(p) = o {
-                if !pelvis_only || PELVIS.contains(&data.marker_labels[j].as_str()) {
-                    pts.push(*p);
-                }
+            if let Some(p) = o
+                && (!pelvis_only || PELVIS.contains(&data.marker_labels[j].as_str()))
+            {
+                pts.push(*p);
             }
         }
     }
-    if pts.is_empty() && !pelvis_only {
-        if let Some(s) = &data.scans[k] {
-            // Above-knee points approximate the trunk better than the whole cloud.
-            let lo = s.iter().map(|p| p[2]).fold(f32::MAX, f32::min);
-            pts.extend(s.iter().filter(|p| p[2] > lo + 0.7).copied());
-            if pts.is_empty() {
-                pts.extend(s.iter().copied());
-            }
+    if pts.is_empty()
+        && !pelvis_only
+        && let Some(s) = &data.scans[k]
+    {
+        // Above-knee points approximate the trunk better than the whole cloud.
+        let lo = s.iter().map(|p| p[2]).fold(f32::MAX, f32::min);
+        pts.extend(s.iter().filter(|p| p[2] > lo + 0.7).copied());
+        if pts.is_empty() {
+            pts.extend(s.iter().copied());
         }
     }
     mean(&pts)
@@ -99,7 +100,8 @@ pub fn initial_alignments(data: &SlotData, up: Vec3) -> Vec<Alignment> {
                     -0.5 * std::f32::consts::PI,
                 ]
             } else {
-                &[0.0, 0.785, 1.571, 2.356, 3.142, -2.356, -1.571, -0.785]
+                const Q: f32 = std::f32::consts::FRAC_PI_4;
+                &[0.0, Q, 2.0 * Q, 3.0 * Q, 4.0 * Q, -3.0 * Q, -2.0 * Q, -Q]
             };
             steps.iter().map(|s| base + s).collect()
         }

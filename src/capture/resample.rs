@@ -114,7 +114,7 @@ pub fn resample_segment(
 ) -> Result<SlotData, Error> {
     let place = format!("segment {}", seg.name);
     let dur = seg.duration_s();
-    if dur < 0.3 || dur > 3.0 {
+    if !(0.3..=3.0).contains(&dur) {
         return Err(CaptureError::format(
             &cap.root,
             place,
@@ -176,10 +176,9 @@ pub fn resample_segment(
                 .iter()
                 .enumerate()
                 .min_by(|a, b| (a.1.time_s - t).abs().total_cmp(&(b.1.time_s - t).abs()))
+                && (f.time_s - t).abs() <= half + 1e-9
             {
-                if (f.time_s - t).abs() <= half + 1e-9 {
-                    chosen.insert(k, fi);
-                }
+                chosen.insert(k, fi);
             }
         }
         let slot_of = |t: f64| {
@@ -196,11 +195,11 @@ pub fn resample_segment(
                     .iter()
                     .enumerate()
                     .min_by(|a, b| (a.1.time_s - t).abs().total_cmp(&(b.1.time_s - t).abs()));
-                if let Some((fi, f)) = nearest {
-                    if let Some(k2) = slot_of(f.time_s) {
-                        chosen.entry(k2).or_insert(fi);
-                        kept[k2] = seg.start_s + (times[k2] as f64) <= observe_until + 1e-9;
-                    }
+                if let Some((fi, f)) = nearest
+                    && let Some(k2) = slot_of(f.time_s)
+                {
+                    chosen.entry(k2).or_insert(fi);
+                    kept[k2] = seg.start_s + (times[k2] as f64) <= observe_until + 1e-9;
                 }
             }
             if !frames.is_empty() {

@@ -83,7 +83,7 @@ pub fn cycle_from_markers(cap: &Capture) -> Result<Segment, Error> {
     for w in onsets.windows(2) {
         let d = w[1] - w[0];
         if (0.6..2.0).contains(&d) {
-            return Segment::new("cycle", w[0], w[1]).map_err(|e| Error::Processing(e));
+            return Segment::new("cycle", w[0], w[1]).map_err(Error::Processing);
         }
     }
     Err(CaptureError::format(
@@ -169,15 +169,15 @@ pub fn run_trial(
             continue;
         }
         for (i, m) in held_set.markers.iter().enumerate() {
-            if let Some(j) = mk.labels.iter().position(|l| l == &m.label) {
-                if let Some(o) = mk.position(f as usize, j) {
-                    let p = pos[k][i];
-                    s += (((o[0] - p[0]).powi(2) + (o[1] - p[1]).powi(2) + (o[2] - p[2]).powi(2))
-                        as f64)
-                        .sqrt()
-                        * 1000.0;
-                    cnt += 1;
-                }
+            if let Some(j) = mk.labels.iter().position(|l| l == &m.label)
+                && let Some(o) = mk.position(f as usize, j)
+            {
+                let p = pos[k][i];
+                s += (((o[0] - p[0]).powi(2) + (o[1] - p[1]).powi(2) + (o[2] - p[2]).powi(2))
+                    as f64)
+                    .sqrt()
+                    * 1000.0;
+                cnt += 1;
             }
         }
     }

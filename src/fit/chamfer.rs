@@ -91,7 +91,7 @@ pub fn pairs(scan: &ScanSlot, verts: &[[f32; 3]]) -> Pairs {
             tree.query(p)
                 .nearest_one::<SquaredEuclidean<f32>>()
                 .execute()
-                .item as u32
+                .item
         })
         .collect();
     let model_to_scan = verts.iter().map(|v| scan.nearest(v).0 as u32).collect();

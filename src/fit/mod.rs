@@ -354,8 +354,9 @@ fn scans_for(data: &SlotData, cap_points: Option<usize>, seed: u64) -> Vec<Optio
             s.as_ref().filter(|p| !p.is_empty()).map(|pts| {
                 let pts = match cap_points.filter(|&c| pts.len() > c) {
                     Some(c) => {
-                        let mut rng =
-                            rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ (k as u64 + 1) * 0x9E37);
+                        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+                            seed ^ ((k as u64 + 1) * 0x9E37),
+                        );
                         let mut keep = sample(&mut rng, pts.len(), c).into_vec();
                         keep.sort_unstable();
                         keep.iter().map(|&i| pts[i]).collect()

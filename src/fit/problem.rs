@@ -46,6 +46,9 @@ pub struct FreeChi {
     pub anchor_w: f64,
 }
 
+/// One slot's Chamfer: slot, value, per-vertex gradient, refreshed pairs.
+type SlotChamfer = (usize, f64, Vec<[f32; 3]>, Option<Pairs>);
+
 /// Weights of the terms.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Weights {
@@ -275,40 +278,39 @@ impl Objective {
                     .collect()
             };
             // Two threads over the slots.
-            let results: Vec<(usize, f64, Vec<[f32; 3]>, Option<Pairs>)> =
-                std::thread::scope(|s| {
-                    let chunks: Vec<Vec<usize>> = (0..2)
-                        .map(|w| scan_slots.iter().copied().skip(w).step_by(2).collect())
-                        .collect();
-                    let handles: Vec<_> = chunks
-                        .into_iter()
-                        .map(|slots| {
-                            let old = &st.pairs;
-                            let verts_of = &verts_of;
-                            s.spawn(move || {
-                                slots
-                                    .into_iter()
-                                    .filter_map(|k| {
-                                        let scan = self.scans[k].as_ref()?;
-                                        let verts = verts_of(k);
-                                        let fresh = if refresh || old[k].is_none() {
-                                            Some(pairs(scan, &verts))
-                                        } else {
-                                            None
-                                        };
-                                        let pr = fresh.as_ref().or(old[k].as_ref())?;
-                                        let (val, g) = chamfer_with_pairs(scan, &verts, pr, robust);
-                                        Some((k, val, g, fresh))
-                                    })
-                                    .collect::<Vec<_>>()
-                            })
+            let results: Vec<SlotChamfer> = std::thread::scope(|s| {
+                let chunks: Vec<Vec<usize>> = (0..2)
+                    .map(|w| scan_slots.iter().copied().skip(w).step_by(2).collect())
+                    .collect();
+                let handles: Vec<_> = chunks
+                    .into_iter()
+                    .map(|slots| {
+                        let old = &st.pairs;
+                        let verts_of = &verts_of;
+                        s.spawn(move || {
+                            slots
+                                .into_iter()
+                                .filter_map(|k| {
+                                    let scan = self.scans[k].as_ref()?;
+                                    let verts = verts_of(k);
+                                    let fresh = if refresh || old[k].is_none() {
+                                        Some(pairs(scan, &verts))
+                                    } else {
+                                        None
+                                    };
+                                    let pr = fresh.as_ref().or(old[k].as_ref())?;
+                                    let (val, g) = chamfer_with_pairs(scan, &verts, pr, robust);
+                                    Some((k, val, g, fresh))
+                                })
+                                .collect::<Vec<_>>()
                         })
-                        .collect();
-                    handles
-                        .into_iter()
-                        .flat_map(|h| h.join().unwrap_or_default())
-                        .collect()
-                });
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .flat_map(|h| h.join().unwrap_or_default())
+                    .collect()
+            });
             let ns = scan_slots.len() as f32;
             let mut grad = vec![0.0f32; NUM_SLOTS * n * 3];
             let mut dense = 0.0f64;
@@ -328,19 +330,19 @@ impl Objective {
             let g = Tensor::<3>::from_data(TensorData::new(grad, [NUM_SLOTS, n, 3]), d);
             total = total + (v * g).sum().mul_scalar(self.weights.dense as f32);
         }
-        if let (Some(mt), Some((obs, mask, count))) = (&self.markers, &self.marker_obs) {
-            if self.weights.mocap > 0.0 {
-                let m = to_capture(match &delta {
-                    Some(dl) => {
-                        mt.posed_displaced(beta.clone(), dl.clone().reshape([mt.len(), 3]), &skel)
-                    }
-                    None => mt.posed(beta.clone(), &skel),
-                });
-                let r = (m - obs.clone()) * mask.clone();
-                let l = (r.clone() * r).sum().div_scalar(count.max(1.0));
-                terms.mocap = values(l.clone().detach())[0] as f64;
-                total = total + l.mul_scalar(self.weights.mocap as f32);
-            }
+        if let (Some(mt), Some((obs, mask, count))) = (&self.markers, &self.marker_obs)
+            && self.weights.mocap > 0.0
+        {
+            let m = to_capture(match &delta {
+                Some(dl) => {
+                    mt.posed_displaced(beta.clone(), dl.clone().reshape([mt.len(), 3]), &skel)
+                }
+                None => mt.posed(beta.clone(), &skel),
+            });
+            let r = (m - obs.clone()) * mask.clone();
+            let l = (r.clone() * r).sum().div_scalar(count.max(1.0));
+            terms.mocap = values(l.clone().detach())[0] as f64;
+            total = total + l.mul_scalar(self.weights.mocap as f32);
         }
         if self.weights.time > 0.0 {
             let phi = chi
@@ -440,10 +442,10 @@ impl FitProblem {
             Ok(s) => s,
             Err(poisoned) => poisoned.into_inner(),
         };
-        if let Some((q, c, g, _)) = &st.cache {
-            if q.as_slice() == p {
-                return (*c, g.clone());
-            }
+        if let Some((q, c, g, _)) = &st.cache
+            && q.as_slice() == p
+        {
+            return (*c, g.clone());
         }
         let (c, g, terms) = self.obj.evaluate(p, &mut st);
         st.history.push(terms);

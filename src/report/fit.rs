@@ -215,11 +215,11 @@ pub fn write_segment(
                 let mut s = 0.0;
                 let mut n = 0;
                 for (i, m) in set.markers.iter().enumerate() {
-                    if let Some(j) = fit.data.marker_labels.iter().position(|l| l == &m.label) {
-                        if let Some(o) = row[j] {
-                            s += dist(&o, &pos[k][i]) * 1000.0;
-                            n += 1;
-                        }
+                    if let Some(j) = fit.data.marker_labels.iter().position(|l| l == &m.label)
+                        && let Some(o) = row[j]
+                    {
+                        s += dist(&o, &pos[k][i]) * 1000.0;
+                        n += 1;
                     }
                 }
                 if n > 0 {
