@@ -174,6 +174,9 @@ pub struct TuningArgs {
     /// Refinement: weight of the pull towards the prior fit's χ.
     #[arg(long)]
     pub refine_anchor: Option<f64>,
+    /// Refinement runs only when at least this many of the 100 slots carry data (default 10).
+    #[arg(long)]
+    pub refine_min_slots: Option<usize>,
 }
 
 /// `sample` arguments.

@@ -519,6 +519,7 @@ fn apply_tuning(
     o.refine_iters = t.refine.unwrap_or(o.refine_iters);
     o.refine_smooth = t.refine_smooth.unwrap_or(o.refine_smooth);
     o.refine_anchor = t.refine_anchor.unwrap_or(o.refine_anchor);
+    o.refine_min_slots = t.refine_min_slots.unwrap_or(o.refine_min_slots);
     Ok(())
 }
 

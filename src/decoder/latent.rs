@@ -223,8 +223,11 @@ mod tests {
         let chi_b = a[1].chi.clone();
         let path = interpolate(&dec, (&chi_a, [0.0; 8]), (&chi_b, [1.0; 8]), 5).unwrap();
         assert_eq!(path.len(), 5);
-        assert_eq!(path[0].z, encode_mean(&dec, &chi_a));
-        assert_eq!(path[4].z, encode_mean(&dec, &chi_b));
+        // Equal up to rounding: a batched matrix product may sum in another order.
+        let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
+        assert!(close(&path[0].z, &encode_mean(&dec, &chi_a)));
+        assert!(close(&path[4].z, &encode_mean(&dec, &chi_b)));
+        assert!(!close(&path[0].z, &path[4].z));
         assert_eq!(path[2].beta, [0.5; 8]);
         assert!(interpolate(&dec, (&chi_a, [0.0; 8]), (&chi_b, [0.0; 8]), 1).is_err());
         assert!(monotone(&[1.0, 1.0, 2.0]) && monotone(&[3.0, 2.0]) && !monotone(&[1.0, 2.0, 1.0]));

@@ -208,7 +208,19 @@ pub fn gradnorm_update(
     }
     let sum: f32 = weights.iter().sum();
     for w in weights.iter_mut() {
-        *w = (*w * n as f32 / sum).clamp(1e-6, n as f32);
+        *w = (*w * n as f32 / sum).clamp(1e-9, n as f32);
+    }
+}
+
+/// The weights applied to the loss terms. Phase 1: GradNorm's weights as they are. Phase 2: their
+/// ratios, with the spatial term's weight held at 1, so the mesh loss keeps its scale in metres
+/// against the fixed ω_KL (seed §4.3: ω_KL is tied to that scale). Normalised to a sum of 2, the
+/// mesh term's gradient is 10⁵ times the time term's, GradNorm shrinks ω_spatial to ~10⁻⁵, and the
+/// KL term takes over: measured, the mesh loss rose from 5.0·10³ to 6.8·10³ in one epoch.
+pub fn applied_weights(phase: u8, weights: &[f32]) -> Vec<f32> {
+    match (phase, weights.first()) {
+        (2, Some(&w0)) if w0 > 0.0 => weights.iter().map(|w| w / w0).collect(),
+        _ => weights.to_vec(),
     }
 }
 
@@ -364,9 +376,10 @@ pub fn train(
                 cfg.gradnorm_alpha,
                 cfg.gradnorm_step,
             );
-            let mut total = grads[0].clone().mul_scalar(state.weights[0]);
+            let applied = applied_weights(phase, &state.weights);
+            let mut total = grads[0].clone().mul_scalar(applied[0]);
             for i in 1..n_tasks {
-                total = total + grads[i].clone().mul_scalar(state.weights[i]);
+                total = total + grads[i].clone().mul_scalar(applied[i]);
             }
             let kl_t = kl(mu, logvar);
             let kl_v = scalar(kl_t.clone().detach());
@@ -398,8 +411,8 @@ pub fn train(
         };
         let msg = names
             .iter()
-            .zip(log.losses.iter().zip(&log.weights))
-            .map(|(n, (l, w))| format!("{n} {l:.4} (ω {w:.2})"))
+            .zip(log.losses.iter().zip(&applied_weights(phase, &log.weights)))
+            .map(|(n, (l, w))| format!("{n} {l:.4} (ω {w:.3})"))
             .chain(std::iter::once(format!("KL {:.1}", log.kl)))
             .collect::<Vec<_>>()
             .join(", ");
@@ -505,17 +518,20 @@ pub fn plot_history(state: &TrainState, out: &Path) -> Result<(), Error> {
                 color: colors[i],
                 points: rows
                     .iter()
-                    .map(|h| (h.epoch as f64, h.weights[i] as f64))
+                    .map(|h| {
+                        let w = applied_weights(phase, &h.weights);
+                        (h.epoch as f64, w.get(i).copied().unwrap_or(0.0) as f64)
+                    })
                     .collect(),
                 dots: false,
             })
             .collect();
         panels.push(Panel {
-            title: format!("phase {phase} GradNorm weights"),
+            title: format!("phase {phase} GradNorm weights (applied)"),
             x_label: "epoch".into(),
             y_label: "ω".into(),
             series: wseries,
-            log_y: false,
+            log_y: phase == 2,
         });
     }
     line_charts(out, &panels, 2, (480, 320))?;

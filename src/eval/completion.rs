@@ -242,5 +242,26 @@ pub fn table(results: &[CellResult]) -> String {
             let _ = writeln!(s, "{row}");
         }
     }
+    let _ = writeln!(
+        s,
+        "\nfit wall time split (s, mean over segments)\n{:>6} {:>6} {:>8} {:>8} {:>14} {:>8} {:>12}",
+        "points", "frames", "markers", "total", "decoder+body", "Chamfer", "load+L-BFGS"
+    );
+    for (c, v) in &by {
+        let total = mean(v, &|r| r.seconds);
+        let model = mean(v, &|r| r.model_s);
+        let chamfer = mean(v, &|r| r.chamfer_s);
+        let _ = writeln!(
+            s,
+            "{:>6} {:>6} {:>8} {:>8.2} {:>14.2} {:>8.2} {:>12.2}",
+            c.points,
+            c.frames,
+            if c.markers { "yes" } else { "no" },
+            total,
+            model,
+            chamfer,
+            total - model - chamfer
+        );
+    }
     s
 }

@@ -89,6 +89,9 @@ pub struct FitOptions {
     pub refine_smooth: f64,
     /// Refinement: weight of the mean squared distance to the prior fit's χ.
     pub refine_anchor: f64,
+    /// Refinement runs only when at least this many slots carry data: with fewer, the free χ
+    /// follows a handful of observations and the empty slots in between drift.
+    pub refine_min_slots: usize,
     /// Seed.
     pub seed: u64,
 }
@@ -121,6 +124,7 @@ impl Default for FitOptions {
             refine_iters: 150,
             refine_smooth: 10.0,
             refine_anchor: 0.1,
+            refine_min_slots: 10,
             seed: 1,
         }
     }
@@ -728,7 +732,17 @@ pub fn fit_segment(
         .unwrap_or_default();
     let mut beta = beta;
     let mut rigid: [f64; 4] = std::array::from_fn(|k| p[72 + k]);
-    if opts.refine_iters > 0 {
+    let filled_slots = (0..NUM_SLOTS)
+        .filter(|&k| data.scans[k].is_some() || data.markers[k].is_some())
+        .count();
+    if opts.refine_iters > 0 && filled_slots < opts.refine_min_slots {
+        tracing::info!(
+            "{}: refinement skipped: {filled_slots} slots carry data (fewer than {})",
+            seg.name,
+            opts.refine_min_slots
+        );
+    }
+    if opts.refine_iters > 0 && filled_slots >= opts.refine_min_slots {
         // Per-slot refinement: χ itself, starting from and held near the prior fit's; with scans
         // at the coarse stage's resolution (12,400 unknowns make each evaluation heavier).
         let last = stages
