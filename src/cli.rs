@@ -232,7 +232,7 @@ pub struct TrainArgs {
     /// Output folder (decoder.safetensors, decoder.json, loss curves, checkpoints/).
     #[arg(short, long, default_value = "models/decoder")]
     pub out: PathBuf,
-    /// Resume from a checkpoint folder.
+    /// Resume from a checkpoint folder (its stored configuration is used; `--config` is ignored).
     #[arg(long)]
     pub resume: Option<PathBuf>,
     /// Override the phase-1 epochs.

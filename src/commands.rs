@@ -180,6 +180,13 @@ pub fn train(a: crate::cli::TrainArgs, quiet: bool) -> anyhow::Result<()> {
     let device = complete4d::backend::autodiff_device();
     let (mut cfg, resume) = match &a.resume {
         Some(dir) => {
+            if let Some(p) = &a.config {
+                tracing::warn!(
+                    "{}: ignored: a resumed run keeps the configuration stored in {}",
+                    p.display(),
+                    dir.display()
+                );
+            }
             let (m, s, c) = read_checkpoint(dir, &device)?;
             (c, Some((m, s)))
         }

@@ -529,7 +529,7 @@ pub fn plot_history(state: &TrainState, out: &Path) -> Result<(), Error> {
         panels.push(Panel {
             title: format!("phase {phase} GradNorm weights (applied)"),
             x_label: "epoch".into(),
-            y_label: "ω".into(),
+            y_label: "weight".into(),
             series: wseries,
             log_y: phase == 2,
         });
