@@ -59,12 +59,13 @@ fn a_fit_recovers_the_simulated_truth() {
     eprintln!(
         "dense+markers: vertex {v_both:.1} mm, chamfer {c_both:.1} mm; markers only: vertex {v_mk:.1} mm"
     );
+    // Measured: 2.5 mm, 2.4 mm and 1.8 mm; the bounds leave room for other platforms' rounding.
     assert!(
-        v_both < 45.0,
+        v_both < 12.0,
         "dense+markers per-vertex error {v_both:.1} mm"
     );
-    assert!(c_both < 25.0, "dense+markers Chamfer {c_both:.1} mm");
-    assert!(v_mk < 55.0, "markers-only per-vertex error {v_mk:.1} mm");
+    assert!(c_both < 10.0, "dense+markers Chamfer {c_both:.1} mm");
+    assert!(v_mk < 12.0, "markers-only per-vertex error {v_mk:.1} mm");
     // A fit far off the data would not pass: the zero-motion decode is much worse.
     let mut zero = both.clone();
     zero.chi = complete4d::decoder::latent::decode_batch(&decoder, &[(vec![0.0; 64], [0.0; 8])])[0]

@@ -296,6 +296,13 @@ pub fn calibrate_template(reals: &[(String, Motion, Cycle)], model: &BodyModel) 
     GaitTemplate::calibrate(&good, model)
 }
 
+/// χ of one generated cycle (the second of three, as in the dataset) for a mean body.
+pub fn generated_chi(template: &GaitTemplate, model: &BodyModel, p: &GaitParams) -> Vec<f32> {
+    let g = generate(template, model, [0.0; NUM_BETAS], p, 3);
+    let start = g.cycle_s as f64;
+    encode(&resample_canonical(&g.motion, model, start, 2.0 * start))
+}
+
 /// A generated segment: χ, β and metadata.
 type Generated = (Vec<f32>, [f32; NUM_BETAS], SegmentMeta);
 
