@@ -105,22 +105,6 @@ fn write_meshes(
     Ok(())
 }
 
-fn random_adult(seed: u64) -> complete4d::body::Phenotype {
-    use rand::{Rng, SeedableRng};
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xAD17);
-    let mut u = |a: f64, b: f64| a + (b - a) * rng.random::<f64>();
-    // Adults: Anny age 0.77-0.93 (about 18-90 years), mid-range build and height.
-    let v = [
-        u(0.0, 1.0),
-        u(0.77, 0.93),
-        u(0.2, 0.8),
-        u(0.2, 0.8),
-        u(0.15, 0.65),
-        u(0.2, 0.8),
-    ];
-    complete4d::body::Phenotype { values: v }
-}
-
 pub fn synth(a: crate::cli::SynthArgs) -> anyhow::Result<()> {
     use complete4d::synth::{MotionSource, RigToml, SynthBody, SynthJob};
     let motion = MotionSource::parse(&a.motion).map_err(Error::Usage)?;
@@ -129,7 +113,9 @@ pub fn synth(a: crate::cli::SynthArgs) -> anyhow::Result<()> {
             SynthBody::Phenotype(complete4d::body::Phenotype::parse(p).map_err(Error::Usage)?)
         }
         (None, Some(b)) => SynthBody::Beta(crate::parse_beta(b)?),
-        (None, None) => SynthBody::Phenotype(random_adult(a.seed)),
+        (None, None) => {
+            SynthBody::Phenotype(complete4d::body::Phenotype::random_adult(a.seed ^ 0xAD17))
+        }
     };
     let mut rig = match &a.rig {
         Some(p) => RigToml::load(p)?,
@@ -540,20 +526,27 @@ fn load_decoder(
     })
 }
 
+/// The β flag (default: mean shape), the decoder and the body model for `sample`/`interpolate`.
+fn latent_setup(
+    beta: Option<&str>,
+    decoder: Option<&std::path::Path>,
+) -> anyhow::Result<(
+    [f32; 8],
+    complete4d::decoder::model::Cvae,
+    complete4d::body::BodyModel,
+)> {
+    let beta = beta.map(crate::parse_beta).transpose()?.unwrap_or([0.0; 8]);
+    let device = complete4d::backend::autodiff_device();
+    let dec = load_decoder(decoder, &device)?;
+    Ok((beta, dec, complete4d::body::BodyModel::shipped()?))
+}
+
 pub fn sample(a: crate::cli::SampleArgs) -> anyhow::Result<()> {
     use complete4d::decoder::latent::{sample, write_sequences};
     if a.count == 0 || a.count > 1000 {
         return Err(Error::Usage(format!("--count {}: must be 1-1000", a.count)).into());
     }
-    let beta = a
-        .beta
-        .as_deref()
-        .map(crate::parse_beta)
-        .transpose()?
-        .unwrap_or([0.0; 8]);
-    let device = complete4d::backend::autodiff_device();
-    let dec = load_decoder(a.decoder.as_deref(), &device)?;
-    let model = complete4d::body::BodyModel::shipped()?;
+    let (beta, dec, model) = latent_setup(a.beta.as_deref(), a.decoder.as_deref())?;
     let seqs = sample(&dec, beta, a.count, a.seed);
     let dirs = write_sequences(&a.out, "sample", &seqs, &model)?;
     println!("{:<40} {:>12} {:>12}", "sample", "duration s", "speed m/s");
@@ -571,15 +564,7 @@ pub fn sample(a: crate::cli::SampleArgs) -> anyhow::Result<()> {
 pub fn interpolate(a: crate::cli::InterpolateArgs) -> anyhow::Result<()> {
     use complete4d::decoder::latent::{interpolate, monotone, write_sequences};
     use complete4d::synth::{MotionSource, segment_chi};
-    let beta = a
-        .beta
-        .as_deref()
-        .map(crate::parse_beta)
-        .transpose()?
-        .unwrap_or([0.0; 8]);
-    let device = complete4d::backend::autodiff_device();
-    let dec = load_decoder(a.decoder.as_deref(), &device)?;
-    let model = complete4d::body::BodyModel::shipped()?;
+    let (beta, dec, model) = latent_setup(a.beta.as_deref(), a.decoder.as_deref())?;
     let mut ends = Vec::new();
     for text in [&a.a, &a.b] {
         let src = MotionSource::parse(text).map_err(|e| Error::Usage(format!("{text}: {e}")))?;

@@ -53,6 +53,24 @@ impl fmt::Display for Phenotype {
 }
 
 impl Phenotype {
+    /// A random adult (seeded): Anny age 0.77–0.93 (about 18–90 years), gender uniform,
+    /// mid-range build and height.
+    pub fn random_adult(seed: u64) -> Self {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut u = |a: f64, b: f64| a + (b - a) * rng.random::<f64>();
+        Self {
+            values: [
+                u(0.0, 1.0),
+                u(0.77, 0.93),
+                u(0.2, 0.8),
+                u(0.2, 0.8),
+                u(0.15, 0.65),
+                u(0.2, 0.8),
+            ],
+        }
+    }
+
     /// Builds a phenotype from slider values.
     ///
     /// # Errors

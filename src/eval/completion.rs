@@ -73,22 +73,6 @@ pub fn full_grid() -> Vec<Config> {
     g
 }
 
-fn random_adult(seed: u64) -> Phenotype {
-    use rand::{Rng, SeedableRng};
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xE7A1);
-    let mut u = |a: f64, b: f64| a + (b - a) * rng.random::<f64>();
-    Phenotype {
-        values: [
-            u(0.0, 1.0),
-            u(0.77, 0.93),
-            u(0.2, 0.8),
-            u(0.2, 0.8),
-            u(0.15, 0.65),
-            u(0.2, 0.8),
-        ],
-    }
-}
-
 /// Errors of a fit against the truth meshes at the slot times.
 pub fn errors_vs_truth(
     fit: &SegmentFit,
@@ -143,7 +127,7 @@ pub fn run(
         let cap_dir: PathBuf = work.join(format!("segment_{idx:05}"));
         let job = SynthJob {
             motion: MotionSource::Segment(dataset.to_path_buf(), idx),
-            body: SynthBody::Phenotype(random_adult(seed + n as u64)),
+            body: SynthBody::Phenotype(Phenotype::random_adult((seed + n as u64) ^ 0xE7A1)),
             rig: RigToml::default(),
             seed: seed + n as u64,
             duration_s: d.meta[idx].duration_s as f64,
