@@ -841,7 +841,7 @@ fn start_library(model: &BodyModel) -> Result<&'static [Vec<f32>], Error> {
     if let Some(l) = LIBRARY.get() {
         return Ok(l);
     }
-    let template = crate::synth::shipped_template()?;
+    let template = crate::motion::gait::shipped_template()?;
     let gait = |kind, direction, speed_m_s, arms| GaitParams {
         kind,
         direction,

@@ -123,6 +123,18 @@ impl Default for GaitParams {
     }
 }
 
+/// The gait template shipped in models/motion/ (calibrated on the CMU fixtures).
+static TEMPLATE_JSON: &str = include_str!("../../models/motion/gait_template.json");
+
+/// The shipped gait template.
+///
+/// # Errors
+/// Only if the embedded file is corrupt.
+pub fn shipped_template() -> Result<GaitTemplate, crate::error::Error> {
+    serde_json::from_str(TEMPLATE_JSON)
+        .map_err(|e| crate::error::Error::Processing(format!("embedded gait template: {e}")))
+}
+
 /// The calibrated template: Fourier coefficients `[joint][axis][c]` of the local rotation vectors,
 /// with `c = [a0, a1, b1, a2, b2, …]` over the phase.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]

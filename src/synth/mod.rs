@@ -34,22 +34,12 @@ use crate::math::{Point3, Vec3};
 use crate::motion::chi::decode;
 use crate::motion::clip::Motion;
 use crate::motion::dataset::Dataset;
-use crate::motion::gait::{ArmStyle, Direction, GaitKind, GaitParams, GaitTemplate, generate};
+use crate::motion::gait::{ArmStyle, Direction, GaitKind, GaitParams, generate};
 use crate::motion::retarget::{BvhUnits, retarget};
 use crate::warnings::Warnings;
 pub use rig::RigToml;
 
-/// The gait template shipped in models/motion/ (calibrated on the CMU fixtures).
-static TEMPLATE_JSON: &str = include_str!("../../models/motion/gait_template.json");
-
-/// The shipped gait template.
-///
-/// # Errors
-/// Only if the embedded file is corrupt.
-pub fn shipped_template() -> Result<GaitTemplate, Error> {
-    serde_json::from_str(TEMPLATE_JSON)
-        .map_err(|e| Error::Processing(format!("embedded gait template: {e}")))
-}
+pub use crate::motion::gait::shipped_template;
 
 /// Where the motion comes from.
 #[derive(Debug, Clone)]
