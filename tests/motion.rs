@@ -4,7 +4,7 @@ use complete4d::body::BodyModel;
 use complete4d::io::bvh::read_bvh;
 use complete4d::motion::clip::SolePoints;
 use complete4d::motion::gait::{
-    Direction, GaitKind, GaitParams, GaitTemplate, generate, realized_speed,
+    Direction, GaitKind, GaitParams, GaitTemplate, generate, realized_speed, skate_mm_per_cycle,
 };
 use complete4d::motion::retarget::{BvhUnits, retarget};
 use complete4d::motion::segment::{SegmentOptions, find_cycles};
@@ -44,8 +44,8 @@ fn retargeted_02_01_walks_at_its_speed_with_feet_on_the_floor() {
         (speed - 1.26).abs() < 0.126,
         "speed {speed} m/s vs 1.26 in the inspection record"
     );
-    // In stance (the lower foot), the lowest sole point stays near the floor: measured median
-    // 24 mm, 90th percentile 42 mm above it (the source's foot segment is flatter than the model's).
+    // The lowest sole point of either foot stays near the floor: measured median 25 mm, 90th
+    // percentile 42 mm above it.
     let soles = SolePoints::of(&model).track(&model, &r.motion);
     let mut lows: Vec<f32> = soles
         .iter()
@@ -64,6 +64,18 @@ fn retargeted_02_01_walks_at_its_speed_with_feet_on_the_floor() {
         q(0.5),
         q(0.9)
     );
+    // Feet levelled: where a foot carries weight its heel and ball are at one height (measured
+    // median gaps 3.9 mm left, −10.6 mm right; 30 mm before the foot pitch calibration).
+    for f in 0..2 {
+        let mut gaps: Vec<f32> = soles
+            .iter()
+            .filter(|s| s[2 * f].z.min(s[2 * f + 1].z) < 0.015)
+            .map(|s| s[2 * f].z - s[2 * f + 1].z)
+            .collect();
+        gaps.sort_by(f32::total_cmp);
+        let gap = gaps[gaps.len() / 2];
+        assert!(gap.abs() < 0.015, "foot {f}: heel − ball {gap} m in stance");
+    }
     // The 3dsMax family and the metre-scaled copy retarget to the same motion.
     let a = fixture("bvh/131_01.bvh");
     let b = fixture("bvh/scaled_131_01.bvh");
@@ -175,6 +187,49 @@ fn generator_is_deterministic_and_follows_its_controls() {
         );
         let along = (d.x * dir[0] + d.y * dir[1]) / (d.x * d.x + d.y * d.y).sqrt();
         assert!(along > 0.95, "{params:?}: travels along {dir:?} ({d:?})");
+    }
+}
+
+#[test]
+fn generated_stance_feet_do_not_skate() {
+    // Sole points resting on the floor (5 mm band) travel less than 20 mm per cycle per foot;
+    // measured 0.9–13.8 mm over these controls (without the foot-placement IK the generator gave
+    // a 3.4 m/s run 180 mm and slow turning walks 127–166 mm).
+    let model = BodyModel::shipped().unwrap();
+    let t = template(&model);
+    let cases = [
+        GaitParams::default(),
+        GaitParams {
+            kind: GaitKind::Run,
+            speed_m_s: 3.4,
+            ..Default::default()
+        },
+        GaitParams {
+            direction: Direction::Backward,
+            speed_m_s: 0.8,
+            ..Default::default()
+        },
+        GaitParams {
+            direction: Direction::SideLeft,
+            speed_m_s: 0.6,
+            ..Default::default()
+        },
+        GaitParams {
+            speed_m_s: 0.7,
+            curvature_per_m: -0.4,
+            asymmetry: 0.1,
+            style: 0.8,
+            style_seed: 7,
+            ..Default::default()
+        },
+    ];
+    for p in cases {
+        let g = generate(&t, &model, [0.5; 8], &p, 3);
+        let seg = g
+            .motion
+            .slice(g.samples_per_cycle, 2 * g.samples_per_cycle + 1);
+        let skate = skate_mm_per_cycle(&seg, &model, 0.005, g.cycle_s as f64);
+        assert!(skate < 20.0, "{p:?}: {skate} mm per cycle");
     }
 }
 

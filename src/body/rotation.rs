@@ -37,6 +37,29 @@ pub fn axis_angle_from_matrix(r: &Mat3) -> Vec3 {
     na::Rotation3::from_matrix(r).scaled_axis()
 }
 
+/// Minimal rotation taking unit vector `a` to unit vector `b` (identity for parallel vectors, half
+/// a turn about a perpendicular axis for opposite ones; never NaN for unit inputs).
+pub fn rotation_between(a: Vec3, b: Vec3) -> Mat3 {
+    let axis = a.cross(&b);
+    let sin = axis.norm();
+    let cos = a.dot(&b);
+    if sin < 1e-7 {
+        if cos > 0.0 {
+            return Mat3::identity();
+        }
+        // Opposite vectors: half a turn about any perpendicular axis.
+        let p = if a.x.abs() < 0.9 {
+            Vec3::x()
+        } else {
+            Vec3::y()
+        };
+        let axis = na::Unit::new_normalize(a.cross(&p));
+        return *na::Rotation3::from_axis_angle(&axis, std::f32::consts::PI).matrix();
+    }
+    let axis = na::Unit::new_unchecked(axis / sin);
+    *na::Rotation3::from_axis_angle(&axis, sin.atan2(cos)).matrix()
+}
+
 /// 6D → rotation matrices on tensors.
 ///
 /// # Shapes

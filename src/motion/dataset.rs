@@ -47,8 +47,12 @@ pub struct SegmentMeta {
     pub speed_m_s: f32,
     /// Duration (s).
     pub duration_s: f32,
-    /// Stance-foot skating (mm per cycle per foot).
+    /// Stance-foot skating (mm per cycle per foot), sole points within 15 mm of the floor.
     pub skate_mm: f32,
+    /// The same with a 5 mm contact band (only points resting on the floor; the 15 mm band also
+    /// counts a landing heel's last centimetre and a low swing toe).
+    #[serde(default)]
+    pub skate_5mm: f32,
     /// In the test split.
     pub test: bool,
     /// Virtual subject (generated) or 0.
@@ -332,6 +336,7 @@ pub fn generated_segment(
         speed_m_s: realized_speed(&seg, model),
         duration_s: slots.duration_s(),
         skate_mm: skate_mm_per_cycle(&seg, model, 0.015, g.cycle_s as f64),
+        skate_5mm: skate_mm_per_cycle(&seg, model, 0.005, g.cycle_s as f64),
         test: subject >= SUBJECTS - TEST_SUBJECTS,
         subject,
         params: Some(p),
@@ -382,6 +387,7 @@ pub fn build(
                 speed_m_s: realized_speed(&scaled, model),
                 duration_s: dur as f32,
                 skate_mm: skate_mm_per_cycle(&scaled, model, 0.015, dur),
+                skate_5mm: skate_mm_per_cycle(&scaled, model, 0.005, dur),
                 test: false,
                 subject: 0,
                 params: None,
@@ -437,7 +443,7 @@ pub fn stats_text(d: &Dataset) -> String {
     let mut s = String::new();
     let (train, test) = (d.split(false).len(), d.split(true).len());
     let _ = writeln!(s, "{} segments: {train} train, {test} test", d.len());
-    let mut by: BTreeMap<String, (usize, usize, Vec<f64>)> = BTreeMap::new();
+    let mut by: BTreeMap<String, (usize, usize, Vec<f64>, Vec<f64>)> = BTreeMap::new();
     for m in &d.meta {
         let key = if m.source.starts_with("real") {
             format!("{} ({})", m.motion_type, m.source)
@@ -451,18 +457,43 @@ pub fn stats_text(d: &Dataset) -> String {
             e.0 += 1;
         }
         e.2.push(m.skate_mm as f64);
+        e.3.push(m.skate_5mm as f64);
+        let all = if m.source.starts_with("real") {
+            "= all real"
+        } else {
+            "= all generated"
+        };
+        let e = by.entry(all.into()).or_default();
+        if m.test {
+            e.1 += 1;
+        } else {
+            e.0 += 1;
+        }
+        e.2.push(m.skate_mm as f64);
+        e.3.push(m.skate_5mm as f64);
     }
     let _ = writeln!(
         s,
-        "{:<34} {:>6} {:>6} {:>14} {:>14}",
-        "type", "train", "test", "skate med mm", "skate p95 mm"
+        "stance-foot skating, mm per cycle per foot (median / p95), contact band 15 mm and 5 mm"
     );
-    for (k, (tr, te, sk)) in &by {
+    let _ = writeln!(
+        s,
+        "{:<34} {:>6} {:>6} {:>16} {:>16}",
+        "type", "train", "test", "skate 15mm", "skate 5mm"
+    );
+    let fig = |v: &[f64]| {
+        format!(
+            "{:.1} / {:.1}",
+            crate::math::median(v).unwrap_or(0.0),
+            crate::math::quantile(v, 0.95).unwrap_or(0.0)
+        )
+    };
+    for (k, (tr, te, sk, sk5)) in &by {
         let _ = writeln!(
             s,
-            "{k:<34} {tr:>6} {te:>6} {:>14.1} {:>14.1}",
-            crate::math::median(sk).unwrap_or(0.0),
-            crate::math::quantile(sk, 0.95).unwrap_or(0.0)
+            "{k:<34} {tr:>6} {te:>6} {:>16} {:>16}",
+            fig(sk),
+            fig(sk5)
         );
     }
     let hist = |vals: Vec<f32>, lo: f32, hi: f32, bins: usize, unit: &str| {

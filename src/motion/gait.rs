@@ -35,6 +35,7 @@ use crate::body::rotation::{axis_angle_from_matrix, matrix_from_axis_angle};
 use crate::math::{Mat3, Vec3};
 use crate::motion::chi::{MAX_DURATION_S, MIN_DURATION_S, heading_of};
 use crate::motion::clip::{Motion, SolePoints, rot_z};
+use crate::motion::feet::plant_feet;
 use crate::motion::segment::{Cycle, Lead};
 
 /// Fourier order of the template.
@@ -439,8 +440,15 @@ fn generate_with_gain(
                 ph
             }
         };
+        // Each leg runs on its own warped phase (the right leg is half a cycle behind the left);
+        // the trunk and arms keep the unwarped phase.
+        let right_phase = (phase + 0.5) % 1.0;
         let mut r: [Vec3; NUM_JOINTS] = std::array::from_fn(|j| {
-            let ph = warp(phase);
+            let ph = match j {
+                1 | 4 | 7 | 10 => warp(phase),
+                2 | 5 | 8 | 11 => (warp(right_phase) + 0.5) % 1.0,
+                _ => phase,
+            };
             let mean = template.mean(j);
             let dev = template.rotvec(j, ph) - mean;
             let leg_gain = match j {
@@ -617,6 +625,8 @@ fn generate_with_gain(
     for s in 0..total {
         motion.translation[s] = Vec3::new(trans[s].x, trans[s].y, z[s]);
     }
+    let clearance_m = if run { 0.06 } else { 0.025 };
+    plant_feet(model, &mut motion, &stance, clearance_m);
     Generated {
         motion,
         cycle_s,

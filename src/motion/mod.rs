@@ -4,6 +4,7 @@
 pub mod chi;
 pub mod clip;
 pub mod dataset;
+pub mod feet;
 pub mod gait;
 pub mod retarget;
 pub mod segment;

@@ -15,6 +15,7 @@
 use std::path::Path;
 
 use crate::body::model::{BodyModel, NUM_BETAS, NUM_JOINTS, PARENTS};
+use crate::body::rotation::rotation_between;
 use crate::error::CaptureError;
 use crate::io::bvh::Bvh;
 use crate::math::{Mat3, Vec3, na};
@@ -133,22 +134,6 @@ pub struct Retargeted {
 
 fn axis_change() -> Mat3 {
     Mat3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0)
-}
-
-/// Minimal rotation taking unit vector `a` to unit vector `b`.
-fn align(a: Vec3, b: Vec3) -> Mat3 {
-    na::Rotation3::rotation_between(&a, &b)
-        .unwrap_or_else(|| {
-            // Opposite vectors: half a turn about any perpendicular axis.
-            let p = if a.x.abs() < 0.9 {
-                Vec3::x()
-            } else {
-                Vec3::y()
-            };
-            let axis = na::Unit::new_normalize(a.cross(&p));
-            na::Rotation3::from_axis_angle(&axis, std::f32::consts::PI)
-        })
-        .into_inner()
 }
 
 /// Rotation taking the frame (a1, a2) to (b1, b2): a1 exactly onto b1, a2 as close as possible to b2.
@@ -297,7 +282,7 @@ pub fn retarget(
                 align2(rj(ch) - rj(j), rj(1) - rj(2), rs(ch) - rs(j), rs(1) - rs(2))
             }
             (_, Some(ch)) if (rs(ch) - rs(j)).norm() > 1e-4 => {
-                align((rj(ch) - rj(j)).normalize(), (rs(ch) - rs(j)).normalize())
+                rotation_between((rj(ch) - rj(j)).normalize(), (rs(ch) - rs(j)).normalize())
             }
             _ => PARENTS[j].map_or(Mat3::identity(), |p| q[p]),
         };
@@ -331,6 +316,7 @@ pub fn retarget(
         rotations,
         translation,
     };
+    level_feet(model, &mut motion);
     // Put the soles on the floor.
     let soles = SolePoints::of(model).track(model, &motion);
     let mut lows: Vec<f32> = soles
@@ -349,4 +335,55 @@ pub fn retarget(
         source_height_m: height * unit_m,
         leg_ratio,
     })
+}
+
+/// Foot pitch calibration: the source skeleton's toe joint sits higher or lower on the foot than
+/// the body model's, so the retargeted foot is pitched by a constant angle (on CMU 02_01 the heel
+/// stayed about 30 mm above the ball through stance). For each foot this finds the frames where it
+/// carries weight (its lowest sole point within 15 mm of the clip's floor) and turns the ankle
+/// about its lateral axis by the constant angle that brings the median heel − ball height
+/// difference over those frames to zero (a flat foot in mid-stance).
+fn level_feet(model: &BodyModel, motion: &mut Motion) {
+    let soles = SolePoints::of(model);
+    let (rest, _) = model.rest(&motion.beta);
+    for (f, ankle) in [(0usize, 7usize), (1, 8)] {
+        let pitch_gap = |m: &Motion| -> Option<f32> {
+            let pts = soles.track(model, m);
+            let low = |p: &[Vec3; 4]| p[2 * f].z.min(p[2 * f + 1].z);
+            let mut lows: Vec<f32> = pts.iter().map(low).collect();
+            lows.sort_by(f32::total_cmp);
+            let floor = *lows.get(lows.len() / 10)?;
+            let gaps: Vec<f64> = pts
+                .iter()
+                .filter(|p| low(p) < floor + 0.015)
+                .map(|p| (p[2 * f].z - p[2 * f + 1].z) as f64)
+                .collect();
+            crate::math::median(&gaps).map(|g| g as f32)
+        };
+        let Some(gap) = pitch_gap(motion) else {
+            continue;
+        };
+        let (heel, ball) = (
+            Vec3::from(rest[soles.vertices[2 * f]]),
+            Vec3::from(rest[soles.vertices[2 * f + 1]]),
+        );
+        let length = (ball - heel).norm().max(0.05);
+        let angle = (gap / length).clamp(-0.5, 0.5).asin();
+        let turned = |m: &Motion, a: f32| {
+            let mut m = m.clone();
+            let r = *na::Rotation3::from_axis_angle(&Vec3::x_axis(), a).matrix();
+            for rot in &mut m.rotations {
+                rot[ankle] *= r;
+            }
+            m
+        };
+        // The sign that levels the foot (the lateral axis points the same way on both sides).
+        let plus = turned(motion, angle);
+        let minus = turned(motion, -angle);
+        let g_plus = pitch_gap(&plus).map_or(f32::MAX, f32::abs);
+        let g_minus = pitch_gap(&minus).map_or(f32::MAX, f32::abs);
+        if g_plus.min(g_minus) < gap.abs() {
+            *motion = if g_plus <= g_minus { plus } else { minus };
+        }
+    }
 }

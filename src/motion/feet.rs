@@ -1,0 +1,213 @@
+//! Foot placement on generated motion. The generator moves the root by one anchored sole point
+//! per frame; the joint-angle trajectories (scaled, styled, made asymmetric) are not foot-consistent,
+//! so the other foot would slide in double support and the swing foot could brush or cross the
+//! floor. This stage fixes both with two-bone leg IK (hip, knee, ankle; the foot keeps its world
+//! orientation):
+//!
+//! - **Stance:** while a foot is in its stance phase (until toe-off: its lowest sole point in the
+//!   uncorrected motion rises [`TOE_OFF_M`] off the floor, or holding it would take more than
+//!   [`MAX_HOLD_M`] of correction) its lowest sole point (heel or ball, whichever
+//!   is lower, so the foot still rolls heel → ball) keeps its place on the floor horizontally, and
+//!   no sole point goes below the floor.
+//! - **Swing:** the horizontal correction left at toe-off is held for the first 15 % of the swing
+//!   (the foot leaves the floor where it stood) and fades out by 70 %, and the lowest sole point clears the floor by at least `clearance · sin(π x)` at
+//!   swing progress `x < 0.5` and `clearance · √sin(π x)` after (zero at toe-off and landing).
+//!
+//! Targets out of the leg's reach are clamped to 99.9 % of its length (the residual stays).
+
+use crate::body::model::{BodyModel, NUM_JOINTS, PARENTS, Skeleton};
+use crate::body::rotation::rotation_between;
+use crate::math::{Mat3, Vec3};
+use crate::motion::clip::{Motion, SolePoints};
+
+/// Hip, knee and ankle joints of the left and right legs.
+const LEGS: [[usize; 3]; 2] = [[1, 4, 7], [2, 5, 8]];
+
+/// Height (m) of the lowest sole point above the floor at which a stance foot counts as lifted.
+const TOE_OFF_M: f32 = 0.01;
+
+/// Largest horizontal correction (m) a planted foot is held by before it lifts off.
+const MAX_HOLD_M: f32 = 0.12;
+
+/// Plants stance feet and lifts swing feet; `stance[s][f]` says whether foot `f` (0 = left) is in
+/// its stance phase at frame `s`; `clearance_m` is the mid-swing floor clearance of the lowest
+/// sole point.
+pub fn plant_feet(model: &BodyModel, motion: &mut Motion, stance: &[[bool; 2]], clearance_m: f32) {
+    let n = motion.len().min(stance.len());
+    if n < 2 {
+        return;
+    }
+    let pts = SolePoints::of(model).track(model, motion);
+    let skel = motion.skeletons(model);
+    for (f, leg) in LEGS.iter().enumerate() {
+        let delta = foot_offsets(&pts, stance, f, clearance_m, n);
+        for s in 0..n {
+            if delta[s].norm() > 1e-5 {
+                leg_ik(&mut motion.rotations[s], &skel[s], *leg, delta[s]);
+            }
+        }
+    }
+}
+
+/// Per-frame ankle displacement for foot `f` (see the module text).
+fn foot_offsets(
+    pts: &[[Vec3; 4]],
+    stance: &[[bool; 2]],
+    f: usize,
+    clearance_m: f32,
+    n: usize,
+) -> Vec<Vec3> {
+    let low = |s: usize| pts[s][2 * f].z.min(pts[s][2 * f + 1].z);
+    let mut horizontal = vec![Vec3::zeros(); n];
+    let mut lift = vec![0.0f32; n];
+    let mut c = Vec3::zeros();
+    let mut swing = (0usize, Vec3::zeros(), 1usize); // start, correction at toe-off, length
+    // In contact: in the stance phase and not yet lifted by the joint angles (toe-off comes when
+    // the lowest sole point of the uncorrected motion rises 1 cm off the floor).
+    let mut contact: Vec<bool> = (0..n).map(|s| stance[s][f] && low(s) < TOE_OFF_M).collect();
+    for s in 0..n {
+        if contact[s] && s > 0 && contact[s - 1] {
+            let k = if pts[s - 1][2 * f].z <= pts[s - 1][2 * f + 1].z {
+                2 * f
+            } else {
+                2 * f + 1
+            };
+            let d = pts[s][k] - pts[s - 1][k];
+            let next = c - Vec3::new(d.x, d.y, 0.0);
+            // A foot that would need more than MAX_HOLD_M of correction lifts off instead (the
+            // trailing foot late in double support, when the leg cannot reach further).
+            if next.norm() > MAX_HOLD_M {
+                for later in contact.iter_mut().skip(s).take_while(|x| **x) {
+                    *later = false;
+                }
+            } else {
+                c = next;
+            }
+        }
+        if contact[s] {
+            lift[s] = (-low(s)).max(0.0);
+        } else {
+            if s == 0 || contact[s - 1] {
+                let len = (s..n).take_while(|&k| !contact[k]).count().max(1);
+                swing = (s, c, len);
+            }
+            let x = (s - swing.0 + 1) as f32 / (swing.2 + 1) as f32;
+            // Held while the foot leaves the floor, then faded out by 70 % of the swing.
+            c = swing.1 * (1.0 - smoothstep(((x - 0.15) / 0.55).clamp(0.0, 1.0)));
+            // Lifting gently off the floor, coming down steeply at the landing.
+            let rise = (std::f32::consts::PI * x).sin().max(0.0);
+            let target = clearance_m * if x < 0.5 { rise } else { rise.sqrt() };
+            lift[s] = (target - low(s)).max(0.0);
+        }
+        horizontal[s] = c;
+    }
+    // Smooth the lift a little (a 5-tap triangle) so that it has no kinks.
+    let smooth: Vec<f32> = (0..n)
+        .map(|s| {
+            let mut acc = 0.0;
+            let mut wsum = 0.0;
+            for (o, w) in [(-2i64, 1.0f32), (-1, 2.0), (0, 3.0), (1, 2.0), (2, 1.0)] {
+                let k = s as i64 + o;
+                if (0..n as i64).contains(&k) {
+                    acc += w * lift[k as usize];
+                    wsum += w;
+                }
+            }
+            // Never below the unsmoothed lift: no floor contact is lost to smoothing.
+            (acc / wsum).max(lift[s])
+        })
+        .collect();
+    (0..n)
+        .map(|s| horizontal[s] + Vec3::new(0.0, 0.0, smooth[s]))
+        .collect()
+}
+
+fn smoothstep(x: f32) -> f32 {
+    x * x * (3.0 - 2.0 * x)
+}
+
+/// Moves the ankle of `leg` by `delta` (world) by rotating the hip and knee; the knee stays in the
+/// leg's current bending plane and the foot keeps its world orientation.
+fn leg_ik(rot: &mut [Mat3; NUM_JOINTS], skel: &Skeleton, leg: [usize; 3], delta: Vec3) {
+    let [hip, knee, ankle] = leg;
+    let (h, k, a) = (skel.joints[hip], skel.joints[knee], skel.joints[ankle]);
+    let (l1, l2) = ((k - h).norm(), (a - k).norm());
+    let to_target = a + delta - h;
+    let dist = to_target.norm();
+    if l1 < 1e-4 || l2 < 1e-4 || dist < 1e-4 {
+        return;
+    }
+    let u = to_target / dist;
+    let d = dist.clamp((l1 - l2).abs() + 1e-4, 0.999 * (l1 + l2));
+    // Knee direction: keep the knee's bending sense about its hinge axis (the normal of the
+    // hip–knee–ankle plane; the thigh's lateral axis when the leg is straight), so that a leg
+    // pulled straight never flips into bending backwards.
+    let bend = (k - h).cross(&(a - k));
+    let (hinge, sense) = if bend.norm() > 1e-3 * l1 * l2 {
+        let n = bend.normalize();
+        let u0 = (a - h).normalize();
+        let p0 = (k - h) - u0 * (k - h).dot(&u0);
+        (n, p0.dot(&n.cross(&u0)).signum())
+    } else {
+        let n = skel.world[hip] * Vec3::x();
+        let front = skel.world[hip] * Vec3::new(0.0, -1.0, 0.0);
+        (n, front.dot(&n.cross(&u)).signum())
+    };
+    let w = hinge.cross(&u) * sense;
+    if w.norm() < 1e-6 {
+        return;
+    }
+    let w = w.normalize();
+    let along = (l1 * l1 - l2 * l2 + d * d) / (2.0 * d);
+    let up = (l1 * l1 - along * along).max(0.0).sqrt();
+    let k_new = h + u * along + w * up;
+    let a_new = h + u * d;
+    let r1 = rotation_between((k - h) / l1, (k_new - h).normalize());
+    let r2 = rotation_between((r1 * (a - k)).normalize(), (a_new - k_new).normalize());
+    let parent = PARENTS[hip].map_or(Mat3::identity(), |q| skel.world[q]);
+    let hip_world = r1 * skel.world[hip];
+    let knee_world = r2 * r1 * skel.world[knee];
+    if !(hip_world
+        .iter()
+        .chain(knee_world.iter())
+        .all(|x| x.is_finite()))
+    {
+        return;
+    }
+    rot[hip] = parent.transpose() * hip_world;
+    rot[knee] = hip_world.transpose() * knee_world;
+    rot[ankle] = knee_world.transpose() * skel.world[ankle];
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::body::model::forward_kinematics;
+    use crate::body::rotation::matrix_from_axis_angle;
+
+    #[test]
+    fn leg_ik_reaches_a_target_and_keeps_the_foot_orientation() {
+        let model = BodyModel::shipped().unwrap();
+        let (_, j) = model.rest(&[0.0; 8]);
+        let mut pose = crate::body::model::Pose::default();
+        pose.rotations[4] = matrix_from_axis_angle(&Vec3::new(0.4, 0.0, 0.0));
+        let skel = forward_kinematics(&j, &pose);
+        let delta = Vec3::new(0.03, -0.05, 0.02);
+        let mut rot = pose.rotations;
+        leg_ik(&mut rot, &skel, LEGS[0], delta);
+        let moved = forward_kinematics(
+            &j,
+            &crate::body::model::Pose {
+                rotations: rot,
+                translation: pose.translation,
+            },
+        );
+        let err = (moved.joints[7] - (skel.joints[7] + delta)).norm();
+        assert!(err < 1e-4, "ankle off target by {err} m");
+        let turn = (moved.world[7] - skel.world[7]).norm();
+        assert!(turn < 1e-4, "foot orientation changed by {turn}");
+        // The other leg and the trunk do not move.
+        assert!((moved.joints[8] - skel.joints[8]).norm() < 1e-6);
+        assert!((moved.joints[15] - skel.joints[15]).norm() < 1e-6);
+    }
+}
