@@ -59,7 +59,7 @@ fn a_fit_recovers_the_simulated_truth() {
     eprintln!(
         "dense+markers: vertex {v_both:.1} mm, chamfer {c_both:.1} mm; markers only: vertex {v_mk:.1} mm"
     );
-    // Measured: 2.5 mm, 2.4 mm and 1.8 mm; the bounds leave room for other platforms' rounding.
+    // Measured: 5.1 mm, 4.5 mm and 4.0 mm; the bounds leave room for other platforms' rounding.
     assert!(
         v_both < 12.0,
         "dense+markers per-vertex error {v_both:.1} mm"
