@@ -4,14 +4,15 @@
 //! floor. This stage fixes both with two-bone leg IK (hip, knee, ankle; the foot keeps its world
 //! orientation):
 //!
-//! - **Stance:** while a foot is in its stance phase (until toe-off: its lowest sole point in the
+//! - **Stance:** while a foot is in its stance phase, until toe-off (its lowest sole point in the
 //!   uncorrected motion rises [`TOE_OFF_M`] off the floor, or holding it would take more than
-//!   [`MAX_HOLD_M`] of correction) its lowest sole point (heel or ball, whichever
-//!   is lower, so the foot still rolls heel → ball) keeps its place on the floor horizontally, and
-//!   no sole point goes below the floor.
+//!   [`MAX_HOLD_M`] of correction), its lowest sole point (heel or ball, whichever is lower, so the
+//!   foot still rolls heel → ball) keeps its place on the floor horizontally, and no sole point
+//!   goes below the floor.
 //! - **Swing:** the horizontal correction left at toe-off is held for the first 15 % of the swing
-//!   (the foot leaves the floor where it stood) and fades out by 70 %, and the lowest sole point clears the floor by at least `clearance · sin(π x)` at
-//!   swing progress `x < 0.5` and `clearance · √sin(π x)` after (zero at toe-off and landing).
+//!   and faded out by 70 %; the lowest sole point clears the floor by at least
+//!   `clearance · sin(π x)` at swing progress `x < 0.5` and `clearance · √sin(π x)` after (zero at
+//!   toe-off and landing, steep at the landing).
 //!
 //! Targets out of the leg's reach are clamped to 99.9 % of its length (the residual stays).
 
