@@ -25,7 +25,9 @@
 //!
 //! **Root.** The root moves so that the stance foot's lowest sole point (heel or ball) keeps its
 //! place on the floor; in flight it keeps its horizontal velocity and follows a ballistic arc.
-//! The floor is z = 0.
+//! The floor is z = 0. Then [`crate::motion::feet::plant_feet`] plants the other stance foot and
+//! lifts the swing foot by leg IK. Runs warp each leg's phase on its own (stance 38 %), so the
+//! right leg lands half a cycle after the left.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
