@@ -193,8 +193,8 @@ fn generator_is_deterministic_and_follows_its_controls() {
 #[test]
 fn generated_stance_feet_do_not_skate() {
     // Sole points resting on the floor (5 mm band) travel less than 20 mm per cycle per foot;
-    // measured 0.9–13.8 mm over these controls (without the foot-placement IK the generator gave
-    // a 3.4 m/s run 180 mm and slow turning walks 127–166 mm).
+    // measured 4.7–13.8 mm over these controls (before the foot-placement IK, 24 random controls
+    // gave 7–323 mm, runs 124–323 mm).
     let model = BodyModel::shipped().unwrap();
     let t = template(&model);
     let cases = [

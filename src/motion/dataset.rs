@@ -445,32 +445,27 @@ pub fn stats_text(d: &Dataset) -> String {
     let _ = writeln!(s, "{} segments: {train} train, {test} test", d.len());
     let mut by: BTreeMap<String, (usize, usize, Vec<f64>, Vec<f64>)> = BTreeMap::new();
     for m in &d.meta {
-        let key = if m.source.starts_with("real") {
+        let real = m.source.starts_with("real");
+        let key = if real {
             format!("{} ({})", m.motion_type, m.source)
         } else {
             m.motion_type.clone()
         };
-        let e = by.entry(key).or_default();
-        if m.test {
-            e.1 += 1;
-        } else {
-            e.0 += 1;
-        }
-        e.2.push(m.skate_mm as f64);
-        e.3.push(m.skate_5mm as f64);
-        let all = if m.source.starts_with("real") {
+        let all = if real {
             "= all real"
         } else {
             "= all generated"
         };
-        let e = by.entry(all.into()).or_default();
-        if m.test {
-            e.1 += 1;
-        } else {
-            e.0 += 1;
+        for k in [key, all.to_string()] {
+            let e = by.entry(k).or_default();
+            if m.test {
+                e.1 += 1;
+            } else {
+                e.0 += 1;
+            }
+            e.2.push(m.skate_mm as f64);
+            e.3.push(m.skate_5mm as f64);
         }
-        e.2.push(m.skate_mm as f64);
-        e.3.push(m.skate_5mm as f64);
     }
     let _ = writeln!(
         s,
