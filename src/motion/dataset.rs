@@ -50,8 +50,9 @@ pub struct SegmentMeta {
     /// Stance-foot skating (mm per cycle per foot), sole points within 15 mm of the floor.
     pub skate_mm: f32,
     /// The same with a 5 mm contact band (only points resting on the floor; the 15 mm band also
-    /// counts a landing heel's last centimetre and a low swing toe).
-    #[serde(default)]
+    /// counts a landing heel's last centimetre and a low swing toe). NaN in datasets written
+    /// before this figure existed (`dataset stats` prints "—" for them).
+    #[serde(default = "not_measured")]
     pub skate_5mm: f32,
     /// In the test split.
     pub test: bool,
@@ -59,6 +60,10 @@ pub struct SegmentMeta {
     pub subject: u64,
     /// Generator controls (generated segments).
     pub params: Option<GaitParams>,
+}
+
+fn not_measured() -> f32 {
+    f32::NAN
 }
 
 /// A dataset in memory.
@@ -477,6 +482,9 @@ pub fn stats_text(d: &Dataset) -> String {
         "type", "train", "test", "skate 15mm", "skate 5mm"
     );
     let fig = |v: &[f64]| {
+        if v.iter().any(|x| x.is_nan()) {
+            return "—".to_string();
+        }
         format!(
             "{:.1} / {:.1}",
             crate::math::median(v).unwrap_or(0.0),
