@@ -1,12 +1,12 @@
 //! Reading throughput: a 10k-point binary PLY scan and a long C3D (10 minutes of 60 markers at
-//! 200 Hz, written in the setup with c3dio's writer).
+//! 200 Hz, written in the setup with our writer).
 
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 
 use complete4d::io::c3d::read_c3d;
-use complete4d::io::c3d_write::{C3dMarkers, write_c3d_with_c3dio};
+use complete4d::io::c3d_write::{C3dMarkers, write_c3d};
 use complete4d::io::ply::{PlyData, read_ply, write_ply};
 
 fn bench_io(c: &mut Criterion) {
@@ -48,7 +48,7 @@ fn bench_io(c: &mut Criterion) {
         company: "complete4d",
         software: "bench",
     };
-    write_c3d_with_c3dio(&c3d, &m).expect("write c3d");
+    write_c3d(&c3d, &m).expect("write c3d");
     assert_eq!(read_c3d(&c3d).expect("read back").num_frames, frames);
     g.throughput(Throughput::Elements((frames * markers) as u64));
     g.sample_size(10);

@@ -62,7 +62,7 @@ pub enum EvalCmd {
         dataset: PathBuf,
         /// Decoder folders to compare (label=DIR or DIR; `shipped` is the embedded decoder, the default).
         #[arg(long)]
-        decoder: Vec<String>,
+        decoder: Vec<complete4d::decoder::eval::DecoderSpec>,
         /// Evaluate at most this many test segments.
         #[arg(long)]
         max: Option<usize>,
@@ -84,7 +84,7 @@ pub enum EvalCmd {
         /// Grid: full (the seed's), quick (100 frames, M = 0 and 10000 only), or cells
         /// POINTS:FRAMES:m|n separated by commas (m: with markers, n: without).
         #[arg(long, default_value = "full")]
-        grid: String,
+        grid: complete4d::eval::completion::Grid,
         /// Work folder for the simulated captures.
         #[arg(long, default_value = "target/eval-completion")]
         work: PathBuf,
@@ -98,11 +98,15 @@ pub enum EvalCmd {
         #[command(flatten)]
         tuning: TuningArgs,
     },
-    /// Markers-only completion of the real gait trials in fixtures/c3d, with held-out markers.
+    /// Markers-only completion of real gait trials, with held-out markers.
     Real {
         /// Decoder folder; default: the shipped decoder.
         #[arg(long)]
         decoder: Option<PathBuf>,
+        /// A trial FILE.c3d=MARKER_SET (repeatable); default: the embedded Walk1, vicon_zerowire
+        /// and admarche2 trials.
+        #[arg(long)]
+        trial: Vec<String>,
         /// Work folder.
         #[arg(long, default_value = "target/eval-real")]
         work: PathBuf,
@@ -298,8 +302,9 @@ pub enum DatasetCmd {
         /// Output file (a .json sidecar is written beside it).
         #[arg(short, long)]
         out: PathBuf,
-        /// Real clips used to calibrate the generator and as real training cycles.
-        #[arg(long, default_values = ["fixtures/bvh/02_01.bvh", "fixtures/bvh/131_01.bvh"])]
+        /// Real clips used to calibrate the generator and as real training cycles (default: the
+        /// embedded CMU 02_01 and 131_01).
+        #[arg(long)]
         calibration_bvh: Vec<PathBuf>,
         /// Augmented copies per real cycle (original, mirror, then time-scaled).
         #[arg(long, default_value_t = 8)]
@@ -316,8 +321,8 @@ pub enum DatasetCmd {
         /// Output PNG.
         #[arg(short, long)]
         out: PathBuf,
-        /// Real clips (as for `build`).
-        #[arg(long, default_values = ["fixtures/bvh/02_01.bvh", "fixtures/bvh/131_01.bvh"])]
+        /// Real clips (as for `build`; default: the embedded CMU 02_01 and 131_01).
+        #[arg(long)]
         calibration_bvh: Vec<PathBuf>,
     },
     /// Counts by type and split, duration and speed histograms, foot-skate figures.

@@ -1,118 +1,96 @@
-//! Dispatch of the subcommands that are more than one library call.
+//! One function per subcommand: typed arguments → the library call → printed results.
 
-use std::path::Path;
+use std::io::Write;
 
 use anyhow::Context;
 
-use complete4d::Error;
 use complete4d::body::BodyModel;
-use complete4d::motion::dataset::{BuildOptions, Dataset, build, stats_text};
+use complete4d::fit::FitOptions;
 
-use crate::cli::DatasetCmd;
+use crate::cli::{self, Cli, Command, DatasetCmd, EvalCmd};
+use crate::progress::Bar;
 
-pub fn dataset(cmd: DatasetCmd, quiet: bool) -> anyhow::Result<()> {
-    let model = BodyModel::shipped()?;
-    match cmd {
-        DatasetCmd::Build {
-            count,
-            seed,
-            out,
-            calibration_bvh,
-            real_copies,
-            threads,
-            template_out,
-        } => {
-            let bar = crate::progress_bar(count as u64, "segments", quiet);
-            let t0 = std::time::Instant::now();
-            let opts = BuildOptions {
-                count,
-                seed,
-                calibration_bvh,
-                real_copies,
-                threads,
-            };
-            let (d, template) = build(&model, &opts, &|i| bar.set_position(i as u64))?;
-            bar.finish_and_clear();
-            d.save(&out)?;
-            if let Some(t) = template_out {
-                let text = serde_json::to_string_pretty(&template).context("template JSON")?;
-                complete4d::io::atomic::write_bytes_atomic(&t, text.as_bytes())?;
-            }
-            let size = std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0);
-            println!(
-                "{} segments ({} test) in {:.1} s -> {} ({:.1} MB)",
-                d.len(),
-                d.split(true).len(),
-                t0.elapsed().as_secs_f64(),
-                out.display(),
-                size as f64 / 1e6
-            );
-        }
-        DatasetCmd::GaitPlot {
-            out,
-            calibration_bvh,
-        } => {
-            let reals = complete4d::motion::dataset::real_cycles(&calibration_bvh, &model)?;
-            let template = complete4d::motion::dataset::calibrate_template(&reals, &model);
-            let n = complete4d::report::gait::plot_gait_curves(
-                &model,
-                &template,
-                &calibration_bvh,
-                &out,
-            )?;
-            println!("{n} real cycles and 3 generated walks -> {}", out.display());
-        }
-        DatasetCmd::Stats { dataset } => {
-            let d = Dataset::load(&dataset)?;
-            print!("{}", stats_text(&d));
-        }
-        DatasetCmd::Show {
-            dataset,
-            index,
-            out,
-        } => {
-            let d = Dataset::load(&dataset)?;
-            if index >= d.len() {
-                return Err(Error::Usage(format!(
-                    "--index {index}: the dataset has {} segments",
-                    d.len()
-                ))
-                .into());
-            }
-            let slots = complete4d::motion::chi::decode(d.chi_of(index));
-            let m = slots.to_motion(d.beta_of(index));
-            write_meshes(&model, &m, &out)?;
-            println!(
-                "{} meshes of segment {index} ({}) -> {}",
-                m.len(),
-                d.meta[index].motion_type,
-                out.display()
-            );
-        }
+/// A usage error found while turning arguments into library settings (exit code 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+/// Runs the command.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    let quiet = cli.log.quiet;
+    match cli.cmd {
+        Command::Inspect(a) => inspect(a),
+        Command::Body(a) => body(a),
+        Command::Synth(a) => synth(a),
+        Command::Fit(a) => fit(a, quiet),
+        Command::Eval(c) => eval(c, quiet),
+        Command::Train(a) => train(a, quiet),
+        Command::Sample(a) => sample(a),
+        Command::Interpolate(a) => interpolate(a),
+        Command::Dataset(c) => dataset(c, quiet),
     }
+}
+
+fn inspect(a: cli::InspectArgs) -> anyhow::Result<()> {
+    let report = complete4d::report::inspect(&a.path, a.rate)?;
+    let mut out = std::io::stdout().lock();
+    if a.json {
+        serde_json::to_writer_pretty(&mut out, &report)?;
+        writeln!(out)?;
+    } else {
+        write!(out, "{}", report.to_text())?;
+    }
+    out.flush()?;
     Ok(())
 }
 
-fn write_meshes(
-    model: &BodyModel,
-    m: &complete4d::motion::Motion,
-    out: &Path,
-) -> Result<(), Error> {
-    for f in 0..m.len() {
-        let (v, _) = model.posed(&m.beta, &m.pose(f));
-        complete4d::io::ply::write_mesh(&out.join(format!("frame_{f:03}.ply")), &v, &model.faces)?;
-    }
+/// Parses `--beta b1,…,b8`.
+fn parse_beta(b: &str) -> anyhow::Result<[f32; 8]> {
+    Ok(complete4d::body::parse_beta(b).context("--beta")?)
+}
+
+fn body(a: cli::BodyArgs) -> anyhow::Result<()> {
+    use complete4d::body::job::{BodyJob, Shape};
+    let shape = match (&a.beta, &a.phenotype) {
+        (Some(b), _) => Shape::Beta(parse_beta(b)?),
+        (None, Some(p)) => Shape::Phenotype {
+            phenotype: complete4d::body::Phenotype::parse(p)
+                .map_err(UsageError)
+                .context("--phenotype")?,
+            exact: a.exact,
+        },
+        (None, None) => Shape::Beta([0.0; 8]),
+    };
+    let job = BodyJob {
+        shape,
+        pose: a.pose,
+        markers: a.markers,
+        out: a.out,
+        joints_out: a.joints_out,
+    };
+    let s = complete4d::body::job::run(&job)?;
+    println!(
+        "stature {:.3} m ({} vertices, {} markers) -> {}",
+        s.stature_m,
+        s.vertices,
+        s.markers,
+        job.out.display()
+    );
     Ok(())
 }
 
-pub fn synth(a: crate::cli::SynthArgs) -> anyhow::Result<()> {
+fn synth(a: cli::SynthArgs) -> anyhow::Result<()> {
     use complete4d::synth::{MotionSource, RigToml, SynthBody, SynthJob};
-    let motion = MotionSource::parse(&a.motion).map_err(Error::Usage)?;
+    let motion = MotionSource::parse(&a.motion)
+        .map_err(UsageError)
+        .context("--motion")?;
     let body = match (&a.phenotype, &a.beta) {
-        (Some(p), _) => {
-            SynthBody::Phenotype(complete4d::body::Phenotype::parse(p).map_err(Error::Usage)?)
-        }
-        (None, Some(b)) => SynthBody::Beta(crate::parse_beta(b)?),
+        (Some(p), _) => SynthBody::Phenotype(
+            complete4d::body::Phenotype::parse(p)
+                .map_err(UsageError)
+                .context("--phenotype")?,
+        ),
+        (None, Some(b)) => SynthBody::Beta(parse_beta(b)?),
         (None, None) => {
             SynthBody::Phenotype(complete4d::body::Phenotype::random_adult(a.seed ^ 0xAD17))
         }
@@ -127,11 +105,6 @@ pub fn synth(a: crate::cli::SynthArgs) -> anyhow::Result<()> {
     if let Some(r) = a.rate {
         rig.scanner.rate_hz = r;
     }
-    if !(a.duration.is_finite() && a.duration > 0.0 && a.duration <= 60.0) {
-        return Err(
-            Error::Usage(format!("--duration {}: must be in (0, 60] s", a.duration)).into(),
-        );
-    }
     let job = SynthJob {
         motion,
         body,
@@ -142,7 +115,7 @@ pub fn synth(a: crate::cli::SynthArgs) -> anyhow::Result<()> {
         truth_meshes: !a.no_truth_meshes,
         out: a.out.clone(),
     };
-    let (s, _warnings) = complete4d::synth::run(&job)?;
+    let (s, _warnings) = complete4d::synth::run(&job).context("--duration, --rig")?;
     println!(
         "{} frames ({} points median), {} mocap samples of {} markers ({:.1} % missing), {} segments in {:.2} s -> {}",
         s.frames,
@@ -161,80 +134,35 @@ pub fn synth(a: crate::cli::SynthArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn train(a: crate::cli::TrainArgs, quiet: bool) -> anyhow::Result<()> {
-    use complete4d::decoder::train::{TrainConfig, plot_history, read_checkpoint, train};
-    let device = complete4d::backend::autodiff_device();
-    let (mut cfg, resume) = match &a.resume {
-        Some(dir) => {
-            if let Some(p) = &a.config {
-                tracing::warn!(
-                    "{}: ignored: a resumed run keeps the configuration stored in {}",
-                    p.display(),
-                    dir.display()
-                );
-            }
-            let (m, s, c) = read_checkpoint(dir, &device)?;
-            (c, Some((m, s)))
-        }
-        None => {
-            let cfg = match &a.config {
-                Some(p) => {
-                    let text = std::fs::read_to_string(p)
-                        .with_context(|| format!("reading {}", p.display()))?;
-                    toml::from_str(&text).map_err(|e| {
-                        complete4d::error::ConfigError::format(
-                            p,
-                            "",
-                            e.to_string().replace('\n', " "),
-                        )
-                    })?
-                }
-                None => TrainConfig::default(),
-            };
-            (cfg, None)
-        }
-    };
-    if let Some(e) = a.epochs_phase1 {
-        cfg.epochs_phase1 = e;
+/// Fit options from the tuning flags (defaults: the fit's).
+fn tuned(t: &cli::TuningArgs, mut o: FitOptions) -> anyhow::Result<FitOptions> {
+    if let Some(v) = t.prior_z {
+        o = o.with_prior_z(v).context("--prior-z")?;
     }
-    if let Some(e) = a.epochs_phase2 {
-        cfg.epochs_phase2 = e;
+    if let Some(v) = t.prior_beta {
+        o = o.with_prior_beta(v).context("--prior-beta")?;
     }
-    let data = Dataset::load(&a.dataset)?;
-    let total = (cfg.epochs_phase1 + cfg.epochs_phase2) as u64;
-    let bar = crate::progress_bar(total, "epochs", quiet);
-    let done_before = resume.as_ref().map_or(0, |(_, s)| s.history.len() as u64);
-    bar.set_position(done_before);
-    let ckpt = a.out.join("checkpoints");
-    let (model, state) = train(&data, &cfg, &ckpt, resume, &|phase, epoch, epochs, msg| {
-        bar.inc(1);
-        bar.set_message(format!("phase {phase} {epoch}/{epochs}: {msg}"));
-        tracing::debug!("phase {phase} epoch {epoch}/{epochs}: {msg}");
-    })?;
-    bar.finish_and_clear();
-    let facts = serde_json::json!({
-        "dataset": a.dataset.display().to_string(),
-        "segments_train": data.split(false).len(),
-        "config": cfg,
-        "seconds": state.seconds,
-        "epochs": state.history.len(),
-        "final": state.history.last(),
-    });
-    complete4d::decoder::load::save(&model, facts, &a.out)?;
-    plot_history(&state, &a.out.join("loss_curves.png"))?;
-    println!(
-        "trained {} epochs in {:.0} s -> {}",
-        state.history.len(),
-        state.seconds,
-        a.out.display()
-    );
-    Ok(())
+    if let Some(v) = t.placement {
+        o = o.with_placement(v).context("--placement")?;
+    }
+    if let Some(v) = t.refine {
+        o = o.with_refine_iters(v);
+    }
+    if let Some(v) = t.refine_smooth {
+        o = o.with_refine_smooth(v).context("--refine-smooth")?;
+    }
+    if let Some(v) = t.refine_anchor {
+        o = o.with_refine_anchor(v).context("--refine-anchor")?;
+    }
+    if let Some(v) = t.refine_min_slots {
+        o = o.with_refine_min_slots(v);
+    }
+    Ok(o)
 }
 
-pub fn fit(a: crate::cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
+fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
     use complete4d::capture::Segment;
     use complete4d::capture::resample::DataSelection;
-    use complete4d::fit::FitOptions;
     use complete4d::pipeline::{FitJob, run_fit};
     let segments = a
         .segment
@@ -242,16 +170,8 @@ pub fn fit(a: crate::cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
         .enumerate()
         .map(|(k, s)| Segment::parse_cli(s, k + 1))
         .collect::<Result<Vec<_>, _>>()
-        .map_err(Error::Usage)?;
-    if a.no_scans && a.no_markers {
-        return Err(Error::Usage("--no-scans and --no-markers leave nothing to fit".into()).into());
-    }
-    if let Some(k) = a.frames.filter(|k| *k < 2 || *k > 100) {
-        return Err(Error::Usage(format!("--frames {k}: must be 2-100")).into());
-    }
-    if let Some(s) = a.observe_first.filter(|s| !(s.is_finite() && *s > 0.0)) {
-        return Err(Error::Usage(format!("--observe-first {s}: must be positive")).into());
-    }
+        .map_err(UsageError)
+        .context("--segment")?;
     let selection = DataSelection {
         scans: !a.no_scans,
         markers: !a.no_markers,
@@ -260,27 +180,23 @@ pub fn fit(a: crate::cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
         observe_first_s: a.observe_first,
         seed: a.seed,
     };
-    let mut options = FitOptions {
-        selection,
+    let base = FitOptions {
         marker_set: a.marker_set,
         seed: a.seed,
         ..Default::default()
-    };
-    apply_tuning(&a.tuning, &mut options)?;
+    }
+    .with_selection(selection)
+    .context("--no-scans, --no-markers, --frames, --points-per-scan, --observe-first")?;
     let job = FitJob {
         capture: a.capture,
-        out: a.out.clone(),
+        out: a.out,
         segments,
-        options,
+        options: tuned(&a.tuning, base)?,
         decoder: a.decoder,
     };
-    let bar = crate::progress_bar(0, "segments", quiet);
-    let (outcomes, _) = run_fit(&job, &|i, n, name| {
-        bar.set_length(n as u64);
-        bar.set_position(i as u64);
-        bar.set_message(name.to_string());
-    })?;
-    bar.finish_and_clear();
+    let bar = Bar::new("segments", quiet);
+    let (outcomes, _) = run_fit(&job, &|i, n, name| bar.set(i as u64, n as u64, name))?;
+    drop(bar);
     let mut failed = 0;
     for o in &outcomes {
         match (&o.dir, &o.error) {
@@ -295,79 +211,36 @@ pub fn fit(a: crate::cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
             ),
             (None, e) => {
                 failed += 1;
-                eprintln!("{}: failed: {}", o.name, e.clone().unwrap_or_default());
+                eprintln!("{}: failed: {}", o.name, e.as_deref().unwrap_or("unknown"));
             }
         }
     }
     if failed > 0 {
-        return Err(
-            Error::Processing(format!("{failed} of {} segments failed", outcomes.len())).into(),
-        );
+        anyhow::bail!("{failed} of {} segments failed", outcomes.len());
     }
     Ok(())
 }
 
-pub fn eval(cmd: crate::cli::EvalCmd, quiet: bool) -> anyhow::Result<()> {
-    use complete4d::decoder::eval::{Method, evaluate, table};
-    use complete4d::decoder::pca::Pca;
+fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
     match cmd {
-        crate::cli::EvalCmd::Recon {
+        EvalCmd::Recon {
             dataset,
             decoder,
             max,
             json,
         } => {
-            let device = complete4d::backend::device();
-            let d = Dataset::load(&dataset)?;
-            let mut test = d.split(true);
-            if let Some(m) = max {
-                test.truncate(m);
-            }
-            let t0 = std::time::Instant::now();
-            let pca = Pca::fit(&d, &d.split(false), 72, 1, &device);
-            tracing::info!("PCA fitted in {:.1} s", t0.elapsed().as_secs_f64());
-            let mut decoders = Vec::new();
-            let specs = if decoder.is_empty() {
-                vec!["decoder (shipped)=shipped".to_string()]
-            } else {
-                decoder
-            };
-            for spec in &specs {
-                let (label, dir) = spec
-                    .split_once('=')
-                    .map_or((spec.as_str(), spec.as_str()), |(a, b)| (a, b));
-                let (m, _) = if dir == "shipped" {
-                    complete4d::decoder::load::shipped(&device)?
-                } else {
-                    complete4d::decoder::load::load(Path::new(dir), &device)?
-                };
-                decoders.push((label.to_string(), m));
-            }
-            let mut methods: Vec<(String, Method)> =
-                vec![("PCA (72, true β)".into(), Method::Pca(&pca))];
-            for (l, m) in &decoders {
-                methods.push((l.clone(), Method::Decoder(m)));
-            }
-            if let Some((_, m)) = decoders.first() {
-                methods.push((
-                    format!("DCT basis alone (K={})", m.config.basis),
-                    Method::Basis(m),
-                ));
-            }
-            let bar = crate::progress_bar((test.len() * methods.len()) as u64, "sequences", quiet);
-            let done = std::sync::atomic::AtomicUsize::new(0);
-            let rows = evaluate(&d, &test, &methods, &device, &|_| {
-                let n = done.fetch_add(8, std::sync::atomic::Ordering::Relaxed);
-                bar.set_position(n as u64);
-            });
-            bar.finish_and_clear();
-            print!("{}", table(&rows, test.len()));
+            let bar = Bar::new("sequences", quiet);
+            let (rows, n) = complete4d::decoder::eval::recon(&dataset, &decoder, max, &|i, t| {
+                bar.set(i as u64, t as u64, "")
+            })?;
+            drop(bar);
+            print!("{}", complete4d::decoder::eval::table(&rows, n));
             if let Some(p) = json {
-                let text = serde_json::to_string_pretty(&rows)?;
+                let text = complete4d::error::to_json_pretty(&rows, "reconstruction table")?;
                 complete4d::io::atomic::write_bytes_atomic(&p, text.as_bytes())?;
             }
         }
-        crate::cli::EvalCmd::Completion {
+        EvalCmd::Completion {
             dataset,
             count,
             decoder,
@@ -377,174 +250,94 @@ pub fn eval(cmd: crate::cli::EvalCmd, quiet: bool) -> anyhow::Result<()> {
             json,
             tuning,
         } => {
-            let mut base = complete4d::fit::FitOptions {
-                seed,
-                ..Default::default()
-            };
-            apply_tuning(&tuning, &mut base)?;
-            use complete4d::eval::completion::{Config, full_grid, run, table};
+            use complete4d::eval::completion::{run, table};
+            let base = tuned(
+                &tuning,
+                FitOptions {
+                    seed,
+                    ..Default::default()
+                },
+            )?;
             let device = complete4d::backend::autodiff_device();
-            let dec = load_decoder(decoder.as_deref(), &device)?;
-            let grid: Vec<Config> = match grid.as_str() {
-                "full" => full_grid(),
-                "quick" => full_grid()
-                    .into_iter()
-                    .filter(|c| c.frames == 100 && (c.points == 0 || c.points == 10_000))
-                    .collect(),
-                cells => cells
-                    .split(',')
-                    .map(|c| {
-                        let f: Vec<&str> = c.trim().split(':').collect();
-                        let bad = || {
-                            Error::Usage(format!(
-                                "--grid: cell {c:?} is not POINTS:FRAMES:m|n (or full, quick)"
-                            ))
-                        };
-                        match f.as_slice() {
-                            [p, fr, m] if *m == "m" || *m == "n" => Ok(Config {
-                                points: p.parse().map_err(|_| bad())?,
-                                frames: fr
-                                    .parse::<usize>()
-                                    .ok()
-                                    .filter(|k| (2..=100).contains(k))
-                                    .ok_or_else(bad)?,
-                                markers: *m == "m",
-                            }),
-                            _ => Err(bad()),
-                        }
-                    })
-                    .collect::<Result<Vec<_>, _>>()?,
-            };
-            let bar = crate::progress_bar(0, "fits", quiet);
-            let results = run(&dataset, count, &grid, &dec, &work, &base, &|i, n| {
-                bar.set_length(n as u64);
-                bar.set_position(i as u64);
+            let dec = complete4d::decoder::load::load_or_shipped(decoder.as_deref(), &device)?;
+            let bar = Bar::new("fits", quiet);
+            let results = run(&dataset, count, &grid.0, &dec, &work, &base, &|i, n| {
+                bar.set(i as u64, n as u64, "")
             })?;
-            bar.finish_and_clear();
+            drop(bar);
             print!("{}", table(&results));
             if let Some(p) = json {
-                complete4d::io::atomic::write_bytes_atomic(
-                    &p,
-                    serde_json::to_string_pretty(&results)?.as_bytes(),
-                )?;
+                let text = complete4d::error::to_json_pretty(&results, "completion results")?;
+                complete4d::io::atomic::write_bytes_atomic(&p, text.as_bytes())?;
             }
         }
-        crate::cli::EvalCmd::Real {
+        EvalCmd::Real {
             decoder,
+            trial,
             work,
             tuning,
         } => {
-            let mut base = complete4d::fit::FitOptions::default();
-            apply_tuning(&tuning, &mut base)?;
+            use complete4d::eval::real::{RealTrial, run_all, shipped_trials, table};
+            let base = tuned(&tuning, FitOptions::default())?;
+            let trials = if trial.is_empty() {
+                shipped_trials()
+            } else {
+                trial
+                    .iter()
+                    .map(|t| RealTrial::parse(t))
+                    .collect::<Result<_, _>>()
+                    .context("--trial")?
+            };
             let device = complete4d::backend::autodiff_device();
-            let dec = load_decoder(decoder.as_deref(), &device)?;
-            println!(
-                "{:<34} {:<12} {:>15} {:>6} {:>9} {:>14} {:>16} {:>7}",
-                "trial",
-                "marker set",
-                "cycle (s)",
-                "used",
-                "held out",
-                "residual mm",
-                "held-out err mm",
-                "time s"
-            );
-            for (file, set) in [
-                ("fixtures/c3d/Walk1.c3d", "helen_hayes"),
-                ("fixtures/c3d/vicon_zerowire.c3d", "plugin_gait"),
-                ("fixtures/c3d/admarche2.c3d", "biogesta17"),
-            ] {
-                let name = Path::new(file)
-                    .file_stem()
-                    .map(|s| s.to_string_lossy().into_owned())
-                    .unwrap_or_default();
-                match complete4d::eval::real::run_trial(
-                    Path::new(file),
-                    set,
-                    &dec,
-                    &work.join(&name),
-                    &base,
-                ) {
-                    Ok(r) => println!(
-                        "{:<34} {:<12} {:>15} {:>6} {:>9} {:>14.1} {:>16.1} {:>7.2}",
-                        name,
-                        set,
-                        format!("{:.2}-{:.2}", r.segment[0], r.segment[1]),
-                        r.used,
-                        r.held_out,
-                        r.used_residual_mm,
-                        r.held_out_error_mm,
-                        r.seconds
-                    ),
-                    Err(e) => println!("{name:<34} {set:<12} failed: {e}"),
-                }
-            }
+            let dec = complete4d::decoder::load::load_or_shipped(decoder.as_deref(), &device)?;
+            let bar = Bar::new("trials", quiet);
+            let rows = run_all(&trials, &dec, &work, &base, &|i, n, name| {
+                bar.set(i as u64, n as u64, name)
+            });
+            drop(bar);
+            print!("{}", table(&rows));
         }
     }
     Ok(())
 }
 
-/// Applies the tuning flags to fit options.
-fn apply_tuning(
-    t: &crate::cli::TuningArgs,
-    o: &mut complete4d::fit::FitOptions,
-) -> Result<(), Error> {
-    for (name, v) in [
-        ("--prior-z", t.prior_z),
-        ("--prior-beta", t.prior_beta),
-        ("--refine-smooth", t.refine_smooth),
-        ("--refine-anchor", t.refine_anchor),
-        ("--placement", t.placement),
-    ] {
-        if let Some(v) = v.filter(|v| !(v.is_finite() && *v >= 0.0)) {
-            return Err(Error::Usage(format!(
-                "{name} {v}: must be a non-negative number"
-            )));
-        }
-    }
-    o.prior_z = t.prior_z.unwrap_or(o.prior_z);
-    o.prior_beta = t.prior_beta.unwrap_or(o.prior_beta);
-    o.placement = match t.placement {
-        Some(v) if v > 0.0 => Some(v),
-        Some(_) => None,
-        None => o.placement,
+fn train(a: cli::TrainArgs, quiet: bool) -> anyhow::Result<()> {
+    use complete4d::decoder::train::{TrainJob, run_job};
+    let job = TrainJob {
+        dataset: a.dataset,
+        config: a.config,
+        resume: a.resume,
+        epochs_phase1: a.epochs_phase1,
+        epochs_phase2: a.epochs_phase2,
+        out: a.out,
     };
-    o.refine_iters = t.refine.unwrap_or(o.refine_iters);
-    o.refine_smooth = t.refine_smooth.unwrap_or(o.refine_smooth);
-    o.refine_anchor = t.refine_anchor.unwrap_or(o.refine_anchor);
-    o.refine_min_slots = t.refine_min_slots.unwrap_or(o.refine_min_slots);
+    let bar = Bar::new("epochs", quiet);
+    let s = run_job(&job, &|i, n, msg| bar.set(i, n, msg))?;
+    drop(bar);
+    println!(
+        "trained {} epochs in {:.0} s -> {}",
+        s.epochs,
+        s.seconds,
+        job.out.display()
+    );
     Ok(())
 }
 
-fn load_decoder(
-    dir: Option<&Path>,
-    device: &burn::tensor::Device,
-) -> anyhow::Result<complete4d::decoder::Cvae> {
-    Ok(match dir {
-        Some(d) => complete4d::decoder::load::load(d, device)?.0,
-        None => complete4d::decoder::load::shipped(device)?.0,
-    })
-}
-
-/// The β flag (default: mean shape), the decoder and the body model for `sample`/`interpolate`.
+/// The β flag (default: the mean shape), the decoder and the body model.
 fn latent_setup(
     beta: Option<&str>,
     decoder: Option<&std::path::Path>,
-) -> anyhow::Result<(
-    [f32; 8],
-    complete4d::decoder::model::Cvae,
-    complete4d::body::BodyModel,
-)> {
-    let beta = beta.map(crate::parse_beta).transpose()?.unwrap_or([0.0; 8]);
+) -> anyhow::Result<([f32; 8], complete4d::decoder::Cvae, BodyModel)> {
+    let beta = beta.map(parse_beta).transpose()?.unwrap_or([0.0; 8]);
     let device = complete4d::backend::autodiff_device();
-    let dec = load_decoder(decoder, &device)?;
-    Ok((beta, dec, complete4d::body::BodyModel::shipped()?))
+    let dec = complete4d::decoder::load::load_or_shipped(decoder, &device)?;
+    Ok((beta, dec, BodyModel::shipped()?))
 }
 
-pub fn sample(a: crate::cli::SampleArgs) -> anyhow::Result<()> {
+fn sample(a: cli::SampleArgs) -> anyhow::Result<()> {
     use complete4d::decoder::latent::{sample, write_sequences};
     if a.count == 0 || a.count > 1000 {
-        return Err(Error::Usage(format!("--count {}: must be 1-1000", a.count)).into());
+        return Err(UsageError(format!("--count {}: must be 1-1000", a.count)).into());
     }
     let (beta, dec, model) = latent_setup(a.beta.as_deref(), a.decoder.as_deref())?;
     let seqs = sample(&dec, beta, a.count, a.seed);
@@ -561,43 +354,21 @@ pub fn sample(a: crate::cli::SampleArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn interpolate(a: crate::cli::InterpolateArgs) -> anyhow::Result<()> {
+fn interpolate(a: cli::InterpolateArgs) -> anyhow::Result<()> {
     use complete4d::decoder::latent::{interpolate, monotone, write_sequences};
-    use complete4d::synth::{MotionSource, segment_chi};
+    use complete4d::synth::motion_endpoint;
     let (beta, dec, model) = latent_setup(a.beta.as_deref(), a.decoder.as_deref())?;
-    let mut ends = Vec::new();
-    for text in [&a.a, &a.b] {
-        let src = MotionSource::parse(text).map_err(|e| Error::Usage(format!("{text}: {e}")))?;
-        let b = match &src {
-            MotionSource::Segment(p, i) => {
-                let d = complete4d::motion::dataset::Dataset::load(p)?;
-                if *i >= d.len() {
-                    return Err(Error::Usage(format!(
-                        "{text}: segment {i} out of range ({} segments)",
-                        d.len()
-                    ))
-                    .into());
-                }
-                d.beta_of(*i)
-            }
-            _ => beta,
-        };
-        ends.push((segment_chi(&src, &model, b, text)?, b));
-    }
-    let seqs = interpolate(
-        &dec,
-        (&ends[0].0, ends[0].1),
-        (&ends[1].0, ends[1].1),
-        a.steps,
-    )?;
+    let (ca, ba) = motion_endpoint(&a.a, &model, beta)?;
+    let (cb, bb) = motion_endpoint(&a.b, &model, beta)?;
+    let seqs = interpolate(&dec, (&ca, ba), (&cb, bb), a.steps).context("--steps")?;
     let dirs = write_sequences(&a.out, "step", &seqs, &model)?;
-    let ref_dur = |chi: &[f32]| complete4d::motion::chi::decode(chi).duration_s();
+    let dur = |chi: &[f32]| complete4d::motion::chi::decode(chi).duration_s();
     println!(
         "A: {} (duration {:.3} s), B: {} (duration {:.3} s)",
         a.a,
-        ref_dur(&ends[0].0),
+        dur(&ca),
         a.b,
-        ref_dur(&ends[1].0)
+        dur(&cb)
     );
     println!(
         "{:<40} {:>6} {:>12} {:>12}",
@@ -617,5 +388,74 @@ pub fn interpolate(a: crate::cli::InterpolateArgs) -> anyhow::Result<()> {
         "duration monotone along the path: {}",
         if monotone(&durs) { "yes" } else { "no" }
     );
+    Ok(())
+}
+
+fn clips(files: Vec<std::path::PathBuf>) -> Vec<complete4d::motion::dataset::BvhSource> {
+    use complete4d::motion::dataset::{BvhSource, shipped_calibration_clips};
+    if files.is_empty() {
+        shipped_calibration_clips()
+    } else {
+        files.into_iter().map(BvhSource::File).collect()
+    }
+}
+
+fn dataset(cmd: DatasetCmd, quiet: bool) -> anyhow::Result<()> {
+    use complete4d::motion::dataset::{
+        BuildOptions, Dataset, build_to_file, show_segment, stats_text,
+    };
+    match cmd {
+        DatasetCmd::Build {
+            count,
+            seed,
+            out,
+            calibration_bvh,
+            real_copies,
+            threads,
+            template_out,
+        } => {
+            let opts = BuildOptions {
+                count,
+                seed,
+                calibration_bvh: clips(calibration_bvh),
+                real_copies,
+                threads,
+            };
+            let bar = Bar::new("segments", quiet);
+            let s = build_to_file(&opts, &out, template_out.as_deref(), &|i| {
+                bar.set(i as u64, count as u64, "")
+            })?;
+            drop(bar);
+            println!(
+                "{} segments ({} test) in {:.1} s -> {} ({:.1} MB)",
+                s.segments,
+                s.test,
+                s.seconds,
+                out.display(),
+                s.bytes as f64 / 1e6
+            );
+        }
+        DatasetCmd::GaitPlot {
+            out,
+            calibration_bvh,
+        } => {
+            let n = complete4d::report::gait::gait_plot(&clips(calibration_bvh), &out)?;
+            println!("{n} real cycles and 3 generated walks -> {}", out.display());
+        }
+        DatasetCmd::Stats { dataset } => {
+            print!("{}", stats_text(&Dataset::load(&dataset)?));
+        }
+        DatasetCmd::Show {
+            dataset,
+            index,
+            out,
+        } => {
+            let (n, kind) = show_segment(&dataset, index, &out).context("--index, -o")?;
+            println!(
+                "{n} meshes of segment {index} ({kind}) -> {}",
+                out.display()
+            );
+        }
+    }
     Ok(())
 }

@@ -74,6 +74,36 @@ file_error!(
     /// A body-model or marker-set file is invalid.
     BodyError
 );
+file_error!(
+    /// A decoder folder (weights, card, checkpoint state) is invalid.
+    DecoderError
+);
+file_error!(
+    /// A motion dataset file or its sidecar is invalid.
+    DatasetError
+);
+file_error!(
+    /// A BVH file cannot be read or mapped onto the body's skeleton.
+    BvhError
+);
+
+impl From<BodyError> for DatasetError {
+    /// A safetensors array file read for a dataset (the reader is shared with the body model).
+    fn from(e: BodyError) -> Self {
+        match e {
+            BodyError::Io { path, source } => DatasetError::Io { path, source },
+            BodyError::Format {
+                path,
+                place,
+                message,
+            } => DatasetError::Format {
+                path,
+                place,
+                message,
+            },
+        }
+    }
+}
 
 /// Writing an output file failed (the partial file has been removed).
 #[derive(Debug, thiserror::Error)]
@@ -104,25 +134,70 @@ pub enum Error {
     /// See [`BodyError`].
     #[error(transparent)]
     Body(#[from] BodyError),
+    /// See [`DecoderError`].
+    #[error(transparent)]
+    Decoder(#[from] DecoderError),
+    /// See [`DatasetError`].
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    /// See [`BvhError`].
+    #[error(transparent)]
+    Bvh(#[from] BvhError),
+    /// See [`crate::fit::FitError`].
+    #[error(transparent)]
+    Fit(#[from] crate::fit::FitError),
     /// See [`WriteError`].
     #[error(transparent)]
     Write(#[from] WriteError),
-    /// Bad arguments that clap could not check (a value out of range, an unknown name).
+    /// A value given by the caller is out of range or names nothing known (not a file's content).
     #[error("{0}")]
     Usage(String),
-    /// Processing failed on valid input.
-    #[error("{0}")]
-    Processing(String),
+    /// An output could not be encoded (JSON, safetensors): a value the format cannot hold.
+    #[error("encoding {what}: {message}")]
+    Encode {
+        /// What was being encoded.
+        what: String,
+        /// The encoder's message.
+        message: String,
+    },
+    /// Data embedded in the binary is corrupt (a broken build).
+    #[error("embedded {what}: {message}")]
+    Embedded {
+        /// Which embedded file.
+        what: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+    /// A worker thread stopped (a bug); its share of the work is lost, so the whole job fails.
+    #[error("a {0} worker thread stopped")]
+    Worker(&'static str),
 }
 
 impl Error {
     /// The process exit code for this error: 2 for bad input or usage, 1 for a failed run.
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Write(_) | Error::Processing(_) => 1,
+            Error::Write(_) | Error::Encode { .. } | Error::Embedded { .. } | Error::Worker(_) => 1,
+            Error::Fit(f) if !f.is_usage() => 1,
             _ => 2,
         }
     }
+
+    /// An encoding failure of `what`.
+    pub fn encode(what: impl Into<String>, e: impl std::fmt::Display) -> Self {
+        Error::Encode {
+            what: what.into(),
+            message: e.to_string(),
+        }
+    }
+}
+
+/// Pretty JSON of `value`, or [`Error::Encode`] naming `what`.
+///
+/// # Errors
+/// A value JSON cannot hold (a map with non-string keys).
+pub fn to_json_pretty<T: serde::Serialize + ?Sized>(value: &T, what: &str) -> Result<String> {
+    serde_json::to_string_pretty(value).map_err(|e| Error::encode(what, e))
 }
 
 /// Result alias of the library.

@@ -11,7 +11,7 @@ use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
 use crate::fit::{FitOptions, fit_segment};
 use crate::io::atomic::write_bytes_atomic;
-use crate::report::fit::{residuals, write_segment};
+use crate::report::fit::write_segment;
 use crate::warnings::Warnings;
 
 /// What `complete4d fit` does.
@@ -73,7 +73,7 @@ pub fn run_fit(
         return Err(CaptureError::format(
             &job.capture,
             "",
-            "no segments: give --segment START_S:END_S or write segments.toml",
+            "no segments: the capture has no segments.toml and none were given",
         )
         .into());
     }
@@ -94,12 +94,9 @@ pub fn run_fit(
         let t0 = std::time::Instant::now();
         let mut w = Warnings::new();
         match fit_segment(&cap, seg, &job.options, &decoder, &model, &mut w).and_then(|fit| {
-            let meshes = fit.meshes(&model);
-            let (_, mres, scans) = residuals(&fit, &meshes, &model);
-            let dir = write_segment(&job.out, &fit, &model, w.as_slice())?;
-            let sres = (!scans.is_empty())
-                .then(|| scans.iter().map(|s| s.mean_mm).sum::<f64>() / scans.len() as f64);
-            Ok((dir, mres, sres))
+            let rendered = fit.render(&model);
+            let (dir, r) = write_segment(&job.out, &fit, &rendered, &model, w.as_slice())?;
+            Ok((dir, r.marker_mean_mm, r.scan_mean_mm))
         }) {
             Ok((dir, mres, sres)) => outcomes.push(SegmentOutcome {
                 name: seg.name.clone(),
@@ -124,8 +121,7 @@ pub fn run_fit(
         warnings.extend(w);
     }
     let summary = serde_json::json!({ "capture": job.capture, "options": job.options, "segments": outcomes, "warnings": warnings });
-    let text =
-        serde_json::to_string_pretty(&summary).map_err(|e| Error::Processing(e.to_string()))?;
+    let text = crate::error::to_json_pretty(&summary, "report.json")?;
     write_bytes_atomic(&job.out.join("report.json"), text.as_bytes())?;
     Ok((outcomes, warnings))
 }

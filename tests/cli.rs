@@ -11,5 +11,6 @@ mod c3d_files;
 mod capture_folder;
 mod decoder;
 mod fit;
+mod fit_gradient;
 mod motion;
 mod synth;

@@ -101,7 +101,9 @@ fn a_tiny_training_run_lowers_the_loss() {
     let opts = BuildOptions {
         count: 40,
         seed: 3,
-        calibration_bvh: vec![fixture("bvh/02_01.bvh")],
+        calibration_bvh: vec![complete4d::motion::dataset::BvhSource::File(fixture(
+            "bvh/02_01.bvh",
+        ))],
         real_copies: 2,
         threads: 2,
     };
@@ -142,7 +144,7 @@ fn the_shipped_weights_reproduce_their_reference_output() {
     assert_eq!(card.config, DecoderConfig::default());
     let stored: ReferenceOutput =
         serde_json::from_str(complete4d::decoder::load::SHIPPED_REFERENCE).unwrap();
-    let now = reference_output(&m);
+    let now = reference_output(&m).unwrap();
     assert_eq!(now.z, stored.z);
     assert_eq!(now.chi.len(), stored.chi.len());
     let worst = now

@@ -140,7 +140,7 @@ pub fn read_pose(path: &Path) -> Result<Pose, ConfigError> {
 pub fn run(job: &BodyJob) -> Result<BodySummary, Error> {
     if job.markers.is_some() && job.joints_out.is_none() {
         return Err(Error::Usage(
-            "--markers needs --joints-out to write the marker positions to".into(),
+            "marker positions need a joints output file to be written to".into(),
         ));
     }
     let model = BodyModel::shipped()?;
@@ -210,8 +210,7 @@ pub fn run(job: &BodyJob) -> Result<BodySummary, Error> {
                 .map(|(m, p)| serde_json::json!({"label": m.label, "position_m": p}))
                 .collect();
         }
-        let text =
-            serde_json::to_string_pretty(&doc).map_err(|e| Error::Processing(e.to_string()))?;
+        let text = crate::error::to_json_pretty(&doc, "joints JSON")?;
         write_bytes_atomic(jp, text.as_bytes())?;
     }
     Ok(BodySummary {

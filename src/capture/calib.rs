@@ -180,8 +180,9 @@ pub struct CalibToml {
     /// Another calibration file this one extends (relative path).
     #[serde(default, skip_serializing)]
     pub include: Option<String>,
-    /// The scanner.
-    pub scanner: ScannerToml,
+    /// The scanner; absent for a markers-only rig (then the capture frame is Z-up).
+    #[serde(default)]
+    pub scanner: Option<ScannerToml>,
     /// The mocap system; absent when the rig has none.
     #[serde(default)]
     pub mocap: Option<MocapToml>,
@@ -194,8 +195,8 @@ pub struct Calibration {
     pub path: PathBuf,
     /// The values as written (after includes), for reports.
     pub raw: CalibToml,
-    /// Scanner rate (Hz).
-    pub scanner_rate_hz: f64,
+    /// Scanner rate (Hz); `None` when the calibration has no `[scanner]` table.
+    pub scanner_rate_hz: Option<f64>,
     /// Factor from PLY units to metres.
     pub scanner_to_m: f32,
     /// Up direction in the capture frame.
@@ -293,16 +294,18 @@ impl Calibration {
     /// # Errors
     /// [`ConfigError`] naming the field.
     pub fn from_toml(path: &Path, raw: CalibToml) -> Result<Self, ConfigError> {
-        let rate = raw.scanner.rate_hz;
-        if !(rate.is_finite() && rate > 0.0 && rate <= 10_000.0) {
+        let no_views = BTreeMap::new();
+        let mut views = BTreeMap::new();
+        if let Some(rate) = raw.scanner.as_ref().map(|s| s.rate_hz)
+            && !(rate.is_finite() && rate > 0.0 && rate <= 10_000.0)
+        {
             return Err(ConfigError::format(
                 path,
                 "scanner.rate_hz",
                 format!("must be in (0, 10000], got {rate}"),
             ));
         }
-        let mut views = BTreeMap::new();
-        for (name, v) in &raw.scanner.views {
+        for (name, v) in raw.scanner.as_ref().map_or(&no_views, |s| &s.views) {
             let iso = v.capture_from_view.to_iso().map_err(|m| {
                 ConfigError::format(path, format!("scanner.views.{name}.capture_from_view"), m)
             })?;
@@ -327,9 +330,17 @@ impl Calibration {
         };
         Ok(Self {
             path: path.to_path_buf(),
-            scanner_rate_hz: rate,
-            scanner_to_m: raw.scanner.units.to_m(),
-            up: raw.scanner.up_axis.vector(),
+            scanner_rate_hz: raw.scanner.as_ref().map(|s| s.rate_hz),
+            scanner_to_m: raw
+                .scanner
+                .as_ref()
+                .map_or(Units::default(), |s| s.units)
+                .to_m(),
+            up: raw
+                .scanner
+                .as_ref()
+                .map_or(Axis::default(), |s| s.up_axis)
+                .vector(),
             capture_from_view: views,
             capture_from_mocap,
             mocap_time_offset_s: offset,
@@ -370,7 +381,7 @@ mod tests {
             "include = \"rig.toml\"\n[mocap]\ntime_offset_s = 0.25\n",
         );
         let c = Calibration::load(&p).unwrap();
-        assert_eq!(c.scanner_rate_hz, 50.0);
+        assert_eq!(c.scanner_rate_hz, Some(50.0));
         assert_eq!(c.scanner_to_m, 0.001);
         assert_eq!(c.mocap_time_offset_s, 0.25);
     }

@@ -112,8 +112,16 @@ impl Capture {
         let mut warnings = Warnings::new();
         let scans_dir = root.join("scans");
         let scans = if !opts.skip_scans && scans_dir.is_dir() {
+            let Some(rate_hz) = calib.scanner_rate_hz else {
+                return Err(crate::error::ConfigError::format(
+                    &calib_path,
+                    "scanner",
+                    "the capture has a scans/ folder but the calibration no [scanner] table (rate_hz is needed)",
+                )
+                .into());
+            };
             let sopts = ScanReadOptions {
-                rate_hz: calib.scanner_rate_hz,
+                rate_hz,
                 to_m: calib.scanner_to_m,
                 capture_from_view: calib.capture_from_view.clone(),
                 max_points: opts.max_points,

@@ -10,6 +10,7 @@ use crate::body::model::{BodyModel, NUM_BETAS};
 use crate::decoder::model::Cvae;
 use crate::decoder::pca::Pca;
 use crate::decoder::train::chi_to_pose;
+use crate::error::Error;
 use crate::math::quantile;
 use crate::motion::chi::{CHI_DIM, MAX_DURATION_S, NUM_SLOTS};
 use crate::motion::dataset::Dataset;
@@ -194,4 +195,85 @@ pub fn table(rows: &[ReconRow], count: usize) -> String {
     }
     s.push_str("(mm unless noted; vertex = mean over 100 slots × 6933 vertices; decoders use the encoder mean and the true β; PCA uses the true β)\n");
     s
+}
+
+/// A decoder to compare: a label and a folder (`shipped` for the embedded decoder).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DecoderSpec {
+    /// Label in the table.
+    pub label: String,
+    /// Folder, or `None` for the shipped decoder.
+    pub dir: Option<std::path::PathBuf>,
+}
+
+impl std::str::FromStr for DecoderSpec {
+    type Err = Error;
+
+    /// `LABEL=DIR`, `DIR`, or `shipped`.
+    fn from_str(s: &str) -> Result<Self, Error> {
+        if s.is_empty() {
+            return Err(Error::Usage("empty decoder".into()));
+        }
+        let (label, dir) = s.split_once('=').unwrap_or((s, s));
+        Ok(Self {
+            label: label.to_string(),
+            dir: (dir != "shipped").then(|| std::path::PathBuf::from(dir)),
+        })
+    }
+}
+
+/// `eval recon`: the PCA baseline (72 components, true β), every decoder, and the temporal basis
+/// alone on the first `max` test segments of a dataset; `progress(done)` while it runs. Returns
+/// the rows and the number of segments.
+///
+/// # Errors
+/// An unreadable dataset or decoder.
+pub fn recon(
+    dataset: &std::path::Path,
+    decoders: &[DecoderSpec],
+    max: Option<usize>,
+    progress: &dyn Fn(usize, usize),
+) -> Result<(Vec<ReconRow>, usize), Error> {
+    let device = crate::backend::device();
+    let d = Dataset::load(dataset)?;
+    let mut test = d.split(true);
+    if let Some(m) = max {
+        test.truncate(m);
+    }
+    let t0 = std::time::Instant::now();
+    let pca = Pca::fit(&d, &d.split(false), 72, 1, &device);
+    tracing::info!("PCA fitted in {:.1} s", t0.elapsed().as_secs_f64());
+    let shipped = [DecoderSpec {
+        label: "decoder (shipped)".into(),
+        dir: None,
+    }];
+    let specs = if decoders.is_empty() {
+        &shipped[..]
+    } else {
+        decoders
+    };
+    let mut loaded = Vec::new();
+    for s in specs {
+        loaded.push((
+            s.label.clone(),
+            crate::decoder::load::load_or_shipped(s.dir.as_deref(), &device)?,
+        ));
+    }
+    let mut methods: Vec<(String, Method)> = vec![("PCA (72, true β)".into(), Method::Pca(&pca))];
+    for (l, m) in &loaded {
+        methods.push((l.clone(), Method::Decoder(m)));
+    }
+    if let Some((_, m)) = loaded.first() {
+        methods.push((
+            format!("DCT basis alone (K={})", m.config.basis),
+            Method::Basis(m),
+        ));
+    }
+    let total = test.len() * methods.len();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let rows = evaluate(&d, &test, &methods, &device, &|_| {
+        let n = done.fetch_add(8, std::sync::atomic::Ordering::Relaxed) + 8;
+        progress(n.min(total), total);
+    });
+    Ok((rows, test.len()))
 }

@@ -13,9 +13,8 @@ use serde::Serialize;
 use crate::body::model::{BodyModel, NUM_BETAS};
 use crate::decoder::model::Cvae;
 use crate::error::{Error, WriteError};
-use crate::io::atomic::write_bytes_atomic;
+use crate::io::atomic::{Replace, write_bytes_atomic, write_dir_atomic};
 use crate::io::params::write_npz;
-use crate::io::ply::write_mesh;
 use crate::motion::chi::{CHI_DIM, NUM_SLOTS, decode};
 
 /// A decoded sequence.
@@ -125,7 +124,9 @@ pub fn interpolate(
     steps: usize,
 ) -> Result<Vec<Decoded>, Error> {
     if steps < 2 {
-        return Err(Error::Usage(format!("--steps {steps}: need at least 2")));
+        return Err(Error::Usage(format!(
+            "an interpolation needs at least 2 steps, got {steps}"
+        )));
     }
     let (za, zb) = (encode_mean(decoder, a.0), encode_mean(decoder, b.0));
     let codes: Vec<_> = (0..steps)
@@ -157,39 +158,24 @@ pub fn write_sequences(
     })?;
     let mut dirs = Vec::new();
     for (i, s) in seqs.iter().enumerate() {
-        let name = format!("{prefix}_{i:02}");
-        let dir = out.join(&name);
-        let tmp = out.join(format!(".{name}.partial"));
-        let _ = std::fs::remove_dir_all(&tmp);
-        std::fs::create_dir_all(tmp.join("meshes")).map_err(|source| WriteError {
-            path: tmp.clone(),
-            source,
-        })?;
-        let slots = decode(&s.chi);
-        let motion = slots.to_motion(s.beta);
-        for k in 0..NUM_SLOTS {
-            let (v, _) = model.posed(&s.beta, &motion.pose(k));
-            write_mesh(
-                &tmp.join(format!("meshes/slot_{k:03}.ply")),
-                &v,
-                &model.faces,
+        let dir = out.join(format!("{prefix}_{i:02}"));
+        write_dir_atomic(&dir, Replace::Ours, |tmp| {
+            decode(&s.chi)
+                .to_motion(s.beta)
+                .write_meshes(model, &tmp.join("meshes"), "slot")?;
+            let slots = decode(&s.chi);
+            write_npz(
+                &tmp.join("params.npz"),
+                &[
+                    ("z", vec![s.z.len() as u64], &s.z),
+                    ("beta", vec![NUM_BETAS as u64], &s.beta),
+                    ("chi", vec![NUM_SLOTS as u64, CHI_DIM as u64], &s.chi),
+                    ("slot_times_s", vec![NUM_SLOTS as u64], &slots.times_s),
+                ],
             )?;
-        }
-        write_npz(
-            &tmp.join("params.npz"),
-            &[
-                ("z", vec![s.z.len() as u64], &s.z),
-                ("beta", vec![NUM_BETAS as u64], &s.beta),
-                ("chi", vec![NUM_SLOTS as u64, CHI_DIM as u64], &s.chi),
-                ("slot_times_s", vec![NUM_SLOTS as u64], &slots.times_s),
-            ],
-        )?;
-        let text = serde_json::to_string_pretty(s).map_err(|e| Error::Processing(e.to_string()))?;
-        write_bytes_atomic(&tmp.join("summary.json"), text.as_bytes())?;
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::rename(&tmp, &dir).map_err(|source| WriteError {
-            path: dir.clone(),
-            source,
+            let text = crate::error::to_json_pretty(s, "sequence JSON")?;
+            write_bytes_atomic(&tmp.join("summary.json"), text.as_bytes())?;
+            Ok(())
         })?;
         dirs.push(dir);
     }

@@ -9,7 +9,7 @@ use burn_store::{ModuleSnapshot, SafetensorsStore};
 use serde::{Deserialize, Serialize};
 
 use crate::decoder::model::{Cvae, DecoderConfig, MotionVae};
-use crate::error::{BodyError, Error};
+use crate::error::{DecoderError, Error};
 use crate::io::atomic::write_bytes_atomic;
 use crate::motion::chi::constants_json;
 
@@ -31,15 +31,15 @@ pub struct DecoderCard {
 pub fn save(model: &Cvae, training: serde_json::Value, dir: &Path) -> Result<(), Error> {
     let mut store = SafetensorsStore::from_bytes(None).metadata(
         "architecture",
-        serde_json::to_string(&model.config).unwrap_or_default(),
+        serde_json::to_string(&model.config).map_err(|e| Error::encode("decoder config", e))?,
     );
     model
         .net
         .save_into(&mut store)
-        .map_err(|e| Error::Processing(format!("saving the decoder: {e}")))?;
+        .map_err(|e| Error::encode("decoder.safetensors", e))?;
     let bytes = store
         .get_bytes()
-        .map_err(|e| Error::Processing(format!("saving the decoder: {e}")))?;
+        .map_err(|e| Error::encode("decoder.safetensors", e))?;
     let bytes = canonical_header(&bytes)?;
     write_bytes_atomic(&dir.join("decoder.safetensors"), &bytes)?;
     let card = DecoderCard {
@@ -47,10 +47,10 @@ pub fn save(model: &Cvae, training: serde_json::Value, dir: &Path) -> Result<(),
         chi: constants_json(),
         training,
     };
-    let text = serde_json::to_string_pretty(&card).map_err(|e| Error::Processing(e.to_string()))?;
+    let text = crate::error::to_json_pretty(&card, "decoder.json")?;
     write_bytes_atomic(&dir.join("decoder.json"), text.as_bytes())?;
-    let reference = serde_json::to_string(&reference_output(model))
-        .map_err(|e| Error::Processing(e.to_string()))?;
+    let reference = serde_json::to_string(&reference_output(model)?)
+        .map_err(|e| Error::encode("reference.json", e))?;
     write_bytes_atomic(&dir.join("reference.json"), reference.as_bytes())?;
     Ok(())
 }
@@ -70,7 +70,10 @@ pub struct ReferenceOutput {
 }
 
 /// The reference input and the model's output for it.
-pub fn reference_output(model: &Cvae) -> ReferenceOutput {
+///
+/// # Errors
+/// Unreadable output tensor data.
+pub fn reference_output(model: &Cvae) -> Result<ReferenceOutput, Error> {
     use burn::tensor::{Tensor, TensorData};
     use rand::SeedableRng;
     use rand_distr::{Distribution, StandardNormal};
@@ -87,20 +90,20 @@ pub fn reference_output(model: &Cvae) -> ReferenceOutput {
         )
         .into_data()
         .try_to_vec::<f32>()
-        .unwrap_or_default();
+        .map_err(|e| Error::encode("decoder output", format!("{e:?}")))?;
     let stride = 7;
-    ReferenceOutput {
+    Ok(ReferenceOutput {
         z,
         beta,
         stride,
         chi: out.into_iter().step_by(stride).collect(),
-    }
+    })
 }
 
 /// Rewrites a safetensors header with its keys sorted (the writer's metadata order varies between
 /// runs), so that the same weights always give the same bytes.
 fn canonical_header(bytes: &[u8]) -> Result<Vec<u8>, Error> {
-    let bad = || Error::Processing("saving the decoder: malformed safetensors output".into());
+    let bad = || Error::encode("decoder.safetensors", "malformed safetensors output");
     let n = bytes
         .get(..8)
         .and_then(|b| <[u8; 8]>::try_from(b).ok())
@@ -128,23 +131,23 @@ fn from_parts(
     device: &Device,
 ) -> Result<(Cvae, DecoderCard), Error> {
     let card: DecoderCard = serde_json::from_str(card_text)
-        .map_err(|e| BodyError::format(what, "decoder.json", e.to_string()))?;
+        .map_err(|e| DecoderError::format(what, "decoder.json", e.to_string()))?;
     if card.chi != constants_json() {
-        return Err(BodyError::format(what, "decoder.json: chi", "the χ constants differ from this build's: the weights belong to another representation").into());
+        return Err(DecoderError::format(what, "decoder.json: chi", "the χ constants differ from this build's: the weights belong to another representation").into());
     }
     let mut model = Cvae::new(&card.config, device);
     let mut store = SafetensorsStore::from_bytes(Some(bytes))
         .validate(true)
         .allow_partial(false);
     let result = model.net.load_from(&mut store).map_err(|e| {
-        BodyError::format(
+        DecoderError::format(
             what,
             "decoder.safetensors",
             format!("does not match the architecture {:?}: {e}", card.config),
         )
     })?;
     if !result.missing.is_empty() || !result.unused.is_empty() || !result.errors.is_empty() {
-        return Err(BodyError::format(
+        return Err(DecoderError::format(
             what,
             "decoder.safetensors",
             format!(
@@ -164,8 +167,8 @@ fn from_parts(
 pub fn load(dir: &Path, device: &Device) -> Result<(Cvae, DecoderCard), Error> {
     let w = dir.join("decoder.safetensors");
     let c = dir.join("decoder.json");
-    let bytes = std::fs::read(&w).map_err(|e| BodyError::io(&w, e))?;
-    let text = std::fs::read_to_string(&c).map_err(|e| BodyError::io(&c, e))?;
+    let bytes = std::fs::read(&w).map_err(|e| DecoderError::io(&w, e))?;
+    let text = std::fs::read_to_string(&c).map_err(|e| DecoderError::io(&c, e))?;
     from_parts(bytes, &text, dir, device)
 }
 
@@ -189,3 +192,14 @@ pub fn shipped(device: &Device) -> Result<(Cvae, DecoderCard), Error> {
 
 /// The network type, for callers that train.
 pub type Net = MotionVae;
+
+/// The decoder of `dir`, or the shipped one.
+///
+/// # Errors
+/// As [`load`] and [`shipped`].
+pub fn load_or_shipped(dir: Option<&Path>, device: &Device) -> Result<Cvae, Error> {
+    Ok(match dir {
+        Some(d) => load(d, device)?.0,
+        None => shipped(device)?.0,
+    })
+}

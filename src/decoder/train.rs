@@ -65,6 +65,69 @@ pub struct TrainConfig {
     pub seed: u64,
 }
 
+impl TrainConfig {
+    /// Reads a `train.toml` and checks its values.
+    ///
+    /// # Errors
+    /// [`ConfigError`](crate::error::ConfigError) naming the file and the field: unreadable,
+    /// malformed, unknown fields, zero sizes, non-positive rates.
+    pub fn load(path: &Path) -> Result<Self, crate::error::ConfigError> {
+        use crate::error::ConfigError;
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::io(path, e))?;
+        let cfg: TrainConfig = toml::from_str(&text)
+            .map_err(|e| ConfigError::format(path, "", crate::capture::calib::toml_msg(&e)))?;
+        cfg.validate()
+            .map_err(|(field, m)| ConfigError::format(path, field, m))?;
+        Ok(cfg)
+    }
+
+    /// Checks the values; the error names the field.
+    ///
+    /// # Errors
+    /// `(field, message)` for a zero size or a non-positive or non-finite rate or weight.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        let m = &self.model;
+        for (field, v) in [
+            ("model.latent", m.latent),
+            ("model.hidden", m.hidden[0].min(m.hidden[1])),
+            ("model.basis", m.basis),
+            ("batch_phase1", self.batch_phase1),
+            ("batch_phase2", self.batch_phase2),
+            ("mesh_vertex_stride", self.mesh_vertex_stride),
+            ("checkpoint_every", self.checkpoint_every),
+        ] {
+            if v == 0 {
+                return Err((field, "must be at least 1".into()));
+            }
+        }
+        if m.basis > crate::motion::chi::NUM_SLOTS {
+            return Err((
+                "model.basis",
+                format!(
+                    "{}: at most {} (the slots)",
+                    m.basis,
+                    crate::motion::chi::NUM_SLOTS
+                ),
+            ));
+        }
+        for (field, v) in [("lr_phase1", self.lr_phase1), ("lr_phase2", self.lr_phase2)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err((field, format!("{v}: must be positive")));
+            }
+        }
+        for (field, v) in [
+            ("kl_weight", self.kl_weight),
+            ("gradnorm_alpha", self.gradnorm_alpha),
+            ("gradnorm_step", self.gradnorm_step),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err((field, format!("{v}: must be a non-negative number")));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Default for TrainConfig {
     fn default() -> Self {
         Self {
@@ -275,7 +338,12 @@ pub fn train(
     device.seed(cfg.seed);
     let train_idx = data.split(false);
     if train_idx.is_empty() {
-        return Err(Error::Usage("the dataset has no training segments".into()));
+        return Err(crate::error::DatasetError::format(
+            Path::new("dataset"),
+            "split",
+            "no training segments",
+        )
+        .into());
     }
     let (mut model, mut state) = match resume {
         Some((m, s)) => (m, s),
@@ -437,8 +505,10 @@ pub fn train(
 /// # Errors
 /// Write failures.
 pub fn write_state(dir: &Path, state: &TrainState, cfg: &TrainConfig) -> Result<(), Error> {
-    let text = serde_json::to_string_pretty(&serde_json::json!({ "state": state, "config": cfg }))
-        .map_err(|e| Error::Processing(e.to_string()))?;
+    let text = crate::error::to_json_pretty(
+        &serde_json::json!({ "state": state, "config": cfg }),
+        "train_state.json",
+    )?;
     crate::io::atomic::write_bytes_atomic(&dir.join("train_state.json"), text.as_bytes())?;
     Ok(())
 }
@@ -453,14 +523,15 @@ pub fn read_checkpoint(
 ) -> Result<(Cvae, TrainState, TrainConfig), Error> {
     let (model, _) = crate::decoder::load::load(dir, device)?;
     let p: PathBuf = dir.join("train_state.json");
-    let text = std::fs::read_to_string(&p).map_err(|e| crate::error::BodyError::io(&p, e))?;
+    let text = std::fs::read_to_string(&p).map_err(|e| crate::error::DecoderError::io(&p, e))?;
     #[derive(Deserialize)]
     struct Both {
         state: TrainState,
         config: TrainConfig,
     }
-    let both: Both = serde_json::from_str(&text)
-        .map_err(|e| crate::error::BodyError::format(&p, "", e.to_string()))?;
+    let both: Both = serde_json::from_str(&text).map_err(|e| {
+        crate::error::DecoderError::format(&p, format!("line {}", e.line()), e.to_string())
+    })?;
     Ok((model, both.state, both.config))
 }
 
@@ -555,4 +626,91 @@ mod tests {
         // The term with the largest gradient loses weight.
         assert!(w[0] < w[1], "{w:?}");
     }
+}
+
+/// What `complete4d train` does.
+#[derive(Debug, Clone)]
+pub struct TrainJob {
+    /// Dataset built by `dataset build`.
+    pub dataset: PathBuf,
+    /// Training settings (else the defaults); ignored when resuming.
+    pub config: Option<PathBuf>,
+    /// A checkpoint folder to resume from (its stored settings are used).
+    pub resume: Option<PathBuf>,
+    /// Phase-1 epochs instead of the settings'.
+    pub epochs_phase1: Option<usize>,
+    /// Phase-2 epochs instead of the settings'.
+    pub epochs_phase2: Option<usize>,
+    /// Output folder (weights, card, loss curves, `checkpoints/`).
+    pub out: PathBuf,
+}
+
+/// What a training run did.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainSummary {
+    /// Epochs in the history (both phases, resumed ones included).
+    pub epochs: usize,
+    /// Training wall time (s).
+    pub seconds: f64,
+}
+
+/// Runs a training job: settings, dataset, training (or resumption), weights, card and loss
+/// curves. `progress(done, total, message)` after every epoch.
+///
+/// # Errors
+/// Invalid settings, an unreadable dataset or checkpoint, write failures.
+pub fn run_job(job: &TrainJob, progress: &dyn Fn(u64, u64, &str)) -> Result<TrainSummary, Error> {
+    let device = crate::backend::autodiff_device();
+    let (mut cfg, resume) = match &job.resume {
+        Some(dir) => {
+            if let Some(p) = &job.config {
+                tracing::warn!(
+                    "{}: ignored: a resumed run keeps the configuration stored in {}",
+                    p.display(),
+                    dir.display()
+                );
+            }
+            let (m, s, c) = read_checkpoint(dir, &device)?;
+            (c, Some((m, s)))
+        }
+        None => (
+            match &job.config {
+                Some(p) => TrainConfig::load(p)?,
+                None => TrainConfig::default(),
+            },
+            None,
+        ),
+    };
+    if let Some(e) = job.epochs_phase1 {
+        cfg.epochs_phase1 = e;
+    }
+    if let Some(e) = job.epochs_phase2 {
+        cfg.epochs_phase2 = e;
+    }
+    let data = Dataset::load(&job.dataset)?;
+    let total = (cfg.epochs_phase1 + cfg.epochs_phase2) as u64;
+    let done = std::sync::atomic::AtomicU64::new(
+        resume.as_ref().map_or(0, |(_, s)| s.history.len() as u64),
+    );
+    progress(done.load(std::sync::atomic::Ordering::Relaxed), total, "");
+    let ckpt = job.out.join("checkpoints");
+    let (model, state) = train(&data, &cfg, &ckpt, resume, &|phase, epoch, epochs, msg| {
+        let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        tracing::debug!("phase {phase} epoch {epoch}/{epochs}: {msg}");
+        progress(n, total, &format!("phase {phase} {epoch}/{epochs}: {msg}"));
+    })?;
+    let facts = serde_json::json!({
+        "dataset": job.dataset.display().to_string(),
+        "segments_train": data.split(false).len(),
+        "config": cfg,
+        "seconds": state.seconds,
+        "epochs": state.history.len(),
+        "final": state.history.last(),
+    });
+    crate::decoder::load::save(&model, facts, &job.out)?;
+    plot_history(&state, &job.out.join("loss_curves.png"))?;
+    Ok(TrainSummary {
+        epochs: state.history.len(),
+        seconds: state.seconds,
+    })
 }

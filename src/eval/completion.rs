@@ -17,7 +17,7 @@ use crate::capture::{Capture, CaptureOptions};
 use crate::decoder::model::Cvae;
 use crate::error::Error;
 use crate::fit::chamfer::chamfer_distance_m;
-use crate::fit::{FitOptions, SegmentFit, fit_segment};
+use crate::fit::{FitOptions, Rendered, SegmentFit, fit_segment};
 use crate::motion::chi::NUM_SLOTS;
 use crate::motion::dataset::Dataset;
 use crate::synth::{MotionSource, RigToml, SynthBody, SynthJob, run_with_truth};
@@ -73,13 +73,69 @@ pub fn full_grid() -> Vec<Config> {
     g
 }
 
+/// A grid of cells: `full` (the seed's), `quick` (100 frames, markers only and 10,000 points), or
+/// cells `POINTS:FRAMES:m|n` separated by commas (`m`: with markers, `n`: without).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Grid(pub Vec<Config>);
+
+impl std::str::FromStr for Grid {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<Self, Error> {
+        match s {
+            "full" => return Ok(Grid(full_grid())),
+            "quick" => {
+                return Ok(Grid(
+                    full_grid()
+                        .into_iter()
+                        .filter(|c| c.frames == 100 && (c.points == 0 || c.points == 10_000))
+                        .collect(),
+                ));
+            }
+            _ => {}
+        }
+        let cells = s
+            .split(',')
+            .map(|c| {
+                let bad = || {
+                    Error::Usage(format!(
+                        "grid cell {c:?} is not POINTS:FRAMES:m|n (or full, quick); FRAMES is 2-100"
+                    ))
+                };
+                let f: Vec<&str> = c.trim().split(':').collect();
+                match f.as_slice() {
+                    [p, fr, m] if *m == "m" || *m == "n" => {
+                        let config = Config {
+                            points: p.parse().map_err(|_| bad())?,
+                            frames: fr
+                                .parse::<usize>()
+                                .ok()
+                                .filter(|k| (2..=100).contains(k))
+                                .ok_or_else(bad)?,
+                            markers: *m == "m",
+                        };
+                        if config.points == 0 && !config.markers {
+                            return Err(Error::Usage(format!(
+                                "grid cell {c:?}: no points and no markers leave nothing to fit"
+                            )));
+                        }
+                        Ok(config)
+                    }
+                    _ => Err(bad()),
+                }
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Grid(cells))
+    }
+}
+
 /// Errors of a fit against the truth meshes at the slot times.
 pub fn errors_vs_truth(
     fit: &SegmentFit,
-    model: &BodyModel,
+    rendered: &Rendered,
     truth: &crate::synth::SynthTruth,
 ) -> (f64, f64) {
-    let meshes = fit.meshes(model);
+    let meshes = &rendered.meshes;
     let (mut v_sum, mut c_sum) = (0.0f64, 0.0f64);
     for k in 0..NUM_SLOTS {
         let t = fit.segment.start_s + fit.times_s[k] as f64;
@@ -138,10 +194,11 @@ pub fn run(
         let (_, _, truth) = run_with_truth(&job)?;
         let cap = Capture::load(&cap_dir, &CaptureOptions::default())?;
         let seg = cap.segments.first().cloned().ok_or_else(|| {
-            Error::Processing(format!(
-                "{}: the simulated capture has no segment",
-                cap_dir.display()
-            ))
+            crate::error::CaptureError::format(
+                &cap_dir,
+                "segments.toml",
+                "the simulated capture has no segment",
+            )
         })?;
         for cfg in grid {
             let selection = DataSelection {
@@ -160,7 +217,7 @@ pub fn run(
             let t0 = std::time::Instant::now();
             let fit = fit_segment(&cap, &seg, &opts, decoder, &model, &mut w)?;
             let seconds = t0.elapsed().as_secs_f64();
-            let (vertex_mm, chamfer_mm) = errors_vs_truth(&fit, &model, &truth);
+            let (vertex_mm, chamfer_mm) = errors_vs_truth(&fit, &fit.render(&model), &truth);
             out.push(CellResult {
                 config: *cfg,
                 segment: idx,
@@ -248,4 +305,34 @@ pub fn table(results: &[CellResult]) -> String {
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grids_parse_and_bad_cells_are_refused() {
+        assert_eq!("full".parse::<Grid>().unwrap().0.len(), 21);
+        assert_eq!("quick".parse::<Grid>().unwrap().0.len(), 3);
+        let g: Grid = "50:5:m, 10000:100:n".parse().unwrap();
+        assert_eq!(
+            g.0,
+            vec![
+                Config {
+                    points: 50,
+                    frames: 5,
+                    markers: true
+                },
+                Config {
+                    points: 10_000,
+                    frames: 100,
+                    markers: false
+                }
+            ]
+        );
+        for bad in ["50:1:m", "50:5", "x:5:m", "0:5:n", "50:5:q"] {
+            assert!(bad.parse::<Grid>().is_err(), "{bad}");
+        }
+    }
 }

@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use crate::error::CaptureError;
+use crate::error::BvhError;
 use crate::math::{Mat3, Vec3};
 
 /// One channel of a joint.
@@ -186,19 +186,19 @@ impl<'a> Lexer<'a> {
 /// Reads a BVH file.
 ///
 /// # Errors
-/// A [`CaptureError`] naming the file and the line.
-pub fn read_bvh(path: &Path) -> Result<Bvh, CaptureError> {
-    let bytes = std::fs::read(path).map_err(|e| CaptureError::io(path, e))?;
+/// A [`BvhError`] naming the file and the line.
+pub fn read_bvh(path: &Path) -> Result<Bvh, BvhError> {
+    let bytes = std::fs::read(path).map_err(|e| BvhError::io(path, e))?;
     let text = String::from_utf8_lossy(&bytes);
     parse_bvh(&text, path)
 }
 
-fn num(path: &Path, line: usize, s: &str) -> Result<f32, CaptureError> {
-    let v: f32 = s.parse().map_err(|_| {
-        CaptureError::format(path, format!("line {line}"), format!("bad number {s:?}"))
-    })?;
+fn num(path: &Path, line: usize, s: &str) -> Result<f32, BvhError> {
+    let v: f32 = s
+        .parse()
+        .map_err(|_| BvhError::format(path, format!("line {line}"), format!("bad number {s:?}")))?;
     if !v.is_finite() {
-        return Err(CaptureError::format(
+        return Err(BvhError::format(
             path,
             format!("line {line}"),
             format!("value {s} is not finite"),
@@ -211,9 +211,9 @@ fn num(path: &Path, line: usize, s: &str) -> Result<f32, CaptureError> {
 ///
 /// # Errors
 /// As [`read_bvh`].
-pub fn parse_bvh(text: &str, path: &Path) -> Result<Bvh, CaptureError> {
+pub fn parse_bvh(text: &str, path: &Path) -> Result<Bvh, BvhError> {
     let mut lx = Lexer::new(text);
-    let err = |line: usize, msg: String| CaptureError::format(path, format!("line {line}"), msg);
+    let err = |line: usize, msg: String| BvhError::format(path, format!("line {line}"), msg);
     match lx.next() {
         Some((_, w)) if w[0] == "HIERARCHY" => {}
         Some((l, w)) => {
@@ -222,7 +222,7 @@ pub fn parse_bvh(text: &str, path: &Path) -> Result<Bvh, CaptureError> {
                 format!("expected HIERARCHY, found {:?}", w.join(" ")),
             ));
         }
-        None => return Err(CaptureError::format(path, "", "empty file")),
+        None => return Err(BvhError::format(path, "", "empty file")),
     }
     let mut joints: Vec<BvhJoint> = Vec::new();
     let mut stack: Vec<Option<usize>> = Vec::new(); // None = an End Site block
@@ -354,7 +354,7 @@ pub fn parse_bvh(text: &str, path: &Path) -> Result<Bvh, CaptureError> {
         }
     }
     if joints.is_empty() {
-        return Err(CaptureError::format(path, "HIERARCHY", "no joints"));
+        return Err(BvhError::format(path, "HIERARCHY", "no joints"));
     }
     let (l, w) = lx
         .next()
@@ -403,14 +403,14 @@ pub fn parse_bvh(text: &str, path: &Path) -> Result<Bvh, CaptureError> {
         got += 1;
     }
     if got != frames {
-        return Err(CaptureError::format(
+        return Err(BvhError::format(
             path,
             "MOTION",
             format!("'Frames: {frames}' but {got} frame lines"),
         ));
     }
     if frames == 0 {
-        return Err(CaptureError::format(path, "MOTION", "no frames"));
+        return Err(BvhError::format(path, "MOTION", "no frames"));
     }
     Ok(Bvh {
         joints,

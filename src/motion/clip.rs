@@ -44,6 +44,28 @@ pub fn rot_z(angle: f32) -> Mat3 {
 }
 
 impl Motion {
+    /// Writes every frame through the body model as `out/<prefix>_XXX.ply` (the motion's frame);
+    /// returns the number of meshes.
+    ///
+    /// # Errors
+    /// Write failures.
+    pub fn write_meshes(
+        &self,
+        model: &BodyModel,
+        out: &std::path::Path,
+        prefix: &str,
+    ) -> Result<usize, crate::error::WriteError> {
+        for f in 0..self.len() {
+            let (v, _) = model.posed(&self.beta, &self.pose(f));
+            crate::io::ply::write_mesh(
+                &out.join(format!("{prefix}_{f:03}.ply")),
+                &v,
+                &model.faces,
+            )?;
+        }
+        Ok(self.len())
+    }
+
     /// Number of frames.
     pub fn len(&self) -> usize {
         self.rotations.len()

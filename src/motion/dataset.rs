@@ -17,9 +17,9 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::body::model::{BodyModel, NUM_BETAS};
-use crate::error::{BodyError, Error};
+use crate::error::{DatasetError, Error};
 use crate::io::atomic::write_bytes_atomic;
-use crate::io::bvh::read_bvh;
+use crate::io::bvh::{parse_bvh, read_bvh};
 use crate::io::tensors::TensorFile;
 use crate::motion::chi::{
     CHI_DIM, MAX_DURATION_S, MIN_DURATION_S, NUM_SLOTS, constants_json, encode, resample_canonical,
@@ -134,7 +134,7 @@ impl Dataset {
                     vec![n, NUM_SLOTS, CHI_DIM],
                     &chi,
                 )
-                .map_err(|e| Error::Processing(e.to_string()))?,
+                .map_err(|e| Error::encode("dataset", e))?,
             ),
             (
                 "beta".to_string(),
@@ -143,24 +143,22 @@ impl Dataset {
                     vec![n, NUM_BETAS],
                     &beta,
                 )
-                .map_err(|e| Error::Processing(e.to_string()))?,
+                .map_err(|e| Error::encode("dataset", e))?,
             ),
             (
                 "test".to_string(),
                 safetensors::tensor::TensorView::new(safetensors::Dtype::I32, vec![n], &test)
-                    .map_err(|e| Error::Processing(e.to_string()))?,
+                    .map_err(|e| Error::encode("dataset", e))?,
             ),
         ];
-        let data =
-            safetensors::serialize(views, None).map_err(|e| Error::Processing(e.to_string()))?;
+        let data = safetensors::serialize(views, None).map_err(|e| Error::encode("dataset", e))?;
         write_bytes_atomic(path, &data)?;
         let side = Sidecar {
             constants: constants_json(),
             count: n,
             segments: self.meta.clone(),
         };
-        let text =
-            serde_json::to_string_pretty(&side).map_err(|e| Error::Processing(e.to_string()))?;
+        let text = serde_json::to_string_pretty(&side).map_err(|e| Error::encode("dataset", e))?;
         write_bytes_atomic(&sidecar_path(path), text.as_bytes())?;
         Ok(())
     }
@@ -170,18 +168,27 @@ impl Dataset {
     /// # Errors
     /// Missing or inconsistent files; χ constants other than this build's.
     pub fn load(path: &Path) -> Result<Self, Error> {
-        let bytes = std::fs::read(path).map_err(|e| BodyError::io(path, e))?;
-        let t = TensorFile::parse(&bytes, path)?;
-        let n = t.shape("beta")?.first().copied().unwrap_or(0);
-        let chi = t.f32s("chi", &[n, NUM_SLOTS, CHI_DIM])?;
-        let beta = t.f32s("beta", &[n, NUM_BETAS])?;
-        let test = t.i32s("test", &[n])?;
+        let bytes = std::fs::read(path).map_err(|e| DatasetError::io(path, e))?;
+        let t = TensorFile::parse(&bytes, path).map_err(DatasetError::from)?;
+        let n = t
+            .shape("beta")
+            .map_err(DatasetError::from)?
+            .first()
+            .copied()
+            .unwrap_or(0);
+        let chi = t
+            .f32s("chi", &[n, NUM_SLOTS, CHI_DIM])
+            .map_err(DatasetError::from)?;
+        let beta = t
+            .f32s("beta", &[n, NUM_BETAS])
+            .map_err(DatasetError::from)?;
+        let test = t.i32s("test", &[n]).map_err(DatasetError::from)?;
         let sp = sidecar_path(path);
-        let text = std::fs::read_to_string(&sp).map_err(|e| BodyError::io(&sp, e))?;
+        let text = std::fs::read_to_string(&sp).map_err(|e| DatasetError::io(&sp, e))?;
         let side: Sidecar = serde_json::from_str(&text)
-            .map_err(|e| BodyError::format(&sp, format!("line {}", e.line()), e.to_string()))?;
+            .map_err(|e| DatasetError::format(&sp, format!("line {}", e.line()), e.to_string()))?;
         if side.constants != constants_json() {
-            return Err(BodyError::format(
+            return Err(DatasetError::format(
                 &sp,
                 "constants",
                 "χ constants differ from this build's: rebuild the dataset",
@@ -189,7 +196,7 @@ impl Dataset {
             .into());
         }
         if side.segments.len() != n {
-            return Err(BodyError::format(
+            return Err(DatasetError::format(
                 &sp,
                 "segments",
                 format!("{} records for {n} segments", side.segments.len()),
@@ -202,7 +209,7 @@ impl Dataset {
             .zip(&test)
             .any(|(m, t)| m.test != (*t != 0))
         {
-            return Err(BodyError::format(
+            return Err(DatasetError::format(
                 &sp,
                 "segments",
                 "test flags disagree with the tensor file",
@@ -232,26 +239,80 @@ pub struct BuildOptions {
     /// Seed.
     pub seed: u64,
     /// Real clips (BVH) for calibration and real training cycles.
-    pub calibration_bvh: Vec<PathBuf>,
+    pub calibration_bvh: Vec<BvhSource>,
     /// Augmented copies per real cycle (mirror × time scaling).
     pub real_copies: usize,
     /// Worker threads.
     pub threads: usize,
 }
 
+/// A BVH clip: a file, or one embedded in the binary.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum BvhSource {
+    /// A file on disk.
+    File(PathBuf),
+    /// A clip embedded in the binary: its name (as a path, for messages) and its text.
+    Embedded(&'static str, &'static str),
+}
+
+impl BvhSource {
+    /// The path shown in messages.
+    pub fn path(&self) -> &Path {
+        match self {
+            BvhSource::File(p) => p,
+            BvhSource::Embedded(name, _) => Path::new(name),
+        }
+    }
+
+    /// The clip's name (file stem).
+    pub fn name(&self) -> String {
+        self.path()
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    }
+
+    /// Reads and parses the clip.
+    ///
+    /// # Errors
+    /// An unreadable or malformed file, naming it.
+    pub fn read(&self) -> Result<crate::io::bvh::Bvh, crate::error::BvhError> {
+        match self {
+            BvhSource::File(p) => read_bvh(p),
+            BvhSource::Embedded(name, text) => parse_bvh(text, Path::new(name)),
+        }
+    }
+}
+
+/// The real clips the shipped generator is calibrated on and whose cycles join every dataset:
+/// CMU 02_01 (walk, subject 2) and 131_01 (start, walk, stop; subject 131), embedded from
+/// `fixtures/bvh/` (CMU terms, see fixtures/README.md).
+pub fn shipped_calibration_clips() -> Vec<BvhSource> {
+    vec![
+        BvhSource::Embedded(
+            "fixtures/bvh/02_01.bvh (embedded)",
+            include_str!("../../fixtures/bvh/02_01.bvh"),
+        ),
+        BvhSource::Embedded(
+            "fixtures/bvh/131_01.bvh (embedded)",
+            include_str!("../../fixtures/bvh/131_01.bvh"),
+        ),
+    ]
+}
+
 /// Real cycles found in clips, with the motions they come from.
+///
+/// # Errors
+/// An unreadable clip, or one whose skeleton cannot be retargeted.
 pub fn real_cycles(
-    paths: &[PathBuf],
+    clips: &[BvhSource],
     model: &BodyModel,
 ) -> Result<Vec<(String, Motion, Cycle)>, Error> {
     let mut out = Vec::new();
-    for p in paths {
-        let bvh = read_bvh(p)?;
-        let r = retarget(&bvh, p, model, BvhUnits::Auto)?;
-        let name = p
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
+    for clip in clips {
+        let bvh = clip.read()?;
+        let r = retarget(&bvh, clip.path(), model, BvhUnits::Auto)?;
+        let name = clip.name();
         for c in find_cycles(&r.motion, model, &SegmentOptions::default()) {
             out.push((name.clone(), r.motion.clone(), c));
         }
@@ -436,7 +497,7 @@ pub fn build(
         }
     }
     if meta.len() != n_real + n_gen {
-        return Err(Error::Processing("a generator thread failed".into()));
+        return Err(Error::Worker("generator"));
     }
     Ok((Dataset { chi, beta, meta }, template))
 }
@@ -532,4 +593,67 @@ pub fn stats_text(d: &Dataset) -> String {
         " ",
     ));
     s
+}
+
+/// What [`build_to_file`] wrote.
+#[derive(Debug, Clone, Serialize)]
+pub struct BuildSummary {
+    /// Segments.
+    pub segments: usize,
+    /// Of which in the test split.
+    pub test: usize,
+    /// Wall time (s).
+    pub seconds: f64,
+    /// Size of the tensor file (bytes).
+    pub bytes: u64,
+}
+
+/// Builds a dataset with the shipped body model and writes it to `out` (and the calibrated gait
+/// template to `template_out`); `progress(i)` after each segment.
+///
+/// # Errors
+/// Unreadable clips, write failures.
+pub fn build_to_file(
+    opts: &BuildOptions,
+    out: &Path,
+    template_out: Option<&Path>,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<BuildSummary, Error> {
+    let model = BodyModel::shipped()?;
+    let t0 = std::time::Instant::now();
+    let (d, template) = build(&model, opts, progress)?;
+    d.save(out)?;
+    if let Some(t) = template_out {
+        let text = crate::error::to_json_pretty(&template, "gait template")?;
+        write_bytes_atomic(t, text.as_bytes())?;
+    }
+    Ok(BuildSummary {
+        segments: d.len(),
+        test: d.split(true).len(),
+        seconds: t0.elapsed().as_secs_f64(),
+        bytes: std::fs::metadata(out).map(|m| m.len()).unwrap_or(0),
+    })
+}
+
+/// Writes segment `index` of the dataset at `path` as 100 meshes `out/frame_XXX.ply` (canonical
+/// frame, shipped body model); the folder appears whole and an existing non-empty one is never
+/// replaced. Returns the number of meshes and the segment's motion type.
+///
+/// # Errors
+/// An unreadable dataset, an index out of range, write failures.
+pub fn show_segment(path: &Path, index: usize, out: &Path) -> Result<(usize, String), Error> {
+    let model = BodyModel::shipped()?;
+    let d = Dataset::load(path)?;
+    if index >= d.len() {
+        return Err(Error::Usage(format!(
+            "segment index {index}: the dataset has {} segments",
+            d.len()
+        )));
+    }
+    let m = crate::motion::chi::decode(d.chi_of(index)).to_motion(d.beta_of(index));
+    let n =
+        crate::io::atomic::write_dir_atomic(out, crate::io::atomic::Replace::OnlyIfEmpty, |tmp| {
+            Ok(m.write_meshes(&model, tmp, "frame")?)
+        })?;
+    Ok((n, d.meta[index].motion_type.clone()))
 }

@@ -134,8 +134,10 @@ static TEMPLATE_JSON: &str = include_str!("../../models/motion/gait_template.jso
 /// # Errors
 /// Only if the embedded file is corrupt.
 pub fn shipped_template() -> Result<GaitTemplate, crate::error::Error> {
-    serde_json::from_str(TEMPLATE_JSON)
-        .map_err(|e| crate::error::Error::Processing(format!("embedded gait template: {e}")))
+    serde_json::from_str(TEMPLATE_JSON).map_err(|e| crate::error::Error::Embedded {
+        what: "models/motion/gait_template.json",
+        message: e.to_string(),
+    })
 }
 
 /// The calibrated template: Fourier coefficients `[joint][axis][c]` of the local rotation vectors,

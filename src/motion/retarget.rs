@@ -16,7 +16,7 @@ use std::path::Path;
 
 use crate::body::model::{BodyModel, NUM_BETAS, NUM_JOINTS, PARENTS};
 use crate::body::rotation::rotation_between;
-use crate::error::CaptureError;
+use crate::error::BvhError;
 use crate::io::bvh::Bvh;
 use crate::math::{Mat3, Vec3, na};
 use crate::motion::clip::{Motion, SolePoints};
@@ -194,19 +194,19 @@ fn fit_beta(model: &BodyModel, target: &[(usize, usize, f32)]) -> [f32; NUM_BETA
 /// Retargets a BVH clip onto the body model.
 ///
 /// # Errors
-/// [`CaptureError`] when the joint names belong to no known family or the units cannot be told.
+/// [`BvhError`] when the joint names belong to no known family or the units cannot be told.
 pub fn retarget(
     bvh: &Bvh,
     path: &Path,
     model: &BodyModel,
     units: BvhUnits,
-) -> Result<Retargeted, CaptureError> {
+) -> Result<Retargeted, BvhError> {
     let (family, names) = FAMILIES
         .iter()
         .find(|(_, names)| names.iter().all(|n| bvh.index_of(n).is_some()))
         .ok_or_else(|| {
             let have: Vec<&str> = bvh.joints.iter().map(|j| j.name.as_str()).collect();
-            CaptureError::format(path, "HIERARCHY", format!("joint names match no known family (MotionBuilder or 3dsMax CMU names); found {}", have.join(" ")))
+            BvhError::format(path, "HIERARCHY", format!("joint names match no known family (MotionBuilder or 3dsMax CMU names); found {}", have.join(" ")))
         })?;
     let src: [usize; NUM_JOINTS] = std::array::from_fn(|j| bvh.index_of(names[j]).unwrap_or(0));
     let c = axis_change();
@@ -228,7 +228,7 @@ pub fn retarget(
             } else if (18.0..46.0).contains(&height) {
                 CMU_UNIT_M
             } else {
-                return Err(CaptureError::format(
+                return Err(BvhError::format(
                     path,
                     "HIERARCHY",
                     format!(

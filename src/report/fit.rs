@@ -15,9 +15,9 @@ use serde::Serialize;
 
 use crate::body::model::BodyModel;
 use crate::error::{Error, WriteError};
-use crate::fit::SegmentFit;
 use crate::fit::chamfer::scan_to_model_distances;
-use crate::io::atomic::write_bytes_atomic;
+use crate::fit::{Rendered, SegmentFit};
+use crate::io::atomic::{Replace, write_bytes_atomic, write_dir_atomic};
 use crate::io::params::write_npz;
 use crate::io::ply::write_mesh;
 use crate::math::{median, quantile};
@@ -57,6 +57,15 @@ pub struct SegmentReport<'a> {
     pub warnings: Vec<Warning>,
 }
 
+/// The headline residuals of a written segment.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Residuals {
+    /// Mean over all observed marker samples (mm).
+    pub marker_mean_mm: Option<f64>,
+    /// Mean over the slots of the mean scan-to-mesh distance (mm).
+    pub scan_mean_mm: Option<f64>,
+}
+
 fn dist(a: &[f32; 3], b: &[f32; 3]) -> f64 {
     (((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)) as f64).sqrt()
 }
@@ -64,12 +73,11 @@ fn dist(a: &[f32; 3], b: &[f32; 3]) -> f64 {
 /// Residuals of a fit: per-marker means (mm), the overall marker mean, per-slot scan distances.
 pub fn residuals(
     fit: &SegmentFit,
-    meshes: &[Vec<[f32; 3]>],
-    model: &BodyModel,
+    rendered: &Rendered,
 ) -> (BTreeMap<String, f64>, Option<f64>, Vec<SlotResidual>) {
     let mut per: BTreeMap<String, (f64, usize)> = BTreeMap::new();
     if let Some(set) = &fit.marker_set {
-        let pos = fit.marker_positions(model);
+        let pos = &rendered.markers;
         for (k, row) in fit.data.markers.iter().enumerate() {
             let Some(row) = row else { continue };
             for (i, m) in set.markers.iter().enumerate() {
@@ -92,8 +100,8 @@ pub fn residuals(
         .collect();
     let mut scans = Vec::new();
     for k in 0..NUM_SLOTS {
-        if let Some(s) = &fit.data.scans[k] {
-            let d: Vec<f64> = scan_to_model_distances(s, &meshes[k])
+        if let (Some(s), Some(mesh)) = (&fit.data.scans[k], rendered.meshes.get(k)) {
+            let d: Vec<f64> = scan_to_model_distances(s, mesh)
                 .iter()
                 .map(|x| *x as f64 * 1000.0)
                 .collect();
@@ -110,151 +118,151 @@ pub fn residuals(
     (markers, mean, scans)
 }
 
-/// Writes a segment's outputs; returns the folder.
+/// Writes a segment's outputs; returns the folder and the residuals written to its report
+/// (per-marker means, the overall marker mean, per-slot scan distances).
 ///
 /// # Errors
 /// Write failures (the partial folder is removed).
 pub fn write_segment(
     out: &Path,
     fit: &SegmentFit,
+    rendered: &Rendered,
     model: &BodyModel,
     warnings: &[Warning],
-) -> Result<PathBuf, Error> {
+) -> Result<(PathBuf, Residuals), Error> {
     let name = &fit.segment.name;
     let final_dir = out.join(name);
-    let tmp = out.join(format!(".{name}.partial"));
-    let werr = |source: std::io::Error, p: &Path| WriteError {
-        path: p.to_path_buf(),
-        source,
-    };
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(tmp.join("meshes")).map_err(|e| werr(e, &tmp))?;
-    let result = (|| -> Result<(), Error> {
-        let meshes = fit.meshes(model);
-        for (k, v) in meshes.iter().enumerate() {
-            write_mesh(
-                &tmp.join(format!("meshes/slot_{k:03}.ply")),
-                v,
-                &model.faces,
-            )?;
-        }
-        let (r, t) = fit.rigid();
-        let m4: Vec<f32> = vec![
-            r[(0, 0)],
-            r[(0, 1)],
-            r[(0, 2)],
-            t.x,
-            r[(1, 0)],
-            r[(1, 1)],
-            r[(1, 2)],
-            t.y,
-            r[(2, 0)],
-            r[(2, 1)],
-            r[(2, 2)],
-            t.z,
-            0.0,
-            0.0,
-            0.0,
-            1.0,
-        ];
-        let times: Vec<f32> = fit
-            .times_s
-            .iter()
-            .map(|x| x + fit.segment.start_s as f32)
-            .collect();
-        write_npz(
-            &tmp.join("params.npz"),
-            &[
-                ("z", vec![64], &fit.z),
-                ("beta", vec![8], &fit.beta),
-                ("chi", vec![NUM_SLOTS as u64, CHI_DIM as u64], &fit.chi),
-                ("capture_from_canonical", vec![4, 4], &m4),
-                ("slot_times_s", vec![NUM_SLOTS as u64], &times),
-            ],
-        )?;
-        let (markers, mean, scans) = residuals(fit, &meshes, model);
-        let report = SegmentReport {
-            fit,
-            marker_residuals_mm: markers,
-            marker_residual_mean_mm: mean,
-            scan_residuals: scans.clone(),
-            warnings: warnings.to_vec(),
-        };
-        let text =
-            serde_json::to_string_pretty(&report).map_err(|e| Error::Processing(e.to_string()))?;
-        write_bytes_atomic(&tmp.join("report.json"), text.as_bytes())?;
-        // Picture: cost per evaluation and per-slot residuals.
-        let colors = [(220, 40, 40), (30, 110, 220), (20, 160, 60), (200, 120, 0)];
-        let cost = Panel {
-            title: format!("segment {name}: cost per evaluation"),
-            x_label: "evaluation".into(),
-            y_label: "weighted cost".into(),
-            series: fit
-                .stages
+    let summary = write_dir_atomic(
+        &final_dir,
+        Replace::Ours,
+        |tmp| -> Result<Residuals, Error> {
+            std::fs::create_dir_all(tmp.join("meshes")).map_err(|source| WriteError {
+                path: tmp.join("meshes"),
+                source,
+            })?;
+            for (k, v) in rendered.meshes.iter().enumerate() {
+                write_mesh(
+                    &tmp.join(format!("meshes/slot_{k:03}.ply")),
+                    v,
+                    &model.faces,
+                )?;
+            }
+            let (r, t) = fit.rigid();
+            let m4: Vec<f32> = vec![
+                r[(0, 0)],
+                r[(0, 1)],
+                r[(0, 2)],
+                t.x,
+                r[(1, 0)],
+                r[(1, 1)],
+                r[(1, 2)],
+                t.y,
+                r[(2, 0)],
+                r[(2, 1)],
+                r[(2, 2)],
+                t.z,
+                0.0,
+                0.0,
+                0.0,
+                1.0,
+            ];
+            let times: Vec<f32> = fit
+                .times_s
                 .iter()
-                .enumerate()
-                .map(|(i, s)| Series {
-                    name: s.name.clone(),
-                    color: colors[i % 4],
-                    points: s
-                        .history
-                        .iter()
-                        .enumerate()
-                        .map(|(k, c)| (k as f64, *c))
-                        .collect(),
-                    dots: false,
-                })
-                .collect(),
-            log_y: true,
-        };
-        let pos = fit.marker_positions(model);
-        let mut marker_slots = Vec::new();
-        if let Some(set) = &fit.marker_set {
-            for (k, row) in fit.data.markers.iter().enumerate() {
-                let Some(row) = row else { continue };
-                let mut s = 0.0;
-                let mut n = 0;
-                for (i, m) in set.markers.iter().enumerate() {
-                    if let Some(j) = fit.data.marker_labels.iter().position(|l| l == &m.label)
-                        && let Some(o) = row[j]
-                    {
-                        s += dist(&o, &pos[k][i]) * 1000.0;
-                        n += 1;
+                .map(|x| x + fit.segment.start_s as f32)
+                .collect();
+            write_npz(
+                &tmp.join("params.npz"),
+                &[
+                    ("z", vec![64], &fit.z),
+                    ("beta", vec![8], &fit.beta),
+                    ("chi", vec![NUM_SLOTS as u64, CHI_DIM as u64], &fit.chi),
+                    ("capture_from_canonical", vec![4, 4], &m4),
+                    ("slot_times_s", vec![NUM_SLOTS as u64], &times),
+                ],
+            )?;
+            let (markers, mean, scans) = residuals(fit, rendered);
+            let summary = Residuals {
+                marker_mean_mm: mean,
+                scan_mean_mm: (!scans.is_empty())
+                    .then(|| scans.iter().map(|s| s.mean_mm).sum::<f64>() / scans.len() as f64),
+            };
+            let report = SegmentReport {
+                fit,
+                marker_residuals_mm: markers,
+                marker_residual_mean_mm: mean,
+                scan_residuals: scans.clone(),
+                warnings: warnings.to_vec(),
+            };
+            let text = crate::error::to_json_pretty(&report, "report.json")?;
+            write_bytes_atomic(&tmp.join("report.json"), text.as_bytes())?;
+            // Picture: cost per evaluation and per-slot residuals.
+            let colors = [(220, 40, 40), (30, 110, 220), (20, 160, 60), (200, 120, 0)];
+            let cost = Panel {
+                title: format!("segment {name}: cost per evaluation"),
+                x_label: "evaluation".into(),
+                y_label: "weighted cost".into(),
+                series: fit
+                    .stages
+                    .iter()
+                    .enumerate()
+                    .map(|(i, s)| Series {
+                        name: s.name.clone(),
+                        color: colors[i % 4],
+                        points: s
+                            .history
+                            .iter()
+                            .enumerate()
+                            .map(|(k, c)| (k as f64, *c))
+                            .collect(),
+                        dots: false,
+                    })
+                    .collect(),
+                log_y: true,
+            };
+            let pos = &rendered.markers;
+            let mut marker_slots = Vec::new();
+            if let Some(set) = &fit.marker_set {
+                for (k, row) in fit.data.markers.iter().enumerate() {
+                    let Some(row) = row else { continue };
+                    let mut s = 0.0;
+                    let mut n = 0;
+                    for (i, m) in set.markers.iter().enumerate() {
+                        if let Some(j) = fit.data.marker_labels.iter().position(|l| l == &m.label)
+                            && let Some(o) = row[j]
+                        {
+                            s += dist(&o, &pos[k][i]) * 1000.0;
+                            n += 1;
+                        }
+                    }
+                    if n > 0 {
+                        marker_slots.push((k as f64, s / n as f64));
                     }
                 }
-                if n > 0 {
-                    marker_slots.push((k as f64, s / n as f64));
-                }
             }
-        }
-        let resid = Panel {
-            title: "residuals per slot".into(),
-            x_label: "slot".into(),
-            y_label: "mm".into(),
-            series: vec![
-                Series {
-                    name: "scan → mesh mean".into(),
-                    color: colors[1],
-                    points: scans.iter().map(|s| (s.slot as f64, s.mean_mm)).collect(),
-                    dots: true,
-                },
-                Series {
-                    name: "markers mean".into(),
-                    color: colors[0],
-                    points: marker_slots,
-                    dots: true,
-                },
-            ],
-            log_y: false,
-        };
-        line_charts(&tmp.join("fit.png"), &[cost, resid], 2, (520, 340))?;
-        Ok(())
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_dir_all(&tmp);
-        return Err(e);
-    }
-    let _ = std::fs::remove_dir_all(&final_dir);
-    std::fs::rename(&tmp, &final_dir).map_err(|e| werr(e, &final_dir))?;
-    Ok(final_dir)
+            let resid = Panel {
+                title: "residuals per slot".into(),
+                x_label: "slot".into(),
+                y_label: "mm".into(),
+                series: vec![
+                    Series {
+                        name: "scan → mesh mean".into(),
+                        color: colors[1],
+                        points: scans.iter().map(|s| (s.slot as f64, s.mean_mm)).collect(),
+                        dots: true,
+                    },
+                    Series {
+                        name: "markers mean".into(),
+                        color: colors[0],
+                        points: marker_slots,
+                        dots: true,
+                    },
+                ],
+                log_y: false,
+            };
+            line_charts(&tmp.join("fit.png"), &[cost, resid], 2, (520, 340))?;
+            Ok(summary)
+        },
+    )?;
+    Ok((final_dir, summary))
 }

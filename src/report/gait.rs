@@ -1,7 +1,7 @@
 //! A picture of the locomotion generator against the real cycles it is calibrated on: hip, knee
 //! and ankle sagittal angles of the left leg over one cycle (0 = left heel strike).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use crate::body::BodyModel;
 use crate::error::Error;
@@ -25,6 +25,18 @@ fn curves(m: &Motion, model: &BodyModel) -> [Vec<(f64, f64)>; 3] {
     out
 }
 
+/// `dataset gait-plot`: calibrates the generator on `clips` with the shipped body model and
+/// writes the comparison PNG; returns the number of real cycles drawn.
+///
+/// # Errors
+/// Unreadable clips, write failures.
+pub fn gait_plot(clips: &[crate::motion::dataset::BvhSource], out: &Path) -> Result<usize, Error> {
+    let model = BodyModel::shipped()?;
+    let reals = real_cycles(clips, &model)?;
+    let template = crate::motion::dataset::calibrate_template(&reals, &model);
+    plot_gait_curves(&model, &template, clips, out)
+}
+
 /// Writes the comparison PNG; returns the number of real cycles drawn.
 ///
 /// # Errors
@@ -32,7 +44,7 @@ fn curves(m: &Motion, model: &BodyModel) -> [Vec<(f64, f64)>; 3] {
 pub fn plot_gait_curves(
     model: &BodyModel,
     template: &GaitTemplate,
-    calibration_bvh: &[PathBuf],
+    calibration_bvh: &[crate::motion::dataset::BvhSource],
     out: &Path,
 ) -> Result<usize, Error> {
     let reals = real_cycles(calibration_bvh, model)?;

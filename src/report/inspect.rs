@@ -146,7 +146,7 @@ pub struct CaptureSummary {
     /// The calibration file.
     pub calibration: String,
     /// Scanner rate (Hz).
-    pub scanner_rate_hz: f64,
+    pub scanner_rate_hz: Option<f64>,
     /// Scans, when present.
     pub scans: Option<ScanSummary>,
     /// Markers, when present.
@@ -537,11 +537,10 @@ impl Inspection {
                 warnings,
             } => {
                 let _ = writeln!(out, "capture  {}", c.capture);
-                let _ = writeln!(
-                    out,
-                    "  calibration  {} (scanner {} Hz)",
-                    c.calibration, c.scanner_rate_hz
-                );
+                let _ = match c.scanner_rate_hz {
+                    Some(r) => writeln!(out, "  calibration  {} (scanner {r} Hz)", c.calibration),
+                    None => writeln!(out, "  calibration  {} (no scanner)", c.calibration),
+                };
                 if let Some(s) = &c.scans {
                     fmt_scans(&mut out, s);
                 }

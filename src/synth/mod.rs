@@ -357,6 +357,12 @@ impl SynthTruth {
 pub fn run_with_truth(job: &SynthJob) -> Result<(SynthSummary, Warnings, SynthTruth), Error> {
     let t0 = std::time::Instant::now();
     let mut warnings = Warnings::new();
+    if !(job.duration_s.is_finite() && job.duration_s > 0.0 && job.duration_s <= MAX_DURATION_S) {
+        return Err(Error::Usage(format!(
+            "capture duration {} s: must be in (0, {MAX_DURATION_S}] s",
+            job.duration_s
+        )));
+    }
     job.rig.validate(Path::new("RIG.toml"))?;
     let model = BodyModel::shipped()?;
     let truth = TruthModel::shipped()?;
@@ -425,7 +431,7 @@ pub fn run_with_truth(job: &SynthJob) -> Result<(SynthSummary, Warnings, SynthTr
         (0..frames).filter_map(|f| parts[f % 2].next()).collect()
     });
     if frame_data.len() != frames {
-        return Err(Error::Processing("a scan worker failed".into()));
+        return Err(Error::Worker("scan"));
     }
     let palette = |v: u16| -> [u8; 3] {
         let h = (v as f32 * 0.618_034).fract();
@@ -488,7 +494,7 @@ pub fn run_with_truth(job: &SynthJob) -> Result<(SynthSummary, Warnings, SynthTr
         }
     }
     let jitter = Normal::new(0.0f32, rig.mocap.jitter_mm * 1e-3)
-        .map_err(|e| Error::Processing(e.to_string()))?;
+        .map_err(|e| Error::Usage(format!("mocap jitter {} mm: {e}", rig.mocap.jitter_mm)))?;
     let mocap_from_capture = mocap_iso.inverse();
     let observed: Vec<[f32; 3]> = truth_markers
         .iter()
@@ -581,7 +587,7 @@ pub fn run_with_truth(job: &SynthJob) -> Result<(SynthSummary, Warnings, SynthTr
         "markers_truth_capture_m": truth_markers,
         "cycles_s": cycles,
     });
-    let text = serde_json::to_string(&truth_doc).map_err(|e| Error::Processing(e.to_string()))?;
+    let text = serde_json::to_string(&truth_doc).map_err(|e| Error::encode("truth.json", e))?;
     write_bytes_atomic(&out.join("truth/truth.json"), text.as_bytes())?;
     let mut sorted = counts.clone();
     sorted.sort_unstable();
@@ -675,4 +681,37 @@ pub fn scan_frame(
         views[i] = extra;
     }
     (points, views)
+}
+
+/// The longest capture simulated (s).
+pub const MAX_DURATION_S: f64 = 60.0;
+
+/// One end of an interpolation (`DATASET:INDEX`, a BVH file or `gen:…`) as χ and its body shape:
+/// a dataset segment keeps its own β, other sources take `beta`.
+///
+/// # Errors
+/// An unparsable source, an unreadable dataset or clip, an index out of range, a clip without a
+/// gait cycle.
+pub fn motion_endpoint(
+    text: &str,
+    model: &BodyModel,
+    beta: [f32; 8],
+) -> Result<(Vec<f32>, [f32; 8]), Error> {
+    let src = MotionSource::parse(text).map_err(|e| Error::Usage(format!("{text}: {e}")))?;
+    let b = match &src {
+        MotionSource::Segment(p, i) => {
+            let d = Dataset::load(p)?;
+            if *i >= d.len() {
+                return Err(ConfigError::format(
+                    p,
+                    "",
+                    format!("segment {i} out of range ({} segments)", d.len()),
+                )
+                .into());
+            }
+            d.beta_of(*i)
+        }
+        _ => beta,
+    };
+    Ok((segment_chi(&src, model, b, text)?, b))
 }

@@ -1,0 +1,78 @@
+//! The parts of a segment's objective that stay the same across its stages and starts (device,
+//! decoder, marker model and observations, slot times, the up rotation), and the objective of one
+//! stage, alignment, weighting and layout built from them.
+
+use burn::tensor::Device;
+
+use crate::body::lbs::MarkerTensors;
+use crate::capture::align::Alignment;
+use crate::decoder::model::Cvae;
+use crate::fit::data::MarkerObs;
+use crate::fit::layout::Layout;
+use crate::fit::objective::Objective;
+use crate::fit::stages::Stage;
+use crate::fit::weights::Weights;
+use crate::math::Mat3;
+
+/// What every objective of a segment shares.
+pub struct ObjectiveBuilder {
+    /// Device (autodiff).
+    pub device: Device,
+    /// Decoder.
+    pub decoder: Cvae,
+    /// Marker model of the matched set.
+    pub markers: Option<MarkerTensors>,
+    /// Observed markers.
+    pub marker_obs: Option<MarkerObs>,
+    /// Slot times (s).
+    pub times_s: Vec<f32>,
+    /// Capture up rotation.
+    pub up: Mat3,
+    /// Robust Chamfer scale (m).
+    pub robust_m: f32,
+    /// Placement prior weight relative to the balanced marker weight, when estimated.
+    pub placement_ratio: Option<f64>,
+}
+
+impl ObjectiveBuilder {
+    /// The latent layout of the decoder, with the placement block when it is estimated.
+    pub fn layout(&self, placement: bool) -> Layout {
+        let m = match (&self.markers, placement) {
+            (Some(mt), true) => mt.len(),
+            _ => 0,
+        };
+        Layout::latent(self.decoder.config.latent).with_placement(m)
+    }
+
+    /// The objective of `stage` at alignment `a` with `weights` over `layout`. With a placement
+    /// block, its prior weighs `placement_ratio × ω_mocap`.
+    pub fn objective(
+        &self,
+        stage: &Stage,
+        a: &Alignment,
+        weights: Weights,
+        layout: Layout,
+    ) -> Objective {
+        let placement = (layout.placed_markers > 0)
+            .then(|| self.placement_ratio.map(|r| r * weights.mocap))
+            .flatten();
+        Objective {
+            device: self.device.clone(),
+            decoder: self.decoder.clone(),
+            layout,
+            body: stage.body.clone(),
+            markers: self.markers.clone(),
+            scans: stage.scans.clone(),
+            marker_obs: self.marker_obs.clone(),
+            times_s: self.times_s.clone(),
+            up: self.up,
+            yaw0: a.yaw,
+            t0: a.translation,
+            weights,
+            robust_m: Some(self.robust_m),
+            refresh_always: false,
+            free: None,
+            placement,
+        }
+    }
+}

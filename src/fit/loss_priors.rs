@@ -1,0 +1,70 @@
+//! The priors: `λ_β ‖β‖²` always; `λ_z ‖z‖²` on a latent code; on the free χ of the refinement
+//! instead, the mean squared second difference over the slots (smoothness) and the mean squared
+//! distance to the prior fit's χ₀ (anchor); and the placement prior, the mean squared length of
+//! the marker displacements (m²), when the placement is estimated.
+
+use burn::tensor::{Tensor, TensorData};
+
+use crate::fit::FitError;
+use crate::fit::layout::Motion;
+use crate::fit::objective::{EvalState, Forward, LossTerm, Objective, Terms, scalar};
+use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
+
+/// Per-slot refinement: χ itself is the unknown (no decoder), held near the prior fit's χ₀ and
+/// smooth in time.
+#[derive(Debug, Clone)]
+pub struct FreeChi {
+    /// χ₀ `[100 × 124]`: the prior fit's motion.
+    pub anchor: Vec<f32>,
+    /// Weight of the mean squared second difference of χ over the slots.
+    pub smooth: f64,
+    /// Weight of the mean squared distance to χ₀.
+    pub anchor_w: f64,
+}
+
+/// The prior terms.
+pub(crate) struct Priors;
+
+impl LossTerm for Priors {
+    fn add(
+        &self,
+        obj: &Objective,
+        f: &Forward,
+        _st: &mut EvalState,
+        terms: &mut Terms,
+    ) -> Result<Option<Tensor<1>>, FitError> {
+        let b2 = (f.beta.clone() * f.beta.clone()).sum();
+        terms.beta2 = scalar(b2.clone())?;
+        let mut total = b2.mul_scalar(obj.weights.prior_beta as f32);
+        match (obj.layout.motion, &obj.free) {
+            (Motion::Latent(_), _) => {
+                let z2 = (f.motion.clone() * f.motion.clone()).sum();
+                terms.z2 = scalar(z2.clone())?;
+                total = total + z2.mul_scalar(obj.weights.prior_z as f32);
+            }
+            (Motion::FreeChi, Some(free)) => {
+                let c = f.chi.clone().reshape([NUM_SLOTS, CHI_DIM]);
+                let acc = c.clone().narrow(0, 2, NUM_SLOTS - 2)
+                    - c.clone().narrow(0, 1, NUM_SLOTS - 2).mul_scalar(2.0)
+                    + c.clone().narrow(0, 0, NUM_SLOTS - 2);
+                let anchor = Tensor::<2>::from_data(
+                    TensorData::new(free.anchor.clone(), [NUM_SLOTS, CHI_DIM]),
+                    &obj.device,
+                );
+                let dev = c - anchor;
+                let l = (acc.clone() * acc).mean().mul_scalar(free.smooth as f32)
+                    + (dev.clone() * dev).mean().mul_scalar(free.anchor_w as f32);
+                terms.smooth = scalar(l.clone())?;
+                total = total + l;
+            }
+            (Motion::FreeChi, None) => return Err(FitError::MissingAnchor),
+        }
+        if let (Some(dl), Some(w)) = (&f.delta, obj.placement) {
+            let m = obj.layout.placed_markers.max(1);
+            let l = (dl.clone() * dl.clone()).sum().div_scalar(m as f32);
+            terms.placement = scalar(l.clone())?;
+            total = total + l.mul_scalar(w as f32);
+        }
+        Ok(Some(total))
+    }
+}

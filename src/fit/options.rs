@@ -1,0 +1,253 @@
+//! Fit settings: data selection, stage sizes, priors, placement and refinement, each checked when
+//! it is set ([`FitOptions::validate`]); the defaults are the measured ones of the README.
+
+use serde::Serialize;
+
+use crate::capture::resample::DataSelection;
+use crate::fit::FitError;
+
+/// Fit settings. Build with [`Default`] and the `with_*` setters, which check their input; code
+/// that fills the fields directly calls [`FitOptions::validate`] (the fit does too).
+#[derive(Debug, Clone, Serialize)]
+pub struct FitOptions {
+    /// Data selection (scans, markers, frames, points, observe-first).
+    #[serde(skip)]
+    pub selection: DataSelection,
+    /// Marker set name or path (else the calibration's, else `qualisys16`).
+    pub marker_set: Option<String>,
+    /// Marker labels to leave out of the fit (for held-out evaluation).
+    pub exclude_markers: Vec<String>,
+    /// Markers-stage L-BFGS iterations.
+    pub iters_markers: u64,
+    /// Dense-only initial stage (no markers to start from): rounds.
+    pub outer_init: usize,
+    /// Iterations per initial round.
+    pub iters_init: u64,
+    /// Scan points per slot in the initial stage.
+    pub init_points: usize,
+    /// Coarse stage: rounds of (pair refresh, L-BFGS).
+    pub outer_coarse: usize,
+    /// L-BFGS iterations per coarse round.
+    pub iters_coarse: u64,
+    /// Fine stage rounds.
+    pub outer_fine: usize,
+    /// L-BFGS iterations per fine round.
+    pub iters_fine: u64,
+    /// Scan points per slot in the coarse stage.
+    pub coarse_points: usize,
+    /// Scan points per slot in the fine stage.
+    pub fine_points: usize,
+    /// Prior samples of z tried besides z = 0.
+    pub z_samples: usize,
+    /// Robust Chamfer scale (m).
+    pub robust_m: f32,
+    /// Latent prior weight.
+    pub prior_z: f64,
+    /// Shape prior weight.
+    pub prior_beta: f64,
+    /// Estimate the subject's marker placement (a displacement per marker, rest frame) after the
+    /// first markers stage: weight of its Gaussian prior relative to the marker term, per m² of
+    /// mean squared displacement (`None`: use the marker set as placed).
+    pub placement: Option<f64>,
+    /// Per-slot refinement after the prior fit: L-BFGS iterations (0: off).
+    pub refine_iters: u64,
+    /// Refinement: weight of the mean squared second difference of χ.
+    pub refine_smooth: f64,
+    /// Refinement: weight of the mean squared distance to the prior fit's χ.
+    pub refine_anchor: f64,
+    /// Start from the codes of typical gaits (walks forward and backward, runs, side steps) too.
+    pub library_starts: bool,
+    /// Refinement runs only when at least this many slots carry data: with fewer, the free χ
+    /// follows a handful of observations and the empty slots in between drift.
+    pub refine_min_slots: usize,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        Self {
+            selection: DataSelection {
+                scans: true,
+                markers: true,
+                ..Default::default()
+            },
+            marker_set: None,
+            exclude_markers: Vec::new(),
+            iters_markers: 200,
+            outer_init: 16,
+            iters_init: 15,
+            init_points: 300,
+            outer_coarse: 5,
+            iters_coarse: 8,
+            outer_fine: 2,
+            iters_fine: 6,
+            coarse_points: 1000,
+            fine_points: 4000,
+            z_samples: 3,
+            robust_m: 0.05,
+            prior_z: 2e-4,
+            prior_beta: 2e-4,
+            placement: None,
+            refine_iters: 150,
+            refine_smooth: 10.0,
+            refine_anchor: 0.1,
+            refine_min_slots: 10,
+            library_starts: true,
+            seed: 1,
+        }
+    }
+}
+
+fn non_negative(what: &'static str, v: f64) -> Result<f64, FitError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(FitError::Option {
+            option: what,
+            message: format!("{v}: must be a finite non-negative number"),
+        })
+    }
+}
+
+impl FitOptions {
+    /// Checks every field.
+    ///
+    /// # Errors
+    /// [`FitError::Option`] naming the field: no data selected, a frame count outside 2–100, a
+    /// non-positive observation window or robust scale, a negative or non-finite weight.
+    pub fn validate(&self) -> Result<(), FitError> {
+        let bad = |option: &'static str, message: String| Err(FitError::Option { option, message });
+        let s = &self.selection;
+        if !s.scans && !s.markers {
+            return bad(
+                "selection",
+                "neither scans nor markers: nothing to fit".into(),
+            );
+        }
+        if let Some(k) = s.frames.filter(|k| !(2..=100).contains(k)) {
+            return bad("frames", format!("{k}: must be 2-100"));
+        }
+        if let Some(m) = s.points_per_scan.filter(|m| *m == 0) {
+            return bad("points_per_scan", format!("{m}: must be at least 1"));
+        }
+        if let Some(t) = s.observe_first_s.filter(|t| !(t.is_finite() && *t > 0.0)) {
+            return bad("observe_first_s", format!("{t}: must be positive"));
+        }
+        if !(self.robust_m.is_finite() && self.robust_m > 0.0) {
+            return bad("robust_m", format!("{}: must be positive", self.robust_m));
+        }
+        non_negative("prior_z", self.prior_z)?;
+        non_negative("prior_beta", self.prior_beta)?;
+        non_negative("refine_smooth", self.refine_smooth)?;
+        non_negative("refine_anchor", self.refine_anchor)?;
+        if let Some(p) = self.placement {
+            non_negative("placement", p)?;
+        }
+        for (option, n) in [
+            ("init_points", self.init_points),
+            ("coarse_points", self.coarse_points),
+            ("fine_points", self.fine_points),
+        ] {
+            if n == 0 {
+                return bad(option, "0: must be at least 1".into());
+            }
+        }
+        Ok(())
+    }
+
+    /// The latent prior weight.
+    ///
+    /// # Errors
+    /// A negative or non-finite weight.
+    pub fn with_prior_z(mut self, w: f64) -> Result<Self, FitError> {
+        self.prior_z = non_negative("prior_z", w)?;
+        Ok(self)
+    }
+
+    /// The shape prior weight.
+    ///
+    /// # Errors
+    /// A negative or non-finite weight.
+    pub fn with_prior_beta(mut self, w: f64) -> Result<Self, FitError> {
+        self.prior_beta = non_negative("prior_beta", w)?;
+        Ok(self)
+    }
+
+    /// Marker placement estimation with this prior weight (0 switches it off).
+    ///
+    /// # Errors
+    /// A negative or non-finite weight.
+    pub fn with_placement(mut self, w: f64) -> Result<Self, FitError> {
+        self.placement = (non_negative("placement", w)? > 0.0).then_some(w);
+        Ok(self)
+    }
+
+    /// Refinement iterations (0: off).
+    pub fn with_refine_iters(mut self, iters: u64) -> Self {
+        self.refine_iters = iters;
+        self
+    }
+
+    /// Refinement smoothness weight.
+    ///
+    /// # Errors
+    /// A negative or non-finite weight.
+    pub fn with_refine_smooth(mut self, w: f64) -> Result<Self, FitError> {
+        self.refine_smooth = non_negative("refine_smooth", w)?;
+        Ok(self)
+    }
+
+    /// Refinement anchor weight.
+    ///
+    /// # Errors
+    /// A negative or non-finite weight.
+    pub fn with_refine_anchor(mut self, w: f64) -> Result<Self, FitError> {
+        self.refine_anchor = non_negative("refine_anchor", w)?;
+        Ok(self)
+    }
+
+    /// The fewest filled slots for the refinement to run.
+    pub fn with_refine_min_slots(mut self, n: usize) -> Self {
+        self.refine_min_slots = n;
+        self
+    }
+
+    /// The data selection.
+    ///
+    /// # Errors
+    /// As [`FitOptions::validate`] for the selection's fields.
+    pub fn with_selection(mut self, selection: DataSelection) -> Result<Self, FitError> {
+        self.selection = selection;
+        self.validate()?;
+        Ok(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_bad_values_name_the_field() {
+        assert!(FitOptions::default().validate().is_ok());
+        let e = FitOptions::default().with_prior_z(-1.0).unwrap_err();
+        assert!(e.to_string().contains("prior_z"), "{e}");
+        let e = FitOptions::default()
+            .with_selection(DataSelection {
+                frames: Some(1),
+                scans: true,
+                ..Default::default()
+            })
+            .unwrap_err();
+        assert!(e.to_string().contains("frames"), "{e}");
+        let e = FitOptions::default()
+            .with_selection(DataSelection::default())
+            .unwrap_err();
+        assert!(e.to_string().contains("nothing to fit"), "{e}");
+        assert_eq!(
+            FitOptions::default().with_placement(0.0).unwrap().placement,
+            None
+        );
+    }
+}

@@ -1,0 +1,137 @@
+//! The stage plan of a segment, coarse before fine, as data:
+//!
+//! - [`StageKind::Markers`] (when markers exist): markers only, one long run — they carry
+//!   correspondences, so it lands in the right basin quickly;
+//! - [`StageKind::Init`] (scans without markers): the start is far, so a cheap, long, wide-kernel
+//!   dense stage (every 8th vertex, a few hundred points per scan) comes first;
+//! - [`StageKind::Coarse`] and [`StageKind::Fine`] (with scans): every 4th vertex and at most
+//!   1000 points per scan, then all vertices and at most 4000 points.
+//!
+//! The first stage of the plan is the one every start runs.
+
+use std::sync::Arc;
+
+use burn::tensor::Device;
+
+use crate::body::lbs::BodyTensors;
+use crate::body::model::BodyModel;
+use crate::capture::resample::SlotData;
+use crate::fit::FitOptions;
+use crate::fit::chamfer::ScanSlot;
+use crate::fit::data::scan_slots;
+use crate::fit::driver::RunPlan;
+use crate::motion::chi::NUM_SLOTS;
+
+/// Which stage.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StageKind {
+    /// Markers only.
+    Markers,
+    /// Dense, wide kernel, sparse vertices (no markers to start from).
+    Init,
+    /// Dense, every 4th vertex.
+    Coarse,
+    /// Dense, all vertices.
+    Fine,
+}
+
+impl StageKind {
+    /// The name in logs and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            StageKind::Markers => "markers",
+            StageKind::Init => "init",
+            StageKind::Coarse => "coarse",
+            StageKind::Fine => "fine",
+        }
+    }
+
+    /// Whether the dense term is on.
+    pub fn dense(self) -> bool {
+        !matches!(self, StageKind::Markers)
+    }
+}
+
+/// One stage: its body vertices, its scans and how it is driven.
+pub struct Stage {
+    /// Which stage.
+    pub kind: StageKind,
+    /// The vertices the dense term uses.
+    pub body: BodyTensors,
+    /// Scans per slot at the stage's point budget (none in the markers stage).
+    pub scans: Arc<Vec<Option<ScanSlot>>>,
+    /// Rounds, iterations and robust scales.
+    pub plan: RunPlan,
+}
+
+/// Vertex strides of the stages.
+const MARKERS_VERTICES: usize = 8;
+const INIT_STRIDE: usize = 8;
+const COARSE_STRIDE: usize = 4;
+
+/// The stages for a segment with scans (`dense`) and/or markers.
+pub fn plan(
+    model: &BodyModel,
+    data: &SlotData,
+    opts: &FitOptions,
+    dense: bool,
+    markers: bool,
+    device: &Device,
+) -> Vec<Stage> {
+    let n = model.num_vertices();
+    let every = |k: usize| -> Vec<usize> { (0..n).step_by(k).collect() };
+    let r = opts.robust_m;
+    let mut stages = Vec::new();
+    if markers {
+        let coarse = every(COARSE_STRIDE);
+        stages.push(Stage {
+            kind: StageKind::Markers,
+            body: BodyTensors::with_vertices(
+                model,
+                Some(&coarse[..MARKERS_VERTICES.min(coarse.len())]),
+                device,
+            ),
+            scans: Arc::new((0..NUM_SLOTS).map(|_| None).collect()),
+            plan: RunPlan {
+                rounds: 1,
+                iters: opts.iters_markers,
+                robust: (r, r),
+            },
+        });
+    }
+    if dense && !markers {
+        stages.push(Stage {
+            kind: StageKind::Init,
+            body: BodyTensors::with_vertices(model, Some(&every(INIT_STRIDE)), device),
+            scans: Arc::new(scan_slots(data, Some(opts.init_points), opts.seed)),
+            plan: RunPlan {
+                rounds: opts.outer_init,
+                iters: opts.iters_init,
+                robust: (6.0 * r, 2.0 * r),
+            },
+        });
+    }
+    if dense {
+        stages.push(Stage {
+            kind: StageKind::Coarse,
+            body: BodyTensors::with_vertices(model, Some(&every(COARSE_STRIDE)), device),
+            scans: Arc::new(scan_slots(data, Some(opts.coarse_points), opts.seed)),
+            plan: RunPlan {
+                rounds: opts.outer_coarse,
+                iters: opts.iters_coarse,
+                robust: (2.0 * r, r),
+            },
+        });
+        stages.push(Stage {
+            kind: StageKind::Fine,
+            body: BodyTensors::with_vertices(model, Some(&every(1)), device),
+            scans: Arc::new(scan_slots(data, Some(opts.fine_points), opts.seed)),
+            plan: RunPlan {
+                rounds: opts.outer_fine,
+                iters: opts.iters_fine,
+                robust: (r, r),
+            },
+        });
+    }
+    stages
+}

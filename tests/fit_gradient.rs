@@ -1,0 +1,202 @@
+//! The whole objective's gradient against central finite differences, every term on: dense
+//! (robust Chamfer with its pairs fixed), markers with placement offsets, time, the priors, the
+//! rigid correction; and the refinement's free χ with its smoothness and anchor.
+
+use std::sync::Arc;
+
+use burn::tensor::{Tensor, TensorData};
+use rand::{Rng, SeedableRng};
+
+use complete4d::body::markers::MarkerSet;
+use complete4d::body::{BodyModel, BodyTensors, MarkerTensors};
+use complete4d::fit::FreeChi;
+use complete4d::fit::chamfer::ScanSlot;
+use complete4d::fit::data::MarkerObs;
+use complete4d::fit::layout::Layout;
+use complete4d::fit::objective::{EvalState, Objective};
+use complete4d::fit::weights::Weights;
+use complete4d::math::Mat3;
+use complete4d::motion::chi::{CHI_DIM, NUM_SLOTS};
+
+fn objective(layout: Layout, free: Option<FreeChi>) -> Objective {
+    let device = complete4d::backend::autodiff_device();
+    let model = BodyModel::shipped().unwrap();
+    let decoder = complete4d::decoder::load::shipped(&device).unwrap().0;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let subset: Vec<usize> = (0..model.num_vertices()).step_by(37).collect();
+    let body = BodyTensors::with_vertices(&model, Some(&subset), &device);
+    let set = MarkerSet::resolve(
+        "qualisys16",
+        std::path::Path::new("."),
+        model.num_vertices(),
+    )
+    .unwrap();
+    let markers = MarkerTensors::new(&set, &model, &device);
+    let m = markers.len();
+    // Scans on a few slots: points in a body-sized box around the origin.
+    let scans: Vec<Option<ScanSlot>> = (0..NUM_SLOTS)
+        .map(|k| {
+            (k % 20 == 3).then(|| {
+                ScanSlot::new(
+                    (0..150)
+                        .map(|_| {
+                            [
+                                rng.random_range(-0.3..0.3),
+                                rng.random_range(-0.3..0.3),
+                                rng.random_range(0.0..1.8),
+                            ]
+                        })
+                        .collect(),
+                )
+            })
+        })
+        .collect();
+    let obs: Vec<f32> = (0..NUM_SLOTS * m * 3)
+        .map(|i| {
+            if i % 3 == 2 {
+                rng.random_range(0.1..1.6)
+            } else {
+                rng.random_range(-0.3..0.3)
+            }
+        })
+        .collect();
+    let mask: Vec<f32> = (0..NUM_SLOTS * m)
+        .map(|i| if i % 7 == 0 { 0.0 } else { 1.0 })
+        .collect();
+    let count = mask.iter().sum();
+    Objective {
+        device: device.clone(),
+        decoder,
+        layout,
+        body,
+        markers: Some(markers),
+        scans: Arc::new(scans),
+        marker_obs: Some(MarkerObs {
+            positions: Tensor::from_data(TensorData::new(obs, [NUM_SLOTS, m, 3]), &device),
+            mask: Tensor::from_data(TensorData::new(mask, [NUM_SLOTS, m, 1]), &device),
+            count,
+        }),
+        times_s: (0..NUM_SLOTS).map(|k| k as f32 * 1.1 / 99.0).collect(),
+        up: Mat3::identity(),
+        yaw0: 0.3,
+        t0: [0.1, -0.2, 0.0],
+        weights: Weights {
+            dense: 1.0,
+            mocap: 1.0,
+            time: 1.0,
+            prior_z: 0.01,
+            prior_beta: 0.01,
+        },
+        robust_m: Some(0.1),
+        refresh_always: false,
+        free,
+        placement: Some(0.5),
+    }
+}
+
+/// Directional derivatives along random directions restricted to each block, against central
+/// differences (pairs fixed after the first evaluation).
+fn check(obj: &Objective, p0: &[f64], blocks: &[(&str, std::ops::Range<usize>, f64)]) {
+    let mut st = EvalState::refreshing();
+    let (c0, g, terms) = obj.evaluate(p0, &mut st).unwrap();
+    assert!(c0.is_finite());
+    for (name, v) in [
+        ("dense", terms.dense),
+        ("mocap", terms.mocap),
+        ("time", terms.time),
+        ("beta2", terms.beta2),
+        ("placement", terms.placement),
+    ] {
+        assert!(v > 0.0, "term {name} is off: {terms:?}");
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    for (name, range, h) in blocks {
+        for _ in 0..2 {
+            let mut dir = vec![0.0f64; p0.len()];
+            for i in range.clone() {
+                dir[i] = rng.random_range(-1.0..1.0);
+            }
+            let norm = dir.iter().map(|x| x * x).sum::<f64>().sqrt();
+            dir.iter_mut().for_each(|x| *x /= norm);
+            let at = |s: f64| -> Vec<f64> { p0.iter().zip(&dir).map(|(p, d)| p + s * d).collect() };
+            let (cp, _, _) = obj.evaluate(&at(*h), &mut st).unwrap();
+            let (cm, _, _) = obj.evaluate(&at(-*h), &mut st).unwrap();
+            let fd = (cp - cm) / (2.0 * h);
+            let an: f64 = g.iter().zip(&dir).map(|(a, b)| a * b).sum();
+            let tol = 0.03 * an.abs().max(fd.abs()) + 1e-4;
+            assert!(
+                (fd - an).abs() <= tol,
+                "{name}: finite difference {fd:.6e} vs gradient {an:.6e}"
+            );
+        }
+    }
+}
+
+#[test]
+fn latent_objective_gradient_matches_finite_differences() {
+    let base = Layout::latent(64);
+    let probe = objective(base, None);
+    let layout = base.with_placement(probe.markers.as_ref().unwrap().len());
+    let obj = objective(layout, None);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let p0: Vec<f64> = (0..layout.len())
+        .map(|i| {
+            if layout.placement_range().contains(&i) {
+                rng.random_range(-0.02..0.02)
+            } else {
+                rng.random_range(-0.3..0.3)
+            }
+        })
+        .collect();
+    check(
+        &obj,
+        &p0,
+        &[
+            ("z", layout.motion_range(), 1e-2),
+            ("beta", layout.beta_range(), 1e-2),
+            ("rigid", layout.rigid_range(), 1e-3),
+            ("placement", layout.placement_range(), 1e-3),
+        ],
+    );
+}
+
+#[test]
+fn refinement_objective_gradient_matches_finite_differences() {
+    let base = Layout::latent(64);
+    let probe = objective(base, None);
+    let layout = base
+        .with_placement(probe.markers.as_ref().unwrap().len())
+        .refining();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let anchor: Vec<f32> = (0..NUM_SLOTS * CHI_DIM)
+        .map(|_| rng.random_range(-0.1..0.1))
+        .collect();
+    let obj = objective(
+        layout,
+        Some(FreeChi {
+            anchor: anchor.clone(),
+            smooth: 10.0,
+            anchor_w: 0.1,
+        }),
+    );
+    let mut p0: Vec<f64> = (0..layout.len())
+        .map(|_| rng.random_range(-0.02..0.02))
+        .collect();
+    for (p, a) in p0.iter_mut().zip(&anchor) {
+        *p += *a as f64;
+    }
+    // χ's time channel near the slot times (normalised by the maximum duration).
+    let mut st = EvalState::refreshing();
+    let (_, _, terms) = obj.evaluate(&p0, &mut st).unwrap();
+    assert!(terms.smooth > 0.0, "{terms:?}");
+    check(
+        &obj,
+        &p0,
+        &[
+            ("chi", layout.motion_range(), 1e-3),
+            ("beta", layout.beta_range(), 1e-2),
+            ("rigid", layout.rigid_range(), 1e-3),
+            ("placement", layout.placement_range(), 1e-3),
+        ],
+    );
+}
