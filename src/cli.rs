@@ -38,6 +38,8 @@ pub enum Command {
     Synth(SynthArgs),
     /// Complete a capture: a dense 100-frame mesh sequence per segment.
     Fit(FitArgs),
+    /// Fit every capture of a manifest (resumable; shardable for cluster job arrays).
+    Batch(BatchArgs),
     /// Evaluations that print tables.
     #[command(subcommand)]
     Eval(EvalCmd),
@@ -114,6 +116,28 @@ pub enum EvalCmd {
         #[command(flatten)]
         tuning: TuningArgs,
     },
+}
+
+/// `batch` arguments.
+#[derive(Debug, Args)]
+pub struct BatchArgs {
+    /// Manifest: a list of capture folders (one per line) or a TOML file with per-entry settings.
+    pub manifest: PathBuf,
+    /// Output folder (one folder per entry).
+    #[arg(short, long)]
+    pub out: PathBuf,
+    /// Take the I-th of N shares of the entries (round robin), e.g. for a SLURM job array.
+    #[arg(long, default_value = "1/1")]
+    pub shard: complete4d::batch::Shard,
+    /// Entries fitted at once.
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// Threads per entry.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Decoder folder; default: the shipped decoder.
+    #[arg(long)]
+    pub decoder: Option<PathBuf>,
 }
 
 /// `fit` arguments.
@@ -359,7 +383,7 @@ pub struct BodyArgs {
     #[arg(long)]
     pub pose: Option<PathBuf>,
     /// Marker set to place (qualisys16, plugin_gait, helen_hayes, biogesta17, or a TOML path); needs --joints-out.
-    #[arg(long)]
+    #[arg(long, requires = "joints_out")]
     pub markers: Option<String>,
     /// Output mesh (binary PLY).
     #[arg(short, long)]

@@ -23,6 +23,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Body(a) => body(a),
         Command::Synth(a) => synth(a),
         Command::Fit(a) => fit(a, quiet),
+        Command::Batch(a) => batch(a, quiet),
         Command::Eval(c) => eval(c, quiet),
         Command::Train(a) => train(a, quiet),
         Command::Sample(a) => sample(a),
@@ -217,6 +218,31 @@ fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
     }
     if failed > 0 {
         anyhow::bail!("{failed} of {} segments failed", outcomes.len());
+    }
+    Ok(())
+}
+
+fn batch(a: cli::BatchArgs, quiet: bool) -> anyhow::Result<()> {
+    use complete4d::batch::{BatchJob, run_batch};
+    let job = BatchJob {
+        manifest: a.manifest,
+        out: a.out,
+        shard: a.shard,
+        jobs: a.jobs,
+        threads: a.threads,
+        decoder: a.decoder,
+    };
+    let bar = Bar::new("entries", quiet);
+    let summary = run_batch(&job, &|i, n, name| bar.set(i as u64, n as u64, name))?;
+    drop(bar);
+    print!("{}", summary.table());
+    println!("summary -> {}", summary.summary_file.display());
+    if summary.failed() > 0 {
+        anyhow::bail!(
+            "{} of {} entries failed",
+            summary.failed(),
+            summary.entries.len()
+        );
     }
     Ok(())
 }

@@ -168,6 +168,16 @@ pub enum Error {
         /// What is wrong.
         message: String,
     },
+    /// Some segments of a capture could not be fitted.
+    #[error("{failed} of {total} segments failed: {details}")]
+    Segments {
+        /// Failed segments.
+        failed: usize,
+        /// All segments.
+        total: usize,
+        /// Each failure, `name: reason`.
+        details: String,
+    },
     /// A worker thread stopped (a bug); its share of the work is lost, so the whole job fails.
     #[error("a {0} worker thread stopped")]
     Worker(&'static str),
@@ -177,7 +187,11 @@ impl Error {
     /// The process exit code for this error: 2 for bad input or usage, 1 for a failed run.
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Write(_) | Error::Encode { .. } | Error::Embedded { .. } | Error::Worker(_) => 1,
+            Error::Write(_)
+            | Error::Encode { .. }
+            | Error::Embedded { .. }
+            | Error::Worker(_)
+            | Error::Segments { .. } => 1,
             Error::Fit(f) if !f.is_usage() => 1,
             _ => 2,
         }

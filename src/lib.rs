@@ -12,6 +12,7 @@
 //! ```
 
 pub mod backend;
+pub mod batch;
 pub mod body;
 pub mod capture;
 pub mod decoder;

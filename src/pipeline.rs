@@ -35,7 +35,10 @@ pub struct SegmentOutcome {
     /// Name.
     pub name: String,
     /// Output folder, when it succeeded.
+    #[serde(skip)]
     pub dir: Option<PathBuf>,
+    /// The output folder's name under the job's output, when it succeeded.
+    pub folder: Option<String>,
     /// Error, when it failed.
     pub error: Option<String>,
     /// Mean marker residual (mm).
@@ -55,6 +58,16 @@ pub fn run_fit(
     job: &FitJob,
     progress: &dyn Fn(usize, usize, &str),
 ) -> Result<(Vec<SegmentOutcome>, Warnings), Error> {
+    let (cap, segments) = load_capture(job)?;
+    let device = crate::backend::autodiff_device();
+    let decoder: Cvae = crate::decoder::load::load_or_shipped(job.decoder.as_deref(), &device)?;
+    let model = BodyModel::shipped()?;
+    run_fit_loaded(job, &cap, segments, &decoder, &model, progress)
+}
+
+/// The capture of a job and the segments to fit (the job's, else segments.toml).
+fn load_capture(job: &FitJob) -> Result<(Capture, Vec<Segment>), Error> {
+    job.options.validate()?;
     let sel = &job.options.selection;
     let cap = Capture::load(
         &job.capture,
@@ -77,12 +90,31 @@ pub fn run_fit(
         )
         .into());
     }
-    let device = crate::backend::autodiff_device();
-    let decoder: Cvae = match &job.decoder {
-        Some(d) => crate::decoder::load::load(d, &device)?.0,
-        None => crate::decoder::load::shipped(&device)?.0,
-    };
-    let model = BodyModel::shipped()?;
+    Ok((cap, segments))
+}
+
+/// As [`run_fit`] with the decoder and the body model given (`job.decoder` is not read).
+///
+/// # Errors
+/// As [`run_fit`].
+pub fn run_fit_with(
+    job: &FitJob,
+    decoder: &Cvae,
+    model: &BodyModel,
+    progress: &dyn Fn(usize, usize, &str),
+) -> Result<(Vec<SegmentOutcome>, Warnings), Error> {
+    let (cap, segments) = load_capture(job)?;
+    run_fit_loaded(job, &cap, segments, decoder, model, progress)
+}
+
+fn run_fit_loaded(
+    job: &FitJob,
+    cap: &Capture,
+    segments: Vec<Segment>,
+    decoder: &Cvae,
+    model: &BodyModel,
+    progress: &dyn Fn(usize, usize, &str),
+) -> Result<(Vec<SegmentOutcome>, Warnings), Error> {
     std::fs::create_dir_all(&job.out).map_err(|source| crate::error::WriteError {
         path: job.out.clone(),
         source,
@@ -93,13 +125,14 @@ pub fn run_fit(
         progress(i, segments.len(), &seg.name);
         let t0 = std::time::Instant::now();
         let mut w = Warnings::new();
-        match fit_segment(&cap, seg, &job.options, &decoder, &model, &mut w).and_then(|fit| {
-            let rendered = fit.render(&model);
-            let (dir, r) = write_segment(&job.out, &fit, &rendered, &model, w.as_slice())?;
+        match fit_segment(cap, seg, &job.options, decoder, model, &mut w).and_then(|fit| {
+            let rendered = fit.render(model);
+            let (dir, r) = write_segment(&job.out, &fit, &rendered, model, w.as_slice())?;
             Ok((dir, r.marker_mean_mm, r.scan_mean_mm))
         }) {
             Ok((dir, mres, sres)) => outcomes.push(SegmentOutcome {
                 name: seg.name.clone(),
+                folder: Some(seg.name.clone()),
                 dir: Some(dir),
                 error: None,
                 marker_residual_mm: mres,
@@ -110,6 +143,7 @@ pub fn run_fit(
                 tracing::error!("segment {}: {e:#}", seg.name);
                 outcomes.push(SegmentOutcome {
                     name: seg.name.clone(),
+                    folder: None,
                     dir: None,
                     error: Some(e.to_string()),
                     marker_residual_mm: None,

@@ -367,3 +367,38 @@ fn batched_shapes_match_single_forward() {
         assert!(worst < 1e-5, "sequence {i}: {worst}");
     }
 }
+
+/// Regression: the ASIS and scapula rules of the marker-set exporter were bound through one
+/// late-bound variable, so both sides got the right-hand offset (LASI sat 20 mm medial of the
+/// mirror of RASI; biogesta17's left scapula marker OG sat medial).
+#[test]
+fn left_and_right_markers_are_placed_by_their_own_side_rule() {
+    let model = BodyModel::shipped().unwrap();
+    let (rest, _) = model.rest(&[0.0; NUM_BETAS]);
+    let at = |set: &MarkerSet, label: &str| -> [f32; 3] {
+        let i = set
+            .index_of(label)
+            .unwrap_or_else(|| panic!("{} has no {label}", set.name));
+        set.rest_positions(&rest)[i]
+    };
+    for name in ["qualisys16", "plugin_gait", "helen_hayes"] {
+        let set = MarkerSet::resolve(name, Path::new("."), model.num_vertices()).unwrap();
+        let (l, r) = (at(&set, "LASI"), at(&set, "RASI"));
+        // The subject's left is +X; the mean shape is left-right symmetric to a few mm.
+        assert!(l[0] > 0.08 && r[0] < -0.08, "{name}: LASI {l:?} RASI {r:?}");
+        assert!(
+            (l[0] + r[0]).abs() < 0.006
+                && (l[1] - r[1]).abs() < 0.006
+                && (l[2] - r[2]).abs() < 0.006,
+            "{name}: LASI {l:?} is not the mirror of RASI {r:?}"
+        );
+    }
+    // The left scapula marker sits on the left shoulder blade, on the back.
+    let bio = MarkerSet::resolve("biogesta17", Path::new("."), model.num_vertices()).unwrap();
+    let og = at(&bio, "OG");
+    assert!(og[0] > 0.05, "OG {og:?} is not on the left shoulder blade");
+    assert!(
+        og[1] > 0.0,
+        "OG {og:?} is not on the back (the subject faces -Y)"
+    );
+}

@@ -5,6 +5,8 @@
 
 mod common;
 
+mod batch;
+mod binary;
 mod body_cli;
 mod body_model;
 mod c3d_files;

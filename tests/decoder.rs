@@ -158,3 +158,33 @@ fn the_shipped_weights_reproduce_their_reference_output() {
     assert!(now.chi.iter().all(|x| x.is_finite()));
     assert!(now.chi.iter().any(|x| (x - now.chi[0]).abs() > 1e-3));
 }
+
+#[test]
+fn a_decoder_with_another_latent_size_fits() {
+    // An untrained decoder with a 32-dimensional latent code: the fit sizes its parameter vector
+    // from the decoder (it used to assume 64 and panic inside burn).
+    let device = complete4d::backend::autodiff_device();
+    let cfg = DecoderConfig {
+        latent: 32,
+        hidden: [32, 24],
+        basis: 8,
+    };
+    let m = Cvae::new(&cfg, &device);
+    let dir = tempfile::tempdir().unwrap();
+    save(&m, serde_json::json!({"note": "latent 32"}), dir.path()).unwrap();
+    let out = tempfile::tempdir().unwrap();
+    crate::common::bin()
+        .args(["-q", "fit"])
+        .arg(fixture("sample_capture"))
+        .args(["--no-scans", "--refine", "20", "--decoder"])
+        .arg(dir.path())
+        .arg("-o")
+        .arg(out.path())
+        .assert()
+        .success();
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.path().join("cycle_01/report.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(report["fit"]["z"].as_array().unwrap().len(), 32);
+}

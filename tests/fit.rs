@@ -231,71 +231,55 @@ fn bad_inputs_give_clear_errors() {
 
 #[test]
 fn an_interrupted_run_leaves_no_partial_segment() {
+    // Deterministic stand-ins for an interruption: the hidden folder a killed run leaves
+    // behind, and a second segment whose folder cannot be put in place (a file holds its name),
+    // so that its write fails at the very last step.
     let out = tempfile::tempdir().unwrap();
-    let exe = assert_cmd::cargo::cargo_bin("complete4d");
-    let mut child = std::process::Command::new(exe)
-        .args(["-q", "fit"])
-        .arg(fixture("sample_capture"))
-        .args([
-            "--no-scans",
-            "--segment",
-            "0:1.1",
-            "--segment",
-            "0.05:1.15",
-            "-o",
-        ])
-        .arg(out.path())
-        .spawn()
-        .unwrap();
-    // Stop it while the first segment is being written or fitted.
-    let t0 = std::time::Instant::now();
-    while t0.elapsed().as_secs() < 60 {
-        let started = std::fs::read_dir(out.path())
-            .map(|d| d.count() > 0)
-            .unwrap_or(false);
-        if started {
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
-    std::thread::sleep(std::time::Duration::from_millis(300));
-    let _ = child.kill();
-    let _ = child.wait();
-    // Every visible segment folder is complete; unfinished work only sits under a hidden name.
-    for e in std::fs::read_dir(out.path()).unwrap() {
-        let e = e.unwrap();
-        let name = e.file_name().to_string_lossy().into_owned();
-        if name.starts_with('.') || !e.path().is_dir() {
-            continue;
-        }
-        let meshes = std::fs::read_dir(e.path().join("meshes")).unwrap().count();
-        assert_eq!(meshes, 100, "{name}");
-        assert!(e.path().join("report.json").is_file(), "{name}");
-    }
-    // A rerun completes and clears the leftovers.
-    bin()
-        .args(["-q", "fit"])
-        .arg(fixture("sample_capture"))
-        .args([
-            "--no-scans",
-            "--segment",
-            "0:1.1",
-            "--segment",
-            "0.05:1.15",
-            "-o",
-        ])
-        .arg(out.path())
-        .assert()
-        .success();
-    let names: Vec<String> = std::fs::read_dir(out.path())
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    assert!(names.iter().all(|n| !n.ends_with(".partial")), "{names:?}");
-    assert!(
-        out.path().join("seg_01/report.json").is_file()
-            && out.path().join("seg_02/report.json").is_file()
+    let stale = out.path().join(".seg_01.partial/meshes");
+    std::fs::create_dir_all(&stale).unwrap();
+    std::fs::write(stale.join("slot_000.ply"), b"half a mesh").unwrap();
+    std::fs::write(out.path().join("seg_02"), b"not a folder").unwrap();
+    let run = || {
+        let mut c = bin();
+        c.args(["-q", "fit"])
+            .arg(fixture("sample_capture"))
+            .args([
+                "--no-scans",
+                "--segment",
+                "0:1.1",
+                "--segment",
+                "0.05:1.15",
+                "-o",
+            ])
+            .arg(out.path());
+        c
+    };
+    run().assert().code(1).stderr(
+        predicates::str::contains("seg_02")
+            .and(predicates::str::contains("1 of 2 segments failed")),
     );
+    let names = |dir: &Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    // The complete segment is there whole, the stale and the failed partial folders are gone,
+    // and the file in the way was not touched.
+    assert_eq!(names(out.path()), ["report.json", "seg_01", "seg_02"]);
+    assert_eq!(names(&out.path().join("seg_01/meshes")).len(), 100);
+    assert!(out.path().join("seg_01/report.json").is_file());
+    assert_eq!(
+        std::fs::read(out.path().join("seg_02")).unwrap(),
+        b"not a folder"
+    );
+    // A rerun with the way clear completes both.
+    std::fs::remove_file(out.path().join("seg_02")).unwrap();
+    run().assert().success();
+    assert_eq!(names(out.path()), ["report.json", "seg_01", "seg_02"]);
+    assert_eq!(names(&out.path().join("seg_02/meshes")).len(), 100);
 }
 
 #[test]

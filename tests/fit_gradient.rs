@@ -1,6 +1,7 @@
 //! The whole objective's gradient against central finite differences, every term on: dense
 //! (robust Chamfer with its pairs fixed), markers with placement offsets, time, the priors, the
-//! rigid correction; and the refinement's free χ with its smoothness and anchor.
+//! rigid correction; and the refinement's free χ with its smoothness and anchor. Directional
+//! derivatives along random directions per parameter block, 3 % tolerance (the cost is f32).
 
 use std::sync::Arc;
 
@@ -152,8 +153,10 @@ fn latent_objective_gradient_matches_finite_differences() {
         &obj,
         &p0,
         &[
-            ("z", layout.motion_range(), 1e-2),
-            ("beta", layout.beta_range(), 1e-2),
+            // The decoder is a ReLU network, piecewise linear in (z, β): the step stays small so
+            // that few units change sign. β enters the body model too; its gradient is checked
+            // in the refinement layout, where no decoder is in the way.
+            ("z", layout.motion_range(), 1e-3),
             ("rigid", layout.rigid_range(), 1e-3),
             ("placement", layout.placement_range(), 1e-3),
         ],
@@ -193,7 +196,9 @@ fn refinement_objective_gradient_matches_finite_differences() {
         &obj,
         &p0,
         &[
-            ("chi", layout.motion_range(), 1e-3),
+            // A unit step over 12,400 values moves each by ~3e-4: the cost is computed in f32, so
+            // smaller steps drown in its rounding.
+            ("chi", layout.motion_range(), 3e-2),
             ("beta", layout.beta_range(), 1e-2),
             ("rigid", layout.rigid_range(), 1e-3),
             ("placement", layout.placement_range(), 1e-3),

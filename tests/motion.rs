@@ -104,7 +104,7 @@ fn segmentation_finds_the_cycles_of_02_01() {
 
 fn template(model: &BodyModel) -> GaitTemplate {
     let reals = complete4d::motion::dataset::real_cycles(
-        &[fixture("bvh/02_01.bvh"), fixture("bvh/131_01.bvh")],
+        &complete4d::motion::dataset::shipped_calibration_clips(),
         model,
     )
     .unwrap();

@@ -2,7 +2,9 @@
 //! the model's vertices in the capture frame, averaged over the slots with a scan (m²). It enters
 //! the graph as `Σ v · ∂L_dense/∂v` with the per-vertex gradient formed from the nearest-neighbour
 //! pairs, which stay fixed during an L-BFGS run (a smooth objective for the line search) and are
-//! recomputed between runs (an ICP-style outer loop). Two threads share the slots.
+//! recomputed between runs (an ICP-style outer loop). The slots are shared by as many threads as
+//! the current thread pool has (the results are summed in slot order, so the value does not
+//! depend on the thread count).
 
 use burn::tensor::{Tensor, TensorData};
 
@@ -14,9 +16,6 @@ use crate::motion::chi::NUM_SLOTS;
 
 /// One slot's Chamfer: slot, value, per-vertex gradient, refreshed pairs.
 type SlotChamfer = (usize, f64, Vec<[f32; 3]>, Option<Pairs>);
-
-/// Threads over the slots.
-const WORKERS: usize = 2;
 
 /// The dense term.
 pub(crate) struct Dense;
@@ -56,14 +55,15 @@ impl LossTerm for Dense {
                 .collect()
         };
         let old = &st.pairs;
+        let workers = rayon::current_num_threads().clamp(1, scan_slots.len());
         let results: Vec<Vec<SlotChamfer>> = std::thread::scope(|s| {
-            let handles: Vec<_> = (0..WORKERS)
+            let handles: Vec<_> = (0..workers)
                 .map(|w| {
                     let slots: Vec<usize> = scan_slots
                         .iter()
                         .copied()
                         .skip(w)
-                        .step_by(WORKERS)
+                        .step_by(workers)
                         .collect();
                     let verts_of = &verts_of;
                     s.spawn(move || {
@@ -93,7 +93,9 @@ impl LossTerm for Dense {
         let mut grad = vec![0.0f32; NUM_SLOTS * n * 3];
         let mut dense = 0.0f64;
         let mut done = 0;
-        for (k, val, g, fresh) in results.into_iter().flatten() {
+        let mut results: Vec<SlotChamfer> = results.into_iter().flatten().collect();
+        results.sort_by_key(|r| r.0);
+        for (k, val, g, fresh) in results {
             dense += val / ns as f64;
             for (i, gi) in g.iter().enumerate() {
                 for a in 0..3 {

@@ -217,7 +217,7 @@ pub fn fit_segment(
     let zt = Tensor::<2>::from_data(TensorData::new(z.clone(), [1, z.len()]), &device);
     let bt = Tensor::<2>::from_data(TensorData::new(beta.to_vec(), [1, beta.len()]), &device);
     let mut chi = values(decoder.decode(zt, bt))?;
-    let mut rigid: Vec<f64> = v.rigid().to_vec();
+    let (mut dyaw, mut dt) = (v.dyaw(), v.dt());
     let mut marker_offsets = v.placement_f32();
     let filled_slots = (0..NUM_SLOTS)
         .filter(|&k| data.scans[k].is_some() || data.markers[k].is_some())
@@ -241,14 +241,14 @@ pub fn fit_segment(
         let r = layout.refining().view(&q);
         chi = r.motion().iter().map(|x| *x as f32).collect();
         beta = r.beta_f32();
-        rigid = r.rigid().to_vec();
+        (dyaw, dt) = (r.dyaw(), r.dt());
         marker_offsets = r.placement_f32();
         logs.push(log);
     }
     report_stops(&logs, &seg.name, warnings);
     let seconds_optimise = t_opt.elapsed().as_secs_f64();
-    let yaw = a.yaw + rigid[0] as f32;
-    let translation = std::array::from_fn(|k| a.translation[k] + rigid[1 + k] as f32);
+    let yaw = a.yaw + dyaw as f32;
+    let translation = std::array::from_fn(|k| a.translation[k] + dt[k] as f32);
     let upr: [[f32; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| up[(i, j)]));
     Ok(SegmentFit {
         segment: seg.clone(),

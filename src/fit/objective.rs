@@ -258,8 +258,8 @@ impl Objective {
         let v = self.layout.view(p);
         let motion = t1(v.motion(), d).require_grad();
         let beta = t1(v.beta(), d).require_grad();
-        let dyaw = t1(&v.rigid()[..1], d).require_grad();
-        let dt = t1(&v.rigid()[1..], d).require_grad();
+        let dyaw = t1(&[v.dyaw()], d).require_grad();
+        let dt = t1(&v.dt(), d).require_grad();
         let delta = (!v.placement().is_empty()).then(|| t1(v.placement(), d).require_grad());
         let chi = match self.layout.motion {
             Motion::FreeChi => motion.clone().reshape([1, NUM_SLOTS, CHI_DIM]),

@@ -2,7 +2,7 @@
 //! when complete, so an interrupted run never leaves a half-written segment):
 //!
 //! - `meshes/slot_XXX.ply`: the 100 completed meshes in the capture frame;
-//! - `params.npz`: `z` [64], `beta` [8], `chi` [100, 124], `capture_from_canonical` [4, 4],
+//! - `params.npz`: `z` [latent, 64 for the shipped decoder], `beta` [8], `chi` [100, 124], `capture_from_canonical` [4, 4],
 //!   `slot_times_s` [100] (capture clock);
 //! - `report.json`: losses per term and stage, iterations and stopping reasons, per-marker
 //!   residuals (mm), scan-to-mesh distances per slot (mm), wall time per stage;
@@ -174,7 +174,7 @@ pub fn write_segment(
             write_npz(
                 &tmp.join("params.npz"),
                 &[
-                    ("z", vec![64], &fit.z),
+                    ("z", vec![fit.z.len() as u64], &fit.z),
                     ("beta", vec![8], &fit.beta),
                     ("chi", vec![NUM_SLOTS as u64, CHI_DIM as u64], &fit.chi),
                     ("capture_from_canonical", vec![4, 4], &m4),

@@ -1,0 +1,135 @@
+//! The binary as a user meets it: from any folder, exit codes, pipes, markers-only captures.
+
+use std::io::Read;
+use std::process::Stdio;
+
+use crate::common::{bin, fixture};
+
+#[test]
+fn a_closed_pipe_is_not_an_error() {
+    let exe = assert_cmd::cargo::cargo_bin("complete4d");
+    let mut child = std::process::Command::new(exe)
+        .args(["inspect", "--json"])
+        .arg(fixture("sample_capture"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Read one byte, then close the pipe (as `| head -c 1` does).
+    let mut out = child.stdout.take().unwrap();
+    let mut one = [0u8; 1];
+    out.read_exact(&mut one).unwrap();
+    drop(out);
+    let status = child.wait().unwrap();
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert_eq!(one[0], b'{');
+    assert!(status.success(), "{status:?}: {err}");
+    assert!(!err.contains("error"), "{err}");
+}
+
+#[test]
+fn a_bad_training_config_is_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("train.toml");
+    std::fs::write(&cfg, "epochs_phase1 = 3\nbogus = 1\n").unwrap();
+    bin()
+        .args(["train", "--dataset", "none.safetensors", "--config"])
+        .arg(&cfg)
+        .args(["-o"])
+        .arg(dir.path().join("out"))
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains("train.toml").and(predicates::str::contains("bogus")));
+    std::fs::write(&cfg, "lr_phase1 = -1.0\n").unwrap();
+    bin()
+        .args(["train", "--dataset", "none.safetensors", "--config"])
+        .arg(&cfg)
+        .args(["-o"])
+        .arg(dir.path().join("out"))
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains("lr_phase1"));
+}
+
+use predicates::prelude::PredicateBooleanExt;
+
+#[test]
+fn dataset_build_works_from_any_folder() {
+    let cwd = tempfile::tempdir().unwrap();
+    bin()
+        .current_dir(cwd.path())
+        .args([
+            "-q",
+            "dataset",
+            "build",
+            "--count",
+            "40",
+            "--seed",
+            "3",
+            "-o",
+            "d.safetensors",
+        ])
+        .assert()
+        .success()
+        .stdout(predicates::str::contains("40 segments"));
+    assert!(cwd.path().join("d.safetensors").is_file());
+    assert!(cwd.path().join("d.safetensors.json").is_file());
+}
+
+#[test]
+fn a_markers_only_capture_needs_no_scanner_table() {
+    let cap = tempfile::tempdir().unwrap();
+    std::fs::copy(
+        fixture("sample_capture/markers.c3d"),
+        cap.path().join("markers.c3d"),
+    )
+    .unwrap();
+    let calib = std::fs::read_to_string(fixture("sample_capture/calib.toml")).unwrap();
+    // The sample's calibration without its [scanner] table.
+    let mut kept = String::new();
+    let mut in_scanner = false;
+    for line in calib.lines() {
+        if line.starts_with('[') {
+            in_scanner = line.starts_with("[scanner");
+        }
+        if !in_scanner {
+            kept.push_str(line);
+            kept.push('\n');
+        }
+    }
+    assert!(!kept.contains("[scanner"));
+    std::fs::write(cap.path().join("calib.toml"), &kept).unwrap();
+    std::fs::copy(
+        fixture("sample_capture/segments.toml"),
+        cap.path().join("segments.toml"),
+    )
+    .unwrap();
+    bin()
+        .arg("inspect")
+        .arg(cap.path())
+        .assert()
+        .success()
+        .stdout(predicates::str::contains("no scanner"));
+    let out = tempfile::tempdir().unwrap();
+    bin()
+        .args(["-q", "fit"])
+        .arg(cap.path())
+        .arg("-o")
+        .arg(out.path())
+        .assert()
+        .success();
+    // With a scans/ folder the table is needed, and the error says so.
+    std::fs::create_dir_all(cap.path().join("scans")).unwrap();
+    bin()
+        .arg("inspect")
+        .arg(cap.path())
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains("[scanner]"));
+}
