@@ -11,6 +11,7 @@
 //!
 //! ```text
 //! cargo run --release --example fuzz_readers -- [--count N] [--seed S] [--start I] [--reader ply|c3d|bvh|toml]
+//! cargo run --release --example fuzz_readers -- --reader R --start I --dump FILE   # one input
 //! ```
 
 use std::alloc::System;
@@ -41,7 +42,8 @@ struct Tally {
 }
 
 fn mutate_bytes(rng: &mut ChaCha8Rng, mut b: Vec<u8>, hot: usize) -> Vec<u8> {
-    let n = rng.random_range(1..=4);
+    // One input in five keeps its valid structure (the accepting paths are exercised too).
+    let n = rng.random_range(0..=4);
     for _ in 0..n {
         if b.is_empty() {
             break;
@@ -66,7 +68,7 @@ fn mutate_bytes(rng: &mut ChaCha8Rng, mut b: Vec<u8>, hot: usize) -> Vec<u8> {
                 let junk: Vec<u8> = (0..rng.random_range(1..16)).map(|_| rng.random()).collect();
                 b.splice(at..at, junk);
             }
-            4 => {
+            4 if b.len() >= 2 => {
                 // A 16-bit word set to an extreme value (counts, offsets, dimensions).
                 let span = hot.min(b.len()).max(2);
                 let at = rng.random_range(0..span - 1);
@@ -90,7 +92,7 @@ fn mutate_text(rng: &mut ChaCha8Rng, text: &str) -> String {
         .split_inclusive(|c: char| c.is_whitespace())
         .map(str::to_string)
         .collect();
-    let n = rng.random_range(1..=4);
+    let n = rng.random_range(0..=4);
     for _ in 0..n {
         if toks.is_empty() {
             break;
@@ -220,7 +222,7 @@ fn c3d_input(rng: &mut ChaCha8Rng, real: &[Vec<u8>]) -> Vec<u8> {
         .unwrap_or_default()
     };
     // The header and parameter section are the first blocks.
-    let hot = (base.get(0).copied().unwrap_or(2) as usize * 512).clamp(512, 8192);
+    let hot = (base.first().copied().unwrap_or(2) as usize * 512).clamp(512, 8192);
     mutate_bytes(rng, base, hot)
 }
 
@@ -340,10 +342,14 @@ fn run<F: Fn(u64) -> (usize, Box<dyn FnOnce() -> bool>)>(
     let mut t = Tally::default();
     let t0 = Instant::now();
     for i in start..start + count {
-        if (i - start) % 100_000 == 0 {
+        if (i - start).is_multiple_of(100_000) {
             eprintln!("{name}: input {i} ({:.0} s)", t0.elapsed().as_secs_f64());
         }
-        let (size, parse) = make(i);
+        let Ok((size, parse)) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| make(i)))
+        else {
+            eprintln!("{name}: the generator itself failed at input {i} (a bug of this harness)");
+            std::process::exit(3);
+        };
         let base = ALLOC.allocated();
         let _ = ALLOC.set_limit(base + 16 * size + (1 << 20));
         let t1 = Instant::now();
@@ -398,6 +404,21 @@ fn main() {
     let real_bvh =
         std::fs::read_to_string(Path::new(FIXTURES).join("bvh/02_01.bvh")).unwrap_or_default();
     let path = Path::new("fuzz");
+    if let Some(out) = arg("--dump") {
+        // Writes input `--start` of `--reader` to a file, for a closer look.
+        let rng = |r| rng_for(seed, r, start);
+        let bytes = match only.as_deref() {
+            Some("c3d") => c3d_input(&mut rng(2), &real_c3d),
+            Some("bvh") => bvh_input(&mut rng(3), &real_bvh).into_bytes(),
+            Some("toml") => toml_input(&mut rng(4)).into_bytes(),
+            _ => ply_input(&mut rng(1)),
+        };
+        if let Err(e) = std::fs::write(&out, bytes) {
+            eprintln!("{out}: {e}");
+            std::process::exit(2);
+        }
+        return;
+    }
     let mut rows = Vec::new();
     let want = |r: &str| only.as_deref().is_none_or(|o| o == r);
     if want("ply") {

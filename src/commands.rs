@@ -47,7 +47,7 @@ fn inspect(a: cli::InspectArgs) -> anyhow::Result<()> {
 
 /// Parses `--beta b1,…,b8`.
 fn parse_beta(b: &str) -> anyhow::Result<[f32; 8]> {
-    Ok(complete4d::body::parse_beta(b).context("--beta")?)
+    complete4d::body::parse_beta(b).context("--beta")
 }
 
 fn body(a: cli::BodyArgs) -> anyhow::Result<()> {

@@ -85,7 +85,7 @@ fn a_batch_resumes_shards_and_reports_failures() {
     for e in ["a", "b"] {
         assert!(out.join(e).join("batch_entry.json").is_file(), "{e}");
         assert_eq!(
-            std::fs::read_dir(out.join(e).join(format!("seg_01/meshes")))
+            std::fs::read_dir(out.join(e).join("seg_01/meshes"))
                 .unwrap()
                 .count(),
             100

@@ -385,7 +385,9 @@ pub fn parse_bvh(text: &str, path: &Path) -> Result<Bvh, BvhError> {
         ));
     }
     let frame_time_s: f64 = w[2].parse().unwrap_or(frame_time_s);
-    let mut values = Vec::with_capacity(frames.min(1 << 20) * num_channels);
+    // Each value takes at least two characters ("0 "): a declared frame count beyond what the
+    // text can hold is caught below without allocating for it.
+    let mut values = Vec::with_capacity(frames.saturating_mul(num_channels).min(text.len() / 2));
     let mut got = 0usize;
     while let Some((l, w)) = lx.next() {
         if w.len() != num_channels {

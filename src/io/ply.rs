@@ -9,6 +9,14 @@
 //!
 //! Writes binary little-endian point clouds and meshes (atomically). Coordinates are passed through
 //! unchanged: units are the caller's business (the calibration says what the scanner writes).
+//!
+//! Why not ply-rs (the design's PLY crate): measured side by side with criterion on the 10k-point
+//! binary scan of `benches/io.rs` (positions and normals, file read included, 2 cores), this reader
+//! takes 538 µs (median) and ply-rs 0.1.3 with typed `PropertyAccess` elements 1.61 ms, 3.0×
+//! slower — it allocates a `String` key per property per vertex. On malformed files it returns
+//! errors without panicking, but they name no element or position for binary bodies ("failed to
+//! fill whole buffer"). The comparison lives in `tools/ply_rs_comparison/` (run it with
+//! `CARGO_TARGET_DIR=../../target cargo bench` there), so ply-rs is no dependency of complete4d.
 
 use std::fmt::Write as _;
 use std::io::Write;
@@ -670,7 +678,9 @@ fn read_faces(
                     .read(count)
                     .and_then(list_count)
                     .map_err(|m| PlyError::format(path, place(body), m))?;
-                let mut poly = Vec::with_capacity(n);
+                // Every index takes at least one byte: a count beyond the bytes left is caught
+                // by the reads below without allocating for it.
+                let mut poly = Vec::with_capacity(n.min(body.bytes.len().saturating_sub(body.pos)));
                 for _ in 0..n {
                     let v = body
                         .read(item)
