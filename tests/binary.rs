@@ -3,6 +3,8 @@
 use std::io::Read;
 use std::process::Stdio;
 
+use predicates::prelude::PredicateBooleanExt;
+
 use crate::common::{bin, fixture};
 
 #[test]
@@ -37,27 +39,21 @@ fn a_closed_pipe_is_not_an_error() {
 fn a_bad_training_config_is_bad_input() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("train.toml");
-    std::fs::write(&cfg, "epochs_phase1 = 3\nbogus = 1\n").unwrap();
-    bin()
-        .args(["train", "--dataset", "none.safetensors", "--config"])
-        .arg(&cfg)
-        .args(["-o"])
-        .arg(dir.path().join("out"))
-        .assert()
-        .code(2)
-        .stderr(predicates::str::contains("train.toml").and(predicates::str::contains("bogus")));
-    std::fs::write(&cfg, "lr_phase1 = -1.0\n").unwrap();
-    bin()
-        .args(["train", "--dataset", "none.safetensors", "--config"])
-        .arg(&cfg)
-        .args(["-o"])
-        .arg(dir.path().join("out"))
-        .assert()
-        .code(2)
-        .stderr(predicates::str::contains("lr_phase1"));
+    for (text, needle) in [
+        ("epochs_phase1 = 3\nbogus = 1\n", "bogus"),
+        ("lr_phase1 = -1.0\n", "lr_phase1"),
+    ] {
+        std::fs::write(&cfg, text).unwrap();
+        bin()
+            .args(["train", "--dataset", "none.safetensors", "--config"])
+            .arg(&cfg)
+            .args(["-o"])
+            .arg(dir.path().join("out"))
+            .assert()
+            .code(2)
+            .stderr(predicates::str::contains("train.toml").and(predicates::str::contains(needle)));
+    }
 }
-
-use predicates::prelude::PredicateBooleanExt;
 
 #[test]
 fn dataset_build_works_from_any_folder() {
@@ -132,4 +128,31 @@ fn a_markers_only_capture_needs_no_scanner_table() {
         .assert()
         .code(2)
         .stderr(predicates::str::contains("[scanner]"));
+}
+
+#[test]
+fn a_bare_c3d_file_is_a_markers_only_capture() {
+    let out = tempfile::tempdir().unwrap();
+    bin()
+        .args(["-q", "fit"])
+        .arg(fixture("sample_capture/markers.c3d"))
+        .args(["--refine", "0", "--segment", "0.2:1.3", "-o"])
+        .arg(out.path())
+        .assert()
+        .success();
+    assert_eq!(
+        std::fs::read_dir(out.path().join("seg_01/meshes"))
+            .unwrap()
+            .count(),
+        100
+    );
+    // Without segments it says what to give.
+    bin()
+        .args(["fit"])
+        .arg(fixture("sample_capture/markers.c3d"))
+        .arg("-o")
+        .arg(out.path().join("none"))
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains("no segments"));
 }

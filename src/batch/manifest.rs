@@ -1,5 +1,5 @@
-//! Batch manifests: a plain list of captures (one folder per line; `#` starts a comment) or a
-//! TOML file with per-entry settings:
+//! Batch manifests: a plain list of captures (a folder or a bare `.c3d` file per line; `#` starts
+//! a comment) or a TOML file with per-entry settings:
 //!
 //! ```toml
 //! [defaults]                 # optional, for every entry

@@ -91,11 +91,18 @@ pub struct Capture {
 }
 
 impl Capture {
-    /// Loads a capture folder.
+    /// Loads a capture folder, or a bare `.c3d` file as a markers-only capture.
     ///
     /// # Errors
     /// Any read or validation error of its files; a folder with neither scans nor markers.
     pub fn load(root: &Path, opts: &CaptureOptions) -> Result<Self, Error> {
+        if root.is_file()
+            && root
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("c3d"))
+        {
+            return Self::load_c3d(root, opts);
+        }
         if !root.is_dir() {
             return Err(CaptureError::format(root, "", "not a folder").into());
         }
@@ -164,6 +171,40 @@ impl Capture {
             warnings,
         };
         Ok(capture)
+    }
+
+    /// A bare C3D file as a markers-only capture: the C3D's own frame and clock (Z up), no
+    /// segments (give them), the marker set from the options of the fit.
+    ///
+    /// # Errors
+    /// An unreadable or malformed C3D; markers switched off.
+    fn load_c3d(path: &Path, opts: &CaptureOptions) -> Result<Self, Error> {
+        if opts.skip_markers {
+            return Err(CaptureError::format(
+                path,
+                "",
+                "a bare C3D file holds markers only, and the markers were switched off",
+            )
+            .into());
+        }
+        let raw = calib::CalibToml {
+            include: None,
+            scanner: None,
+            mocap: Some(calib::MocapToml::default()),
+        };
+        let calib = Calibration::from_toml(path, raw)?;
+        let mut warnings = Warnings::new();
+        let data = read_c3d(path)?;
+        warnings.extend(data.warnings.clone());
+        let markers = Some(map_markers(data, &calib, &mut warnings));
+        Ok(Self {
+            root: path.to_path_buf(),
+            calib,
+            scans: None,
+            markers,
+            segments: Vec::new(),
+            warnings,
+        })
     }
 
     /// Capture-time range covered by the scans and the markers together (their overlap when

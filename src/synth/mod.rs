@@ -229,15 +229,7 @@ pub fn source_motion(
             Ok((r.motion, cycles))
         }
         MotionSource::Segment(p, i) => {
-            let d = Dataset::load(p)?;
-            if *i >= d.len() {
-                return Err(ConfigError::format(
-                    p,
-                    "",
-                    format!("segment {i} out of range ({} segments)", d.len()),
-                )
-                .into());
-            }
+            let d = dataset_holding(p, *i)?;
             let slots = decode(d.chi_of(*i));
             let dur = slots.duration_s() as f64;
             Ok((slots.to_motion(beta), vec![(0.0, dur)]))
@@ -258,16 +250,7 @@ pub fn segment_chi(
     what: &str,
 ) -> Result<Vec<f32>, Error> {
     if let MotionSource::Segment(p, i) = source {
-        let d = Dataset::load(p)?;
-        return match d.len() > *i {
-            true => Ok(d.chi_of(*i).to_vec()),
-            false => Err(ConfigError::format(
-                p,
-                "",
-                format!("segment {i} out of range ({} segments)", d.len()),
-            )
-            .into()),
-        };
+        return Ok(dataset_holding(p, *i)?.chi_of(*i).to_vec());
     }
     let (motion, cycles) = source_motion(source, model, beta)?;
     let (a, b) = cycles
@@ -683,6 +666,20 @@ pub fn scan_frame(
     (points, views)
 }
 
+/// The dataset at `p`, checked to hold segment `i`.
+fn dataset_holding(p: &Path, i: usize) -> Result<Dataset, Error> {
+    let d = Dataset::load(p)?;
+    if i >= d.len() {
+        return Err(ConfigError::format(
+            p,
+            "",
+            format!("segment {i} out of range ({} segments)", d.len()),
+        )
+        .into());
+    }
+    Ok(d)
+}
+
 /// The longest capture simulated (s).
 pub const MAX_DURATION_S: f64 = 60.0;
 
@@ -700,15 +697,7 @@ pub fn motion_endpoint(
     let src = MotionSource::parse(text).map_err(|e| Error::Usage(format!("{text}: {e}")))?;
     let b = match &src {
         MotionSource::Segment(p, i) => {
-            let d = Dataset::load(p)?;
-            if *i >= d.len() {
-                return Err(ConfigError::format(
-                    p,
-                    "",
-                    format!("segment {i} out of range ({} segments)", d.len()),
-                )
-                .into());
-            }
+            let d = dataset_holding(p, *i)?;
             d.beta_of(*i)
         }
         _ => beta,

@@ -1,0 +1,113 @@
+//! One evaluation (cost and gradient) of the fit's objective at each stage's size, on a simulated
+//! capture like the README's grid (24 cameras, 10,000 points per scan at 50 fps, 16 markers at
+//! 100 Hz, one 1.2 s segment): markers (8 body vertices + the marker points), init (every 8th
+//! vertex, 300 points per slot), coarse (every 4th vertex, 1000 points), fine (all 6,933
+//! vertices, 4000 points) and the refinement (free χ at the coarse size). Nearest-neighbour
+//! pairs are computed once before timing, as within an L-BFGS run.
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+
+use complete4d::body::{BodyModel, MarkerTensors};
+use complete4d::capture::align::{initial_alignments, up_rotation};
+use complete4d::capture::resample::{DataSelection, resample_segment};
+use complete4d::fit::FitOptions;
+use complete4d::fit::FreeChi;
+use complete4d::fit::builder::ObjectiveBuilder;
+use complete4d::fit::data::{MarkerObs, match_markers};
+use complete4d::fit::objective::EvalState;
+use complete4d::fit::stages::{StageKind, plan};
+use complete4d::fit::weights::Weights;
+use complete4d::motion::chi::{CHI_DIM, NUM_SLOTS};
+use complete4d::synth::{MotionSource, RigToml, SynthBody, SynthJob, run_with_truth};
+use complete4d::{Capture, CaptureOptions, Warnings};
+
+fn bench_objective(c: &mut Criterion) {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let job = SynthJob {
+        motion: MotionSource::parse("gen:speed=1.3").expect("motion"),
+        body: SynthBody::Beta([0.0; 8]),
+        rig: RigToml::default(),
+        seed: 3,
+        duration_s: 1.3,
+        markers: true,
+        truth_meshes: false,
+        out: dir.path().to_path_buf(),
+    };
+    run_with_truth(&job).expect("synth");
+    let cap = Capture::load(dir.path(), &CaptureOptions::default()).expect("capture");
+    let seg = cap.segments[0].clone();
+    let opts = FitOptions::default();
+    let sel = DataSelection {
+        scans: true,
+        markers: true,
+        ..Default::default()
+    };
+    let data = resample_segment(&cap, &seg, &sel).expect("resample");
+    let model = BodyModel::shipped().expect("model");
+    let device = complete4d::backend::autodiff_device();
+    let decoder = complete4d::decoder::load::shipped(&device)
+        .expect("decoder")
+        .0;
+    let mut w = Warnings::new();
+    let matched = match_markers(&data, &cap, &opts, &model, &mut w)
+        .expect("markers")
+        .expect("a marker set");
+    let builder = ObjectiveBuilder {
+        device: device.clone(),
+        decoder,
+        markers: Some(MarkerTensors::new(&matched.set, &model, &device)),
+        marker_obs: Some(MarkerObs::new(&data, &matched, &device)),
+        times_s: data.times_s.clone(),
+        up: up_rotation(cap.calib.up),
+        robust_m: opts.robust_m,
+        placement_ratio: None,
+    };
+    let a = initial_alignments(&data, cap.calib.up)[0];
+    let weights = Weights {
+        dense: 1.0,
+        mocap: 1.0,
+        time: 1.0,
+        prior_z: 1e-4,
+        prior_beta: 1e-4,
+    };
+    let mut stages = plan(&model, &data, &opts, true, true, &device);
+    stages.extend(
+        plan(&model, &data, &opts, true, false, &device)
+            .into_iter()
+            .filter(|s| s.kind == StageKind::Init),
+    );
+    let layout = builder.layout(false);
+    let p = layout.start(&vec![0.0; layout.motion_len()]);
+    let mut g = c.benchmark_group("objective");
+    g.sample_size(10);
+    for stage in &stages {
+        let obj = builder.objective(stage, &a, weights, layout);
+        let mut st = EvalState::refreshing();
+        obj.evaluate(&p, &mut st).expect("first evaluation");
+        g.bench_function(stage.kind.name(), |b| {
+            b.iter(|| black_box(obj.evaluate(&p, &mut st).expect("evaluate")))
+        });
+    }
+    if let Some(coarse) = stages.iter().find(|s| s.kind == StageKind::Coarse) {
+        let free = layout.refining();
+        let mut obj = builder.objective(coarse, &a, weights, free);
+        let anchor = vec![0.0f32; NUM_SLOTS * CHI_DIM];
+        obj.free = Some(FreeChi {
+            anchor,
+            smooth: opts.refine_smooth,
+            anchor_w: opts.refine_anchor,
+        });
+        let q = free.start(&vec![0.0; free.motion_len()]);
+        let mut st = EvalState::refreshing();
+        obj.evaluate(&q, &mut st).expect("first evaluation");
+        g.bench_function("refine", |b| {
+            b.iter(|| black_box(obj.evaluate(&q, &mut st).expect("evaluate")))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_objective);
+criterion_main!(benches);

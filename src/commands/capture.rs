@@ -1,0 +1,195 @@
+//! `inspect`, `body`, `synth`, `fit` and `batch`.
+
+use std::io::Write;
+
+use anyhow::Context;
+
+use complete4d::fit::FitOptions;
+
+use super::{UsageError, parse_beta, tuned};
+use crate::cli;
+use crate::progress::Bar;
+
+pub fn inspect(a: cli::InspectArgs) -> anyhow::Result<()> {
+    let report = complete4d::report::inspect(&a.path, a.rate)?;
+    let mut out = std::io::stdout().lock();
+    if a.json {
+        serde_json::to_writer_pretty(&mut out, &report)?;
+        writeln!(out)?;
+    } else {
+        write!(out, "{}", report.to_text())?;
+    }
+    out.flush()?;
+    Ok(())
+}
+
+pub fn body(a: cli::BodyArgs) -> anyhow::Result<()> {
+    use complete4d::body::job::{BodyJob, Shape};
+    let shape = match (&a.beta, &a.phenotype) {
+        (Some(b), _) => Shape::Beta(parse_beta(b)?),
+        (None, Some(p)) => Shape::Phenotype {
+            phenotype: complete4d::body::Phenotype::parse(p)
+                .map_err(UsageError)
+                .context("--phenotype")?,
+            exact: a.exact,
+        },
+        (None, None) => Shape::Beta([0.0; 8]),
+    };
+    let job = BodyJob {
+        shape,
+        pose: a.pose,
+        markers: a.markers,
+        out: a.out,
+        joints_out: a.joints_out,
+    };
+    let s = complete4d::body::job::run(&job)?;
+    println!(
+        "stature {:.3} m ({} vertices, {} markers) -> {}",
+        s.stature_m,
+        s.vertices,
+        s.markers,
+        job.out.display()
+    );
+    Ok(())
+}
+
+pub fn synth(a: cli::SynthArgs) -> anyhow::Result<()> {
+    use complete4d::synth::{MotionSource, RigToml, SynthBody, SynthJob};
+    let motion = MotionSource::parse(&a.motion)
+        .map_err(UsageError)
+        .context("--motion")?;
+    let body = match (&a.phenotype, &a.beta) {
+        (Some(p), _) => SynthBody::Phenotype(
+            complete4d::body::Phenotype::parse(p)
+                .map_err(UsageError)
+                .context("--phenotype")?,
+        ),
+        (None, Some(b)) => SynthBody::Beta(parse_beta(b)?),
+        (None, None) => {
+            SynthBody::Phenotype(complete4d::body::Phenotype::random_adult(a.seed ^ 0xAD17))
+        }
+    };
+    let mut rig = match &a.rig {
+        Some(p) => RigToml::load(p)?,
+        None => RigToml::default(),
+    };
+    if let Some(n) = a.points {
+        rig.scanner.points_per_frame = n;
+    }
+    if let Some(r) = a.rate {
+        rig.scanner.rate_hz = r;
+    }
+    let job = SynthJob {
+        motion,
+        body,
+        rig,
+        seed: a.seed,
+        duration_s: a.duration,
+        markers: !a.no_markers,
+        truth_meshes: !a.no_truth_meshes,
+        out: a.out.clone(),
+    };
+    let (s, _warnings) = complete4d::synth::run(&job).context("--duration, --rig")?;
+    println!(
+        "{} frames ({} points median), {} mocap samples of {} markers ({:.1} % missing), {} segments in {:.2} s -> {}",
+        s.frames,
+        s.points_per_frame,
+        s.mocap_samples,
+        s.markers,
+        100.0 * s.missing_fraction,
+        s.segments,
+        s.seconds,
+        a.out.display()
+    );
+    if let Some(png) = a.picture {
+        complete4d::report::capture_plot::plot_frame(&a.out, s.frames / 2, &png)?;
+        println!("picture -> {}", png.display());
+    }
+    Ok(())
+}
+
+pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
+    use complete4d::capture::Segment;
+    use complete4d::capture::resample::DataSelection;
+    use complete4d::pipeline::{FitJob, run_fit};
+    let segments = a
+        .segment
+        .iter()
+        .enumerate()
+        .map(|(k, s)| Segment::parse_cli(s, k + 1))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(UsageError)
+        .context("--segment")?;
+    let selection = DataSelection {
+        scans: !a.no_scans,
+        markers: !a.no_markers,
+        frames: a.frames,
+        points_per_scan: a.points_per_scan,
+        observe_first_s: a.observe_first,
+        seed: a.seed,
+    };
+    let base = FitOptions {
+        marker_set: a.marker_set,
+        seed: a.seed,
+        ..Default::default()
+    }
+    .with_selection(selection)
+    .context("--no-scans, --no-markers, --frames, --points-per-scan, --observe-first")?;
+    let job = FitJob {
+        capture: a.capture,
+        out: a.out,
+        segments,
+        options: tuned(&a.tuning, base)?,
+        decoder: a.decoder,
+    };
+    let bar = Bar::new("segments", quiet);
+    let (outcomes, _) = run_fit(&job, &|i, n, name| bar.set(i as u64, n as u64, name))?;
+    drop(bar);
+    let mut failed = 0;
+    for o in &outcomes {
+        match (&o.dir, &o.error) {
+            (Some(d), _) => println!(
+                "{}: {} ({:.1} s; markers {} mm, scan→mesh {} mm)",
+                o.name,
+                d.display(),
+                o.seconds,
+                o.marker_residual_mm
+                    .map_or("-".into(), |v| format!("{v:.1}")),
+                o.scan_residual_mm.map_or("-".into(), |v| format!("{v:.1}"))
+            ),
+            (None, e) => {
+                failed += 1;
+                eprintln!("{}: failed: {}", o.name, e.as_deref().unwrap_or("unknown"));
+            }
+        }
+    }
+    if failed > 0 {
+        anyhow::bail!("{failed} of {} segments failed", outcomes.len());
+    }
+    Ok(())
+}
+
+pub fn batch(a: cli::BatchArgs, quiet: bool) -> anyhow::Result<()> {
+    use complete4d::batch::{BatchJob, run_batch};
+    let job = BatchJob {
+        manifest: a.manifest,
+        out: a.out,
+        shard: a.shard,
+        jobs: a.jobs,
+        threads: a.threads,
+        decoder: a.decoder,
+    };
+    let bar = Bar::new("entries", quiet);
+    let summary = run_batch(&job, &|i, n, name| bar.set(i as u64, n as u64, name))?;
+    drop(bar);
+    print!("{}", summary.table());
+    println!("summary -> {}", summary.summary_file.display());
+    if summary.failed() > 0 {
+        anyhow::bail!(
+            "{} of {} entries failed",
+            summary.failed(),
+            summary.entries.len()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,89 @@
+//! `eval recon`, `eval completion`, `eval real`.
+
+use anyhow::Context;
+
+use complete4d::fit::FitOptions;
+
+use super::tuned;
+use crate::cli::EvalCmd;
+use crate::progress::Bar;
+
+pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
+    match cmd {
+        EvalCmd::Recon {
+            dataset,
+            decoder,
+            max,
+            json,
+        } => {
+            let bar = Bar::new("sequences", quiet);
+            let (rows, n) = complete4d::decoder::eval::recon(&dataset, &decoder, max, &|i, t| {
+                bar.set(i as u64, t as u64, "")
+            })?;
+            drop(bar);
+            print!("{}", complete4d::decoder::eval::table(&rows, n));
+            if let Some(p) = json {
+                let text = complete4d::error::to_json_pretty(&rows, "reconstruction table")?;
+                complete4d::io::atomic::write_bytes_atomic(&p, text.as_bytes())?;
+            }
+        }
+        EvalCmd::Completion {
+            dataset,
+            count,
+            decoder,
+            grid,
+            work,
+            seed,
+            json,
+            tuning,
+        } => {
+            use complete4d::eval::completion::{run, table};
+            let base = tuned(
+                &tuning,
+                FitOptions {
+                    seed,
+                    ..Default::default()
+                },
+            )?;
+            let device = complete4d::backend::autodiff_device();
+            let dec = complete4d::decoder::load::load_or_shipped(decoder.as_deref(), &device)?;
+            let bar = Bar::new("fits", quiet);
+            let results = run(&dataset, count, &grid.0, &dec, &work, &base, &|i, n| {
+                bar.set(i as u64, n as u64, "")
+            })?;
+            drop(bar);
+            print!("{}", table(&results));
+            if let Some(p) = json {
+                let text = complete4d::error::to_json_pretty(&results, "completion results")?;
+                complete4d::io::atomic::write_bytes_atomic(&p, text.as_bytes())?;
+            }
+        }
+        EvalCmd::Real {
+            decoder,
+            trial,
+            work,
+            tuning,
+        } => {
+            use complete4d::eval::real::{RealTrial, run_all, shipped_trials, table};
+            let base = tuned(&tuning, FitOptions::default())?;
+            let trials = if trial.is_empty() {
+                shipped_trials()
+            } else {
+                trial
+                    .iter()
+                    .map(|t| RealTrial::parse(t))
+                    .collect::<Result<_, _>>()
+                    .context("--trial")?
+            };
+            let device = complete4d::backend::autodiff_device();
+            let dec = complete4d::decoder::load::load_or_shipped(decoder.as_deref(), &device)?;
+            let bar = Bar::new("trials", quiet);
+            let rows = run_all(&trials, &dec, &work, &base, &|i, n, name| {
+                bar.set(i as u64, n as u64, name)
+            });
+            drop(bar);
+            print!("{}", table(&rows));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,66 @@
+//! One function per subcommand: typed arguments → the library call → printed results. Files by
+//! side: `capture` (inspect, body, synth, fit, batch), `eval` (the evaluations), `model` (datasets,
+//! training, sampling, interpolation).
+
+mod capture;
+mod eval;
+mod model;
+
+use anyhow::Context;
+
+use complete4d::fit::FitOptions;
+
+use crate::cli::{self, Cli, Command};
+
+/// A usage error found while turning arguments into library settings (exit code 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+/// Runs the command.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    let quiet = cli.log.quiet;
+    match cli.cmd {
+        Command::Inspect(a) => capture::inspect(a),
+        Command::Body(a) => capture::body(a),
+        Command::Synth(a) => capture::synth(a),
+        Command::Fit(a) => capture::fit(a, quiet),
+        Command::Batch(a) => capture::batch(a, quiet),
+        Command::Eval(c) => eval::eval(c, quiet),
+        Command::Train(a) => model::train(a, quiet),
+        Command::Sample(a) => model::sample(a),
+        Command::Interpolate(a) => model::interpolate(a),
+        Command::Dataset(c) => model::dataset(c, quiet),
+    }
+}
+
+/// Parses `--beta b1,…,b8`.
+pub(crate) fn parse_beta(b: &str) -> anyhow::Result<[f32; 8]> {
+    complete4d::body::parse_beta(b).context("--beta")
+}
+
+/// Fit options from the tuning flags (defaults: the fit's).
+pub(crate) fn tuned(t: &cli::TuningArgs, mut o: FitOptions) -> anyhow::Result<FitOptions> {
+    if let Some(v) = t.prior_z {
+        o = o.with_prior_z(v).context("--prior-z")?;
+    }
+    if let Some(v) = t.prior_beta {
+        o = o.with_prior_beta(v).context("--prior-beta")?;
+    }
+    if let Some(v) = t.placement {
+        o = o.with_placement(v).context("--placement")?;
+    }
+    if let Some(v) = t.refine {
+        o = o.with_refine_iters(v);
+    }
+    if let Some(v) = t.refine_smooth {
+        o = o.with_refine_smooth(v).context("--refine-smooth")?;
+    }
+    if let Some(v) = t.refine_anchor {
+        o = o.with_refine_anchor(v).context("--refine-anchor")?;
+    }
+    if let Some(v) = t.refine_min_slots {
+        o = o.with_refine_min_slots(v);
+    }
+    Ok(o)
+}
