@@ -134,7 +134,18 @@ pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
         ..Default::default()
     }
     .with_selection(selection)
-    .context("--no-scans, --no-markers, --frames, --points-per-scan, --observe-first")?;
+    .map_err(|e| {
+        let flag = match &e {
+            complete4d::fit::FitError::Option { option, .. } => match *option {
+                "frames" => "--frames",
+                "points_per_scan" => "--points-per-scan",
+                "observe_first_s" => "--observe-first",
+                _ => "--no-scans, --no-markers",
+            },
+            _ => "fit options",
+        };
+        anyhow::Error::new(e).context(flag)
+    })?;
     let job = FitJob {
         capture: a.capture,
         out: a.out,
