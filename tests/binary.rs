@@ -156,3 +156,23 @@ fn a_bare_c3d_file_is_a_markers_only_capture() {
         .code(2)
         .stderr(predicates::str::contains("no segments"));
 }
+
+#[test]
+fn a_bad_fit_option_names_its_flag() {
+    let out = tempfile::tempdir().unwrap();
+    for (args, needle) in [
+        (vec!["--frames", "1"], "--frames"),
+        (vec!["--no-scans", "--no-markers"], "nothing to fit"),
+        (vec!["--prior-z=-1"], "must be a finite non-negative number"),
+    ] {
+        bin()
+            .arg("fit")
+            .arg(fixture("sample_capture"))
+            .args(&args)
+            .arg("-o")
+            .arg(out.path())
+            .assert()
+            .code(2)
+            .stderr(predicates::str::contains(needle));
+    }
+}
