@@ -7,8 +7,9 @@
 //! ```
 //! use complete4d::io::ply::{PlyData, encode_ply, parse_ply};
 //! let cloud = PlyData { points: vec![[0.0, 0.0, 1.0]], ..Default::default() };
-//! let (back, _) = parse_ply(&encode_ply(&cloud), std::path::Path::new("mem.ply")).unwrap();
+//! let (back, _) = parse_ply(&encode_ply(&cloud), std::path::Path::new("mem.ply"))?;
 //! assert_eq!(back.points, cloud.points);
+//! # Ok::<(), complete4d::error::PlyError>(())
 //! ```
 
 pub mod backend;

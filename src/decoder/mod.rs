@@ -7,5 +7,7 @@ pub mod load;
 pub mod model;
 pub mod pca;
 pub mod train;
+mod train_config;
+mod train_job;
 
 pub use model::{Cvae, DecoderConfig};

@@ -19,17 +19,18 @@ use serde::{Deserialize, Serialize};
 use crate::body::model::{BodyModel, NUM_BETAS};
 use crate::error::{DatasetError, Error};
 use crate::io::atomic::write_bytes_atomic;
-use crate::io::bvh::{parse_bvh, read_bvh};
 use crate::io::tensors::TensorFile;
 use crate::motion::chi::{
     CHI_DIM, MAX_DURATION_S, MIN_DURATION_S, NUM_SLOTS, constants_json, encode, resample_canonical,
 };
-use crate::motion::clip::Motion;
 use crate::motion::gait::{
     GaitKind, GaitParams, GaitTemplate, generate, random_params, realized_speed, skate_mm_per_cycle,
 };
-use crate::motion::retarget::{BvhUnits, retarget};
-use crate::motion::segment::{Cycle, SegmentOptions, find_cycles};
+
+pub use crate::motion::dataset_stats::stats_text;
+pub use crate::motion::real_clips::{
+    BvhSource, CALIBRATION_MAX_COST, calibrate_template, real_cycles, shipped_calibration_clips,
+};
 
 /// Number of virtual subjects; the last [`TEST_SUBJECTS`] are the test split.
 pub const SUBJECTS: u64 = 500;
@@ -246,80 +247,6 @@ pub struct BuildOptions {
     pub threads: usize,
 }
 
-/// A BVH clip: a file, or one embedded in the binary.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum BvhSource {
-    /// A file on disk.
-    File(PathBuf),
-    /// A clip embedded in the binary: its name (as a path, for messages) and its text.
-    Embedded(&'static str, &'static str),
-}
-
-impl BvhSource {
-    /// The path shown in messages.
-    pub fn path(&self) -> &Path {
-        match self {
-            BvhSource::File(p) => p,
-            BvhSource::Embedded(name, _) => Path::new(name),
-        }
-    }
-
-    /// The clip's name (file stem).
-    pub fn name(&self) -> String {
-        self.path()
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default()
-    }
-
-    /// Reads and parses the clip.
-    ///
-    /// # Errors
-    /// An unreadable or malformed file, naming it.
-    pub fn read(&self) -> Result<crate::io::bvh::Bvh, crate::error::BvhError> {
-        match self {
-            BvhSource::File(p) => read_bvh(p),
-            BvhSource::Embedded(name, text) => parse_bvh(text, Path::new(name)),
-        }
-    }
-}
-
-/// The real clips the shipped generator is calibrated on and whose cycles join every dataset:
-/// CMU 02_01 (walk, subject 2) and 131_01 (start, walk, stop; subject 131), embedded from
-/// `fixtures/bvh/` (CMU terms, see fixtures/README.md).
-pub fn shipped_calibration_clips() -> Vec<BvhSource> {
-    vec![
-        BvhSource::Embedded(
-            "fixtures/bvh/02_01.bvh (embedded)",
-            include_str!("../../fixtures/bvh/02_01.bvh"),
-        ),
-        BvhSource::Embedded(
-            "fixtures/bvh/131_01.bvh (embedded)",
-            include_str!("../../fixtures/bvh/131_01.bvh"),
-        ),
-    ]
-}
-
-/// Real cycles found in clips, with the motions they come from.
-///
-/// # Errors
-/// An unreadable clip, or one whose skeleton cannot be retargeted.
-pub fn real_cycles(
-    clips: &[BvhSource],
-    model: &BodyModel,
-) -> Result<Vec<(String, Motion, Cycle)>, Error> {
-    let mut out = Vec::new();
-    for clip in clips {
-        let bvh = clip.read()?;
-        let r = retarget(&bvh, clip.path(), model, BvhUnits::Auto)?;
-        let name = clip.name();
-        for c in find_cycles(&r.motion, model, &SegmentOptions::default()) {
-            out.push((name.clone(), r.motion.clone(), c));
-        }
-    }
-    Ok(out)
-}
-
 fn type_name(p: &GaitParams) -> String {
     use crate::motion::gait::Direction;
     let base = match (p.kind, p.direction) {
@@ -342,28 +269,6 @@ fn type_name(p: &GaitParams) -> String {
         ""
     };
     format!("{base}{turn}{arms}")
-}
-
-/// Cycles at least this close to the normative reference (DTW cost) calibrate the template; the
-/// others (stylised walks such as 131_01's) are training data only.
-pub const CALIBRATION_MAX_COST: f32 = 0.15;
-
-/// The generator template from real cycles: those within [`CALIBRATION_MAX_COST`] of the
-/// normative reference (all of them if none is).
-pub fn calibrate_template(reals: &[(String, Motion, Cycle)], model: &BodyModel) -> GaitTemplate {
-    let good: Vec<(Motion, Cycle)> = reals
-        .iter()
-        .filter(|(_, _, c)| c.cost <= CALIBRATION_MAX_COST)
-        .map(|(_, m, c)| (m.clone(), c.clone()))
-        .collect();
-    if good.is_empty() {
-        let all: Vec<(Motion, Cycle)> = reals
-            .iter()
-            .map(|(_, m, c)| (m.clone(), c.clone()))
-            .collect();
-        return GaitTemplate::calibrate(&all, model);
-    }
-    GaitTemplate::calibrate(&good, model)
 }
 
 /// χ of one generated cycle (the second of three, as in the dataset) for a mean body.
@@ -500,99 +405,6 @@ pub fn build(
         return Err(Error::Worker("generator"));
     }
     Ok((Dataset { chi, beta, meta }, template))
-}
-
-/// `dataset stats`: counts by type and split, duration and speed histograms, skating figures.
-pub fn stats_text(d: &Dataset) -> String {
-    use std::collections::BTreeMap;
-    use std::fmt::Write as _;
-    let mut s = String::new();
-    let (train, test) = (d.split(false).len(), d.split(true).len());
-    let _ = writeln!(s, "{} segments: {train} train, {test} test", d.len());
-    let mut by: BTreeMap<String, (usize, usize, Vec<f64>, Vec<f64>)> = BTreeMap::new();
-    for m in &d.meta {
-        let real = m.source.starts_with("real");
-        let key = if real {
-            format!("{} ({})", m.motion_type, m.source)
-        } else {
-            m.motion_type.clone()
-        };
-        let all = if real {
-            "= all real"
-        } else {
-            "= all generated"
-        };
-        for k in [key, all.to_string()] {
-            let e = by.entry(k).or_default();
-            if m.test {
-                e.1 += 1;
-            } else {
-                e.0 += 1;
-            }
-            e.2.push(m.skate_mm as f64);
-            e.3.push(m.skate_5mm as f64);
-        }
-    }
-    let _ = writeln!(
-        s,
-        "stance-foot skating, mm per cycle per foot (median / p95), contact band 15 mm and 5 mm"
-    );
-    let _ = writeln!(
-        s,
-        "{:<34} {:>6} {:>6} {:>16} {:>16}",
-        "type", "train", "test", "skate 15mm", "skate 5mm"
-    );
-    let fig = |v: &[f64]| {
-        if v.iter().any(|x| x.is_nan()) {
-            return "—".to_string();
-        }
-        format!(
-            "{:.1} / {:.1}",
-            crate::math::median(v).unwrap_or(0.0),
-            crate::math::quantile(v, 0.95).unwrap_or(0.0)
-        )
-    };
-    for (k, (tr, te, sk, sk5)) in &by {
-        let _ = writeln!(
-            s,
-            "{k:<34} {tr:>6} {te:>6} {:>16} {:>16}",
-            fig(sk),
-            fig(sk5)
-        );
-    }
-    let hist = |vals: Vec<f32>, lo: f32, hi: f32, bins: usize, unit: &str| {
-        let mut h = vec![0usize; bins];
-        for v in &vals {
-            let b = (((v - lo) / (hi - lo)) * bins as f32)
-                .floor()
-                .clamp(0.0, bins as f32 - 1.0) as usize;
-            h[b] += 1;
-        }
-        let max = h.iter().copied().max().unwrap_or(1).max(1);
-        let mut out = String::new();
-        for (i, c) in h.iter().enumerate() {
-            let a = lo + (hi - lo) * i as f32 / bins as f32;
-            let _ = writeln!(out, "  {a:5.2}{unit} {c:>6} {}", "#".repeat(c * 50 / max));
-        }
-        out
-    };
-    let _ = writeln!(s, "duration (s):");
-    s.push_str(&hist(
-        d.meta.iter().map(|m| m.duration_s).collect(),
-        0.0,
-        3.0,
-        12,
-        "s",
-    ));
-    let _ = writeln!(s, "speed (m/s):");
-    s.push_str(&hist(
-        d.meta.iter().map(|m| m.speed_m_s).collect(),
-        0.0,
-        4.5,
-        9,
-        " ",
-    ));
-    s
 }
 
 /// What [`build_to_file`] wrote.

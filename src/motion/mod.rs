@@ -4,8 +4,10 @@
 pub mod chi;
 pub mod clip;
 pub mod dataset;
+mod dataset_stats;
 pub mod feet;
 pub mod gait;
+mod real_clips;
 pub mod retarget;
 pub mod segment;
 
