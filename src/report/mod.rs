@@ -4,6 +4,7 @@ pub mod capture_plot;
 pub mod fit;
 pub mod gait;
 pub mod inspect;
+mod inspect_text;
 pub mod plot;
 
 pub use inspect::{Inspection, inspect};
