@@ -7,6 +7,7 @@ pub mod dataset;
 mod dataset_stats;
 pub mod feet;
 pub mod gait;
+mod gait_template;
 mod real_clips;
 pub mod retarget;
 pub mod segment;
