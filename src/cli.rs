@@ -116,6 +116,45 @@ pub enum EvalCmd {
         #[command(flatten)]
         tuning: TuningArgs,
     },
+    /// Gait events detected from the markers against the C3D files' own EVENT groups.
+    Events {
+        /// C3D files with an EVENT group.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Also write the table as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Whole-trial completion of a simulated long capture (no segments given) against its truth.
+    Trial {
+        /// Motion (as `synth --motion`).
+        #[arg(long, default_value = "gen:speed=1.2,curvature=0.12")]
+        motion: String,
+        /// Duration (s).
+        #[arg(long, default_value_t = 8.0)]
+        duration: f64,
+        /// Scanner points per frame (0: markers only).
+        #[arg(long, default_value_t = 10_000)]
+        points: usize,
+        /// Do not use the markers.
+        #[arg(long)]
+        no_markers: bool,
+        /// Decoder folder; default: the shipped decoder.
+        #[arg(long)]
+        decoder: Option<PathBuf>,
+        /// Work folder.
+        #[arg(long, default_value = "target/eval-trial")]
+        work: PathBuf,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Also write the result as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Fit tuning.
+        #[command(flatten)]
+        tuning: TuningArgs,
+    },
 }
 
 /// `batch` arguments.
@@ -148,9 +187,13 @@ pub struct FitArgs {
     /// Output folder.
     #[arg(short, long)]
     pub out: PathBuf,
-    /// Segment START_S:END_S in capture time (repeatable); default: segments.toml.
+    /// Segment START_S:END_S in capture time (repeatable); default: segments.toml, else the whole
+    /// trial cut into gait cycles and stitched into OUT/trial/.
     #[arg(long)]
     pub segment: Vec<String>,
+    /// Output rate of the stitched trial (Hz); default: the scanner's (the mocap's without scans).
+    #[arg(long)]
+    pub rate: Option<f64>,
     /// Do not use the markers.
     #[arg(long)]
     pub no_markers: bool,

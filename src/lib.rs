@@ -26,6 +26,7 @@ pub mod motion;
 pub mod pipeline;
 pub mod report;
 pub mod synth;
+pub mod trial;
 pub mod warnings;
 
 pub use capture::{Capture, CaptureOptions};

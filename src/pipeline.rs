@@ -6,10 +6,11 @@ use std::path::PathBuf;
 use serde::Serialize;
 
 use crate::body::model::BodyModel;
+use crate::capture::cycles::{self, SegmentPlan};
 use crate::capture::{Capture, CaptureOptions, Segment};
 use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
-use crate::fit::{FitOptions, fit_segment};
+use crate::fit::{FitOptions, SegmentFit, fit_segment};
 use crate::io::atomic::write_bytes_atomic;
 use crate::report::fit::write_segment;
 use crate::warnings::Warnings;
@@ -27,6 +28,8 @@ pub struct FitJob {
     pub options: FitOptions,
     /// Decoder folder (else the shipped decoder).
     pub decoder: Option<PathBuf>,
+    /// Output rate of the stitched trial (Hz; else the scanner's, or the mocap's without scans).
+    pub rate_hz: Option<f64>,
 }
 
 /// The outcome of one segment.
@@ -58,15 +61,16 @@ pub fn run_fit(
     job: &FitJob,
     progress: &dyn Fn(usize, usize, &str),
 ) -> Result<(Vec<SegmentOutcome>, Warnings), Error> {
-    let (cap, segments) = load_capture(job)?;
+    let (cap, segments, plan) = load_capture(job)?;
     let device = crate::backend::autodiff_device();
     let decoder: Cvae = crate::decoder::load::load_or_shipped(job.decoder.as_deref(), &device)?;
     let model = BodyModel::shipped()?;
-    run_fit_loaded(job, &cap, segments, &decoder, &model, progress)
+    run_fit_loaded(job, &cap, segments, plan, &decoder, &model, progress)
 }
 
-/// The capture of a job and the segments to fit (the job's, else segments.toml).
-fn load_capture(job: &FitJob) -> Result<(Capture, Vec<Segment>), Error> {
+/// The capture of a job and the segments to fit: the job's, else segments.toml, else planned
+/// from the gait events of the whole trial (then with the plan).
+fn load_capture(job: &FitJob) -> Result<(Capture, Vec<Segment>, Option<SegmentPlan>), Error> {
     job.options.validate()?;
     let sel = &job.options.selection;
     let cap = Capture::load(
@@ -77,20 +81,21 @@ fn load_capture(job: &FitJob) -> Result<(Capture, Vec<Segment>), Error> {
             ..Default::default()
         },
     )?;
-    let segments = if job.segments.is_empty() {
-        cap.segments.clone()
-    } else {
-        job.segments.clone()
-    };
-    if segments.is_empty() {
-        return Err(CaptureError::format(
-            &job.capture,
-            "",
-            "no segments: the capture has no segments.toml and none were given",
-        )
-        .into());
+    if !job.segments.is_empty() {
+        return Ok((cap, job.segments.clone(), None));
     }
-    Ok((cap, segments))
+    if !cap.segments.is_empty() {
+        let s = cap.segments.clone();
+        return Ok((cap, s, None));
+    }
+    let plan = cycles::plan(&cap).map_err(|e| {
+        CaptureError::format(&job.capture, "", format!("cutting the trial into segments: {e}"))
+    })?;
+    for n in &plan.notes {
+        tracing::info!("{}: {n}", job.capture.display());
+    }
+    let segments = plan.segments.iter().map(|p| p.segment.clone()).collect();
+    Ok((cap, segments, Some(plan)))
 }
 
 /// As [`run_fit`] with the decoder and the body model given (`job.decoder` is not read).
@@ -103,14 +108,15 @@ pub fn run_fit_with(
     model: &BodyModel,
     progress: &dyn Fn(usize, usize, &str),
 ) -> Result<(Vec<SegmentOutcome>, Warnings), Error> {
-    let (cap, segments) = load_capture(job)?;
-    run_fit_loaded(job, &cap, segments, decoder, model, progress)
+    let (cap, segments, plan) = load_capture(job)?;
+    run_fit_loaded(job, &cap, segments, plan, decoder, model, progress)
 }
 
 fn run_fit_loaded(
     job: &FitJob,
     cap: &Capture,
     segments: Vec<Segment>,
+    plan: Option<SegmentPlan>,
     decoder: &Cvae,
     model: &BodyModel,
     progress: &dyn Fn(usize, usize, &str),
@@ -121,6 +127,7 @@ fn run_fit_loaded(
     })?;
     let mut warnings = cap.warnings.clone();
     let mut outcomes = Vec::new();
+    let mut fits = Vec::new();
     for (i, seg) in segments.iter().enumerate() {
         progress(i, segments.len(), &seg.name);
         let t0 = std::time::Instant::now();
@@ -128,6 +135,9 @@ fn run_fit_loaded(
         match fit_segment(cap, seg, &job.options, decoder, model, &mut w).and_then(|fit| {
             let rendered = fit.render(model);
             let (dir, r) = write_segment(&job.out, &fit, &rendered, model, w.as_slice())?;
+            if plan.is_some() {
+                fits.push(fit);
+            }
             Ok((dir, r.marker_mean_mm, r.scan_mean_mm))
         }) {
             Ok((dir, mres, sres)) => outcomes.push(SegmentOutcome {
@@ -154,7 +164,36 @@ fn run_fit_loaded(
         }
         warnings.extend(w);
     }
-    let summary = serde_json::json!({ "capture": job.capture, "options": job.options, "segments": outcomes, "warnings": warnings });
+    let trial = match plan {
+        Some(plan) => {
+            let failed: Vec<String> = outcomes
+                .iter()
+                .filter_map(|o| o.error.as_ref().map(|e| format!("{}: {e}", o.name)))
+                .collect();
+            let refs: Vec<&SegmentFit> = fits.iter().collect();
+            let r = crate::trial::write_trial(
+                &job.out,
+                cap,
+                plan,
+                &refs,
+                failed,
+                model,
+                job.rate_hz,
+                &mut warnings,
+            )?;
+            tracing::info!(
+                "trial: {} frames over {:.2}-{:.2} s from {} segments; largest joint jump {:.1} mm",
+                r.frames,
+                r.time_range_s[0],
+                r.time_range_s[1],
+                r.segments.len(),
+                r.largest_joint_jump_mm
+            );
+            Some(r)
+        }
+        None => None,
+    };
+    let summary = serde_json::json!({ "capture": job.capture, "options": job.options, "segments": outcomes, "trial": trial, "warnings": warnings });
     let text = crate::error::to_json_pretty(&summary, "report.json")?;
     write_bytes_atomic(&job.out.join("report.json"), text.as_bytes())?;
     Ok((outcomes, warnings))

@@ -197,6 +197,7 @@ fn run_entry(
             segments,
             options,
             decoder: None,
+            rate_hz: None,
         };
         let (outcomes, _) = run_fit_with(&job, decoder, model, &|_, _, _| {})?;
         let failed: Vec<String> = outcomes

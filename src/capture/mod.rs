@@ -10,6 +10,8 @@
 
 pub mod align;
 pub mod calib;
+pub mod cycles;
+pub mod events;
 pub mod resample;
 pub mod segments;
 

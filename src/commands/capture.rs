@@ -152,6 +152,12 @@ pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
         segments,
         options: tuned(&a.tuning, base)?,
         decoder: a.decoder,
+        rate_hz: match a.rate {
+            Some(r) if !(r.is_finite() && r > 0.0 && r <= 10_000.0) => {
+                return Err(UsageError(format!("{r} Hz: must be in (0, 10000]"))).context("--rate");
+            }
+            r => r,
+        },
     };
     let bar = Bar::new("segments", quiet);
     let (outcomes, _) = run_fit(&job, &|i, n, name| bar.set(i as u64, n as u64, name))?;

@@ -84,6 +84,60 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             drop(bar);
             print!("{}", table(&rows));
         }
+        EvalCmd::Events { files, json } => {
+            use complete4d::eval::events::{compare, table};
+            let rows: Vec<_> = files
+                .iter()
+                .map(|f| (f.clone(), compare(f).map_err(|e| e.to_string())))
+                .collect();
+            print!("{}", table(&rows));
+            if let Some(p) = json {
+                let ok: Vec<_> = rows.iter().filter_map(|r| r.1.as_ref().ok()).collect();
+                let text = complete4d::error::to_json_pretty(&ok, "event agreement")?;
+                complete4d::io::atomic::write_bytes_atomic(&p, text.as_bytes())?;
+            }
+        }
+        EvalCmd::Trial {
+            motion,
+            duration,
+            points,
+            no_markers,
+            decoder,
+            work,
+            seed,
+            json,
+            tuning,
+        } => {
+            use complete4d::eval::trial::{TrialEvalJob, run, table};
+            let motion = complete4d::synth::MotionSource::parse(&motion)
+                .map_err(super::UsageError)
+                .context("--motion")?;
+            let options = tuned(
+                &tuning,
+                FitOptions {
+                    seed,
+                    ..Default::default()
+                },
+            )?;
+            let device = complete4d::backend::autodiff_device();
+            let dec = complete4d::decoder::load::load_or_shipped(decoder.as_deref(), &device)?;
+            let model = complete4d::body::model::BodyModel::shipped()?;
+            let job = TrialEvalJob {
+                motion,
+                duration_s: duration,
+                seed,
+                points,
+                markers: !no_markers,
+                work,
+                options,
+            };
+            let r = run(&job, &dec, &model)?;
+            print!("{}", table(&r));
+            if let Some(p) = json {
+                let text = complete4d::error::to_json_pretty(&r, "trial evaluation")?;
+                complete4d::io::atomic::write_bytes_atomic(&p, text.as_bytes())?;
+            }
+        }
     }
     Ok(())
 }

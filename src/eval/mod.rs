@@ -3,4 +3,6 @@
 //! real gait trials with held-out markers.
 
 pub mod completion;
+pub mod events;
 pub mod real;
+pub mod trial;

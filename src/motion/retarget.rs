@@ -24,6 +24,9 @@ use crate::motion::clip::{Motion, SolePoints};
 /// One unit of the CMU BVH releases, in metres.
 pub const CMU_UNIT_M: f32 = 0.056_444;
 
+/// The MotionBuilder names of our joints (the family BVH output uses).
+pub const MOTIONBUILDER_NAMES: [&str; NUM_JOINTS] = FAMILIES[0].1;
+
 /// Our joint → source joint names, one list per known naming family.
 const FAMILIES: [(&str, [&str; NUM_JOINTS]); 2] = [
     (

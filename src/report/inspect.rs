@@ -6,9 +6,10 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use crate::capture::cycles::SegmentPlan;
 use crate::capture::{Capture, CaptureOptions};
 use crate::error::{CaptureError, Error};
-use crate::io::c3d::{MarkerData, PointKind, read_c3d};
+use crate::io::c3d::{MarkerData, PointKind};
 use crate::io::ply::read_ply;
 use crate::io::scans::{ScanReadOptions, ScanSequence, read_scans};
 use crate::math::median;
@@ -156,6 +157,8 @@ pub struct CaptureSummary {
     pub overlap_s: Option<[f64; 2]>,
     /// Segments from segments.toml.
     pub segments: Vec<crate::capture::Segment>,
+    /// Without segments.toml: the segments `fit` would cut the trial into, and why.
+    pub plan: Option<SegmentPlan>,
 }
 
 /// What `inspect` found.
@@ -176,6 +179,8 @@ pub enum Inspection {
         /// Its summary.
         #[serde(flatten)]
         summary: MarkerSummary,
+        /// The segments `fit` would cut the trial into, and why.
+        plan: Option<SegmentPlan>,
         /// Warnings.
         warnings: Vec<Warning>,
     },
@@ -291,10 +296,17 @@ pub fn inspect(path: &Path, scan_rate_hz: f64) -> Result<Inspection, Error> {
         .unwrap_or_default();
     match ext.as_str() {
         "c3d" => {
-            let m = read_c3d(path)?;
+            let cap = Capture::load(path, &CaptureOptions::default())?;
+            let Some(m) = &cap.markers else {
+                return Err(CaptureError::format(path, "", "no markers read").into());
+            };
+            let summary = summarize_markers(&m.data);
+            let mut warnings = cap.warnings.clone();
+            let plan = plan_of(&cap, &mut warnings);
             Ok(Inspection::Markers {
-                summary: summarize_markers(&m),
-                warnings: m.warnings.as_slice().to_vec(),
+                summary,
+                plan,
+                warnings: warnings.as_slice().to_vec(),
             })
         }
         "ply" => {
@@ -349,6 +361,17 @@ pub fn inspect(path: &Path, scan_rate_hz: f64) -> Result<Inspection, Error> {
             "not a capture folder, scan folder, .c3d or .ply file",
         )
         .into()),
+    }
+}
+
+/// The segment plan of a capture without segments; a failure is a warning.
+fn plan_of(cap: &Capture, warnings: &mut Warnings) -> Option<SegmentPlan> {
+    match crate::capture::cycles::plan(cap) {
+        Ok(p) => Some(p),
+        Err(e) => {
+            warnings.push(cap.root.display().to_string(), format!("no segments can be planned: {e}"));
+            None
+        }
     }
 }
 
@@ -435,6 +458,11 @@ fn inspect_capture(root: &Path) -> Result<Inspection, Error> {
         markers_used,
         overlap_s: overlap.map(|(a, b)| [round6(a), round6(b)]),
         segments: cap.segments.clone(),
+        plan: if cap.segments.is_empty() {
+            plan_of(&cap, &mut warnings)
+        } else {
+            None
+        },
     };
     Ok(Inspection::Capture {
         summary,

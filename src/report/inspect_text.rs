@@ -126,10 +126,20 @@ impl Inspection {
                         s.name, s.start_s, s.end_s
                     );
                 }
+                if let Some(p) = &c.plan {
+                    fmt_plan(&mut out, p);
+                }
                 fmt_warnings(&mut out, warnings);
             }
-            Inspection::Markers { summary, warnings } => {
+            Inspection::Markers {
+                summary,
+                plan,
+                warnings,
+            } => {
                 fmt_markers(&mut out, summary);
+                if let Some(p) = plan {
+                    fmt_plan(&mut out, p);
+                }
                 fmt_warnings(&mut out, warnings);
             }
             Inspection::Scans { summary, warnings } => {
@@ -162,5 +172,54 @@ impl Inspection {
             }
         }
         out
+    }
+}
+
+/// The segments `fit` would use without segments.toml, and why.
+fn fmt_plan(out: &mut String, p: &crate::capture::cycles::SegmentPlan) {
+    use crate::capture::cycles::SegmentKind;
+    use crate::capture::events::{EventKind, EventSource};
+    let source = match &p.source {
+        Some(EventSource::C3dEvents) => "the C3D EVENT group".to_string(),
+        Some(EventSource::Markers { heel, toe, pelvis }) => {
+            let l = |x: &Option<String>| x.clone().unwrap_or_else(|| "-".into());
+            format!(
+                "the markers (heel {}/{}, toe {}/{}, pelvis {})",
+                l(&heel[0]),
+                l(&heel[1]),
+                l(&toe[0]),
+                l(&toe[1]),
+                if pelvis.is_empty() { "all markers".into() } else { pelvis.join(" ") }
+            )
+        }
+        None => "none".to_string(),
+    };
+    let strikes = p.events.iter().filter(|e| e.kind == EventKind::FootStrike).count();
+    let _ = writeln!(
+        out,
+        "trial plan   {} segments over {:.3} – {:.3} s; {} foot strikes, {} foot offs from {source}",
+        p.segments.len(),
+        p.range_s[0],
+        p.range_s[1],
+        strikes,
+        p.events.len() - strikes
+    );
+    for n in &p.notes {
+        let _ = writeln!(out, "  note       {n}");
+    }
+    for s in &p.segments {
+        let why = match &s.kind {
+            SegmentKind::Cycle { foot, strikes } => format!(
+                "gait cycle, {foot:?} foot strikes at {:.3} and {:.3} s",
+                strikes[0], strikes[1]
+            )
+            .to_lowercase(),
+            SegmentKind::Other => "not gait (no cycle covers it)".to_string(),
+        };
+        let _ = writeln!(
+            out,
+            "  segment    {} {:.3} – {:.3} s  {why}",
+            s.segment.name, s.segment.start_s, s.segment.end_s
+        );
     }
 }

@@ -18,6 +18,7 @@
 //! Sample `k` (0-based in the file) is at `(first_frame − 1 + k) / rate_hz` on the C3D clock.
 //! Writing goes through c3dio (see `synth`), which is also this reader's test oracle.
 
+mod events;
 mod params;
 
 use std::collections::BTreeMap;
@@ -27,6 +28,7 @@ use serde::Serialize;
 
 use crate::error::C3dError;
 use crate::warnings::Warnings;
+pub use events::C3dEvent;
 use params::parse_params;
 
 /// CPU that wrote the file (decides byte order and float format).
@@ -114,6 +116,8 @@ pub struct MarkerData {
     pub software: Option<String>,
     /// SUBJECTS:NAMES, when present.
     pub subjects: Vec<String>,
+    /// The `EVENT` group's events (gait events marked in the capture software), sorted by time.
+    pub events: Vec<C3dEvent>,
     /// What the read had to guess, skip or repair.
     pub warnings: Warnings,
 }
@@ -659,6 +663,8 @@ pub fn parse_c3d(bytes: &[u8], path: &Path) -> Result<MarkerData, C3dError> {
         .filter(|s| !s.is_empty())
         .collect();
 
+    let events = events::read_events(&params, p, &src, &mut warnings);
+
     Ok(MarkerData {
         path: path.to_path_buf(),
         rate_hz,
@@ -675,6 +681,7 @@ pub fn parse_c3d(bytes: &[u8], path: &Path) -> Result<MarkerData, C3dError> {
         manufacturer,
         software,
         subjects,
+        events,
         warnings,
     })
 }

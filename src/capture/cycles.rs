@@ -1,0 +1,269 @@
+//! Segments of a whole trial when none are given: consecutive gait cycles from the gait events
+//! ([`events`](super::events)), overlapping a little, and the stretches that are not gait
+//! (standing, starting, stopping, turning on the spot) as segments within the decoder's range.
+//!
+//! A cycle runs from one foot strike of the reference foot (the one with more strikes) to its
+//! next, when the two are [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`] apart; each segment is widened by
+//! [`OVERLAP_S`] on both sides so that consecutive fits share frames to blend. What no cycle
+//! covers is cut into equal parts of at most [`STRETCH_S`] (at least the decoder's 0.3 s).
+//! Without markers, the trial is cut into such parts throughout (reported).
+
+use serde::Serialize;
+
+use crate::capture::Capture;
+use crate::capture::Segment;
+use crate::capture::events::{self, EventKind, EventSource, Foot, GaitEvent};
+use crate::motion::chi::{MAX_DURATION_S, MIN_DURATION_S};
+
+/// Shortest gait cycle accepted (s).
+pub const MIN_CYCLE_S: f64 = 0.6;
+/// Longest gait cycle accepted (s); longer gaps between strikes are not gait.
+pub const MAX_CYCLE_S: f64 = 2.2;
+/// Overlap added on each side of a segment (s).
+pub const OVERLAP_S: f64 = 0.1;
+/// Longest non-gait segment (s).
+pub const STRETCH_S: f64 = 1.2;
+
+/// Why a segment is there.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SegmentKind {
+    /// A gait cycle between two foot strikes of `foot` (times in s).
+    Cycle {
+        /// Reference foot.
+        foot: Foot,
+        /// The two strikes.
+        strikes: [f64; 2],
+    },
+    /// Time no cycle covers.
+    Other,
+}
+
+/// One planned segment.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlannedSegment {
+    /// The segment (with its overlap).
+    pub segment: Segment,
+    /// Why.
+    pub kind: SegmentKind,
+}
+
+/// The segments of a trial and where they come from.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SegmentPlan {
+    /// Capture-time range of the data (s).
+    pub range_s: [f64; 2],
+    /// Where the events come from (`None`: no events, fixed parts).
+    pub source: Option<EventSource>,
+    /// The gait events used.
+    pub events: Vec<GaitEvent>,
+    /// Segments in time order.
+    pub segments: Vec<PlannedSegment>,
+    /// Why events are missing or were not used, when so.
+    pub notes: Vec<String>,
+}
+
+/// Plans the segments of a capture (see the module text).
+///
+/// # Errors
+/// A message when the capture has no data in time.
+pub fn plan(cap: &Capture) -> Result<SegmentPlan, String> {
+    let (lo, hi) = cap
+        .data_time_range_s()
+        .ok_or("the scans and the markers do not overlap in time")?;
+    if hi - lo < MIN_DURATION_S as f64 {
+        return Err(format!(
+            "the data cover {:.3} s, less than the decoder's shortest segment ({MIN_DURATION_S} s)",
+            hi - lo
+        ));
+    }
+    let mut notes = Vec::new();
+    let mut found: Option<(Vec<GaitEvent>, EventSource)> = None;
+    if let Some(m) = &cap.markers {
+        let (ev, other) = events::from_c3d(&m.data.events, m.time_offset_s);
+        if strikes_of_one_foot(&ev) >= 2 {
+            found = Some((ev, EventSource::C3dEvents));
+        } else if !m.data.events.is_empty() {
+            notes.push(format!(
+                "the C3D EVENT group holds {} events ({other} not foot events) but no two foot strikes of one foot; events are detected from the markers",
+                m.data.events.len()
+            ));
+        }
+        if found.is_none() {
+            match events::detect(m, cap.calib.up) {
+                Ok(x) => found = Some(x),
+                Err(e) => notes.push(format!("no gait events from the markers: {e}")),
+            }
+        }
+    } else {
+        notes.push("no markers: gait events are not detected from scans; the trial is cut into equal parts".into());
+    }
+    let (events, source) = match found {
+        Some((e, s)) => (e, Some(s)),
+        None => (Vec::new(), None),
+    };
+    let events: Vec<GaitEvent> = events
+        .into_iter()
+        .filter(|e| (lo..=hi).contains(&e.time_s))
+        .collect();
+    let cycles = cycles_of(&events);
+    if source.is_some() && cycles.is_empty() {
+        notes.push(format!(
+            "no two foot strikes of one foot {MIN_CYCLE_S}-{MAX_CYCLE_S} s apart: no gait cycles"
+        ));
+    }
+    let segments = cover(lo, hi, &cycles)?;
+    Ok(SegmentPlan {
+        range_s: [lo, hi],
+        source,
+        events,
+        segments,
+        notes,
+    })
+}
+
+fn strikes_of_one_foot(ev: &[GaitEvent]) -> usize {
+    [Foot::Left, Foot::Right]
+        .iter()
+        .map(|f| {
+            ev.iter()
+                .filter(|e| e.foot == *f && e.kind == EventKind::FootStrike)
+                .count()
+        })
+        .max()
+        .unwrap_or(0)
+}
+
+/// Consecutive cycles of the foot with more strikes (left on a tie).
+fn cycles_of(events: &[GaitEvent]) -> Vec<(Foot, f64, f64)> {
+    let strikes = |f: Foot| -> Vec<f64> {
+        events
+            .iter()
+            .filter(|e| e.foot == f && e.kind == EventKind::FootStrike)
+            .map(|e| e.time_s)
+            .collect()
+    };
+    let (l, r) = (strikes(Foot::Left), strikes(Foot::Right));
+    let (foot, s) = if r.len() > l.len() {
+        (Foot::Right, r)
+    } else {
+        (Foot::Left, l)
+    };
+    s.windows(2)
+        .filter(|w| (MIN_CYCLE_S..=MAX_CYCLE_S).contains(&(w[1] - w[0])))
+        .map(|w| (foot, w[0], w[1]))
+        .collect()
+}
+
+/// Segments over `[lo, hi]`: the cycles with their overlap, and equal parts elsewhere.
+fn cover(lo: f64, hi: f64, cycles: &[(Foot, f64, f64)]) -> Result<Vec<PlannedSegment>, String> {
+    let mut pieces: Vec<(f64, f64, SegmentKind)> = Vec::new();
+    let mut t = lo;
+    for &(foot, a, b) in cycles {
+        if a - t > 0.5 / 100.0 {
+            stretch(t, a, &mut pieces);
+        }
+        pieces.push((
+            a,
+            b,
+            SegmentKind::Cycle {
+                foot,
+                strikes: [a, b],
+            },
+        ));
+        t = b;
+    }
+    if hi - t > 0.5 / 100.0 {
+        stretch(t, hi, &mut pieces);
+    }
+    let max = MAX_DURATION_S as f64;
+    let min = MIN_DURATION_S as f64;
+    pieces
+        .into_iter()
+        .enumerate()
+        .map(|(i, (a, b, kind))| {
+            let mut s = (a - OVERLAP_S).max(lo);
+            let mut e = (b + OVERLAP_S).min(hi);
+            if e - s > max {
+                // A cycle near the decoder's longest: the overlap goes first.
+                let extra = (e - s - max) / 2.0;
+                s += extra;
+                e -= extra;
+            }
+            if e - s < min {
+                let c = 0.5 * (s + e);
+                s = (c - min / 2.0).max(lo);
+                e = (s + min).min(hi);
+                s = (e - min).max(lo);
+            }
+            let name = match kind {
+                SegmentKind::Cycle { .. } => format!("seg{i:02}_cycle"),
+                SegmentKind::Other => format!("seg{i:02}_other"),
+            };
+            Ok(PlannedSegment {
+                segment: Segment::new(name, s, e)?,
+                kind,
+            })
+        })
+        .collect()
+}
+
+/// `[a, b]` in equal parts of at most [`STRETCH_S`].
+fn stretch(a: f64, b: f64, out: &mut Vec<(f64, f64, SegmentKind)>) {
+    let k = ((b - a) / STRETCH_S).ceil().max(1.0) as usize;
+    let d = (b - a) / k as f64;
+    for i in 0..k {
+        out.push((a + i as f64 * d, a + (i + 1) as f64 * d, SegmentKind::Other));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn strike(foot: Foot, t: f64) -> GaitEvent {
+        GaitEvent {
+            foot,
+            kind: EventKind::FootStrike,
+            time_s: t,
+        }
+    }
+
+    #[test]
+    fn cycles_cover_the_trial_with_overlap_and_the_rest_in_parts() {
+        let ev = vec![
+            strike(Foot::Left, 1.0),
+            strike(Foot::Right, 1.55),
+            strike(Foot::Left, 2.1),
+            strike(Foot::Left, 3.2),
+            // A stop: the next strike is 3 s later.
+            strike(Foot::Left, 6.2),
+            strike(Foot::Left, 7.3),
+        ];
+        let c = cycles_of(&ev);
+        assert_eq!(c.len(), 3);
+        let segs = cover(0.0, 8.0, &c).expect("plan");
+        // Every time is inside a segment; consecutive segments overlap or touch.
+        for w in segs.windows(2) {
+            assert!(w[1].segment.start_s <= w[0].segment.end_s + 1e-9);
+        }
+        assert_eq!(segs[0].segment.start_s, 0.0);
+        assert_eq!(segs.last().map(|s| s.segment.end_s), Some(8.0));
+        for s in &segs {
+            let d = s.segment.duration_s();
+            assert!((0.3 - 1e-9..=3.0 + 1e-9).contains(&d), "{d}");
+        }
+        let cycles = segs
+            .iter()
+            .filter(|s| matches!(s.kind, SegmentKind::Cycle { .. }))
+            .count();
+        assert_eq!(cycles, 3);
+        // The 3 s stop (3.2..6.2) is cut into parts of at most 1.2 s.
+        let stop: Vec<_> = segs
+            .iter()
+            .filter(|s| s.kind == SegmentKind::Other && s.segment.start_s > 3.0)
+            .filter(|s| s.segment.end_s < 6.5)
+            .collect();
+        assert_eq!(stop.len(), 3);
+    }
+}

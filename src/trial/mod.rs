@@ -1,0 +1,338 @@
+//! Whole-trial output: the segment fits stitched into one motion at the capture's own frame
+//! times, written as files people open.
+//!
+//! ```text
+//! OUT/trial/
+//!   meshes/frame_<index>.ply  one mesh per scanner frame (per mocap frame without scans, or per
+//!                             frame at --rate), named by the scan's frame index, capture frame
+//!   params.npz                time_s, frame_index, rotations [N,22,3,3], translation [N,3],
+//!                             joints [N,22,3], beta [8]
+//!   trial.glb                 the animated skinned body (glTF 2.0, opens in Blender and viewers)
+//!   trial.bvh                 the skeleton animation (MotionBuilder joint names, cm, Y up)
+//!   trial.json                frames, segments, shape spread, largest joint jump, what was left out
+//! ```
+
+pub mod stitch;
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::body::model::{BodyModel, JOINT_NAMES, NUM_JOINTS, PARENTS, Pose, SkinWeights};
+use crate::capture::Capture;
+use crate::capture::align::up_rotation;
+use crate::capture::cycles::SegmentPlan;
+use crate::error::Error;
+use crate::fit::SegmentFit;
+use crate::io::atomic::{Replace, write_bytes_atomic, write_dir_atomic};
+use crate::math::Mat3;
+use crate::warnings::Warnings;
+pub use stitch::{TrialFrame, TrialMotion, largest_joint_jump, stitch};
+
+/// Where the output frame times come from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FrameClock {
+    /// The scanner frames.
+    Scans,
+    /// The mocap frames (no scans).
+    Mocap,
+    /// A given rate (Hz).
+    Rate(f64),
+}
+
+/// The output frames `(index, capture time)` in `[lo, hi]`: the scanner frames, else the mocap
+/// frames (their C3D frame numbers), or every `1/rate` s from `lo` when a rate is given.
+pub fn frame_times(cap: &Capture, lo: f64, hi: f64, rate: Option<f64>) -> (Vec<(i64, f64)>, FrameClock) {
+    let eps = 1e-9;
+    if let Some(r) = rate {
+        let n = ((hi - lo) * r + eps).floor() as i64;
+        return ((0..=n).map(|k| (k, lo + k as f64 / r)).collect(), FrameClock::Rate(r));
+    }
+    if let Some(s) = &cap.scans {
+        let t = s
+            .frames
+            .iter()
+            .filter(|f| f.time_s >= lo - eps && f.time_s <= hi + eps)
+            .map(|f| (f.index, f.time_s))
+            .collect();
+        return (t, FrameClock::Scans);
+    }
+    let t = cap
+        .markers
+        .as_ref()
+        .map(|m| {
+            (0..m.data.num_frames)
+                .map(|f| (m.data.first_frame as i64 + f as i64, m.time_s(f)))
+                .filter(|&(_, t)| t >= lo - eps && t <= hi + eps)
+                .collect()
+        })
+        .unwrap_or_default();
+    (t, FrameClock::Mocap)
+}
+
+/// What `OUT/trial/trial.json` says.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrialReport {
+    /// The trial folder.
+    #[serde(skip)]
+    pub dir: PathBuf,
+    /// Frame clock.
+    pub clock: FrameClock,
+    /// Frames written.
+    pub frames: usize,
+    /// First and last frame time (s, capture clock).
+    pub time_range_s: [f64; 2],
+    /// Frames no fit covers (index, time): not written.
+    pub uncovered: Vec<(i64, f64)>,
+    /// Segments stitched (names) and the planned ones that failed.
+    pub segments: Vec<String>,
+    /// Failed segments.
+    pub failed_segments: Vec<String>,
+    /// Common shape.
+    pub beta: [f32; 8],
+    /// Largest deviation of a segment's β from the common one.
+    pub beta_spread: f32,
+    /// Largest joint displacement between consecutive frames (mm), and where.
+    pub largest_joint_jump_mm: f64,
+    /// Frame index and time where that jump ends.
+    pub largest_jump_at: (i64, f64),
+    /// The segment plan (events and why each segment).
+    pub plan: SegmentPlan,
+    /// BVH frame rate (Hz; the median frame interval).
+    pub bvh_rate_hz: f64,
+    /// Joint names (params.npz order).
+    pub joint_names: Vec<&'static str>,
+}
+
+/// The rotation from a capture frame with `up` to glTF/BVH axes (Y up, the body facing +Z).
+pub fn to_y_up(up: crate::math::Vec3) -> Mat3 {
+    // Body frame Z up, facing −Y → Y up, facing +Z: (x, y, z) ↦ (x, z, −y).
+    let c = Mat3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0);
+    c * up_rotation(up).transpose()
+}
+
+fn top4(model: &BodyModel) -> Vec<([u16; 4], [f32; 4])> {
+    match &model.weights {
+        SkinWeights::Top4 { indices, weights } => indices
+            .iter()
+            .zip(weights)
+            .map(|(i, w)| (i.map(|x| x as u16), *w))
+            .collect(),
+        SkinWeights::Dense(d) => d
+            .chunks(NUM_JOINTS)
+            .map(|row| {
+                let mut idx: Vec<usize> = (0..NUM_JOINTS).collect();
+                idx.sort_by(|a, b| row[*b].total_cmp(&row[*a]).then(a.cmp(b)));
+                let j: [usize; 4] = [idx[0], idx[1], idx[2], idx[3]];
+                let s: f32 = j.iter().map(|&k| row[k]).sum::<f32>().max(1e-12);
+                (j.map(|k| k as u16), j.map(|k| row[k] / s))
+            })
+            .collect(),
+    }
+}
+
+/// Stitches the fits of a planned trial and writes `out/trial/` (atomically).
+///
+/// # Errors
+/// No successful fit, no frame to write, write failures.
+#[allow(clippy::too_many_arguments)]
+pub fn write_trial(
+    out: &Path,
+    cap: &Capture,
+    plan: SegmentPlan,
+    fits: &[&SegmentFit],
+    failed: Vec<String>,
+    model: &BodyModel,
+    rate: Option<f64>,
+    warnings: &mut Warnings,
+) -> Result<TrialReport, Error> {
+    let src = out.join("trial").display().to_string();
+    if fits.is_empty() {
+        return Err(Error::Segments {
+            failed: failed.len(),
+            total: failed.len(),
+            details: format!("no segment of the trial was fitted ({}): nothing to stitch", failed.join("; ")),
+        });
+    }
+    let lo = fits.iter().map(|f| f.segment.start_s).fold(f64::INFINITY, f64::min);
+    let hi = fits.iter().map(|f| f.segment.end_s).fold(f64::NEG_INFINITY, f64::max);
+    let (times, clock) = frame_times(cap, lo, hi, rate);
+    let motion = stitch(fits, model, &times);
+    if motion.frames.is_empty() {
+        return Err(Error::Usage(format!(
+            "no output frame in {lo:.3}-{hi:.3} s: nothing to write"
+        )));
+    }
+    if !motion.uncovered.is_empty() {
+        warnings.push(
+            &src,
+            format!(
+                "{} frames lie in failed segments and are not written (first at {:.3} s)",
+                motion.uncovered.len(),
+                motion.uncovered[0].1
+            ),
+        );
+    }
+    let (rest_v, rest_j) = model.rest(&motion.beta);
+    let poses: Vec<Pose> = motion.frames.iter().map(|f| f.pose.clone()).collect();
+    let (jump, at) = largest_joint_jump(&rest_j, &poses);
+    let at_frame = &motion.frames[at];
+    // BVH at a constant rate: the median frame interval.
+    let mut dts: Vec<f64> = motion
+        .frames
+        .windows(2)
+        .map(|w| w[1].time_s - w[0].time_s)
+        .collect();
+    dts.sort_by(f64::total_cmp);
+    let dt = dts.get(dts.len() / 2).copied().unwrap_or(1.0 / 30.0).max(1e-4);
+    let t0 = motion.frames[0].time_s;
+    let t1 = motion.frames[motion.frames.len() - 1].time_s;
+    let n_bvh = ((t1 - t0) / dt + 1e-6).floor() as i64;
+    let bvh_times: Vec<(i64, f64)> = (0..=n_bvh).map(|k| (k, t0 + k as f64 * dt)).collect();
+    let bvh_motion = stitch(fits, model, &bvh_times);
+    if bvh_motion.uncovered.len() > 0 {
+        warnings.push(
+            &src,
+            format!(
+                "trial.bvh: {} of its {} frames lie in failed segments and hold the previous pose",
+                bvh_motion.uncovered.len(),
+                bvh_times.len()
+            ),
+        );
+    }
+    let bvh_poses = fill_uncovered(&bvh_times, &bvh_motion);
+    let up = to_y_up(cap.calib.up);
+    let report = TrialReport {
+        dir: out.join("trial"),
+        clock,
+        frames: motion.frames.len(),
+        time_range_s: [t0, t1],
+        uncovered: motion.uncovered.clone(),
+        segments: fits.iter().map(|f| f.segment.name.clone()).collect(),
+        failed_segments: failed,
+        beta: motion.beta,
+        beta_spread: motion.beta_spread,
+        largest_joint_jump_mm: jump * 1000.0,
+        largest_jump_at: (at_frame.index, at_frame.time_s),
+        plan,
+        bvh_rate_hz: 1.0 / dt,
+        joint_names: JOINT_NAMES.to_vec(),
+    };
+    let dir = out.join("trial");
+    write_dir_atomic(&dir, Replace::Ours, |tmp| {
+        let meshes = tmp.join("meshes");
+        std::fs::create_dir_all(&meshes).map_err(|source| crate::error::WriteError {
+            path: meshes.clone(),
+            source,
+        })?;
+        motion
+            .frames
+            .par_iter()
+            .map(|f| {
+                let skel = crate::body::model::forward_kinematics(&rest_j, &f.pose);
+                let v = crate::body::model::skin(&rest_v, &model.weights, &skel);
+                crate::io::ply::write_mesh(
+                    &meshes.join(format!("frame_{:06}.ply", f.index)),
+                    &v,
+                    &model.faces,
+                )
+            })
+            .collect::<Result<Vec<()>, _>>()?;
+        write_params(&tmp.join("params.npz"), &motion, &rest_j)?;
+        let skin = top4(model);
+        let times: Vec<f32> = motion.frames.iter().map(|f| (f.time_s - t0) as f32).collect();
+        let glb = crate::io::glb::encode_glb(&crate::io::glb::SkinnedAnimation {
+            vertices: &rest_v,
+            faces: &model.faces,
+            joints: &rest_j,
+            parents: &PARENTS,
+            names: &JOINT_NAMES,
+            skin: &skin,
+            times_s: &times,
+            poses: &poses,
+            to_gltf: up,
+            extras: serde_json::json!({
+                "start_time_s": t0,
+                "frame_index": motion.frames.iter().map(|f| f.index).collect::<Vec<_>>(),
+            }),
+        })
+        .map_err(|e| Error::encode("trial.glb", e))?;
+        write_bytes_atomic(&tmp.join("trial.glb"), &glb)?;
+        let names = crate::motion::retarget::MOTIONBUILDER_NAMES;
+        let bvh = crate::io::bvh_write::encode_bvh(&crate::io::bvh_write::BvhMotion {
+            names: &names,
+            parents: &PARENTS,
+            joints: &rest_j,
+            poses: &bvh_poses,
+            frame_time_s: dt,
+            to_bvh: up,
+        })
+        .map_err(|e| Error::encode("trial.bvh", e))?;
+        write_bytes_atomic(&tmp.join("trial.bvh"), bvh.as_bytes())?;
+        let text = crate::error::to_json_pretty(&report, "trial.json")?;
+        write_bytes_atomic(&tmp.join("trial.json"), text.as_bytes())?;
+        Ok(())
+    })?;
+    Ok(report)
+}
+
+/// One pose per asked time: a stitched frame, or the previous one where no fit covers it.
+fn fill_uncovered(times: &[(i64, f64)], m: &TrialMotion) -> Vec<Pose> {
+    let mut out = Vec::with_capacity(times.len());
+    let mut it = m.frames.iter().peekable();
+    let mut last = m.frames.first().map(|f| f.pose.clone()).unwrap_or_default();
+    for &(index, _) in times {
+        if let Some(f) = it.peek()
+            && f.index == index
+        {
+            last = f.pose.clone();
+            it.next();
+        }
+        out.push(last.clone());
+    }
+    out
+}
+
+fn write_params(path: &Path, m: &TrialMotion, rest_j: &[[f32; 3]]) -> Result<(), Error> {
+    let n = m.frames.len() as u64;
+    let t: Vec<f32> = m.frames.iter().map(|f| f.time_s as f32).collect();
+    let idx: Vec<f32> = m.frames.iter().map(|f| f.index as f32).collect();
+    let rot: Vec<f32> = m
+        .frames
+        .iter()
+        .flat_map(|f| {
+            f.pose
+                .rotations
+                .iter()
+                .flat_map(|r| (0..3).flat_map(move |i| (0..3).map(move |j| r[(i, j)])))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let tr: Vec<f32> = m.frames.iter().flat_map(|f| f.pose.translation.iter().copied().collect::<Vec<_>>()).collect();
+    let joints: Vec<f32> = m
+        .frames
+        .iter()
+        .flat_map(|f| {
+            crate::body::model::forward_kinematics(rest_j, &f.pose)
+                .joints
+                .iter()
+                .flat_map(|p| [p.x, p.y, p.z])
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let nj = NUM_JOINTS as u64;
+    crate::io::params::write_npz(
+        path,
+        &[
+            ("time_s", vec![n], &t),
+            ("frame_index", vec![n], &idx),
+            ("rotations", vec![n, nj, 3, 3], &rot),
+            ("translation", vec![n, 3], &tr),
+            ("joints", vec![n, nj, 3], &joints),
+            ("beta", vec![8], &m.beta),
+        ],
+    )?;
+    Ok(())
+}

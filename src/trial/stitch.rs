@@ -1,0 +1,194 @@
+//! Consecutive segment fits joined into one motion of the whole trial, in the capture frame, at
+//! the capture's own frame times.
+//!
+//! - One body shape: the fits' β averaged, weighted by their observed slots (the spread is
+//!   reported). Each fit's root joint keeps its place in the capture frame under the common shape.
+//! - A frame inside one segment takes that fit's pose at its time (slerp / lerp between slots).
+//!   Inside an overlap, the poses are blended with tent weights (the distance to each segment's
+//!   nearer end), so the weight moves linearly from the ending fit to the starting one: joint
+//!   rotations in rotation space (slerp), the root translation linearly.
+//! - A frame no successful fit covers is left out and counted.
+
+
+use crate::body::model::{BodyModel, NUM_BETAS, NUM_JOINTS, Pose, forward_kinematics};
+use crate::fit::SegmentFit;
+use crate::math::Vec3;
+use crate::motion::chi::{NUM_SLOTS, decode};
+use crate::motion::clip::{Motion, slerp};
+
+/// One output frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialFrame {
+    /// Frame index: the scan's index, the mocap frame number, or the count at `--rate`.
+    pub index: i64,
+    /// Capture time (s).
+    pub time_s: f64,
+    /// Pose in the capture frame (root translation relative to the rest root of the common
+    /// shape).
+    pub pose: Pose,
+    /// The segments that made it (indices into the fits).
+    pub segments: Vec<usize>,
+}
+
+/// The stitched motion.
+#[derive(Debug, Clone)]
+pub struct TrialMotion {
+    /// Common body shape.
+    pub beta: [f32; NUM_BETAS],
+    /// Largest deviation of a segment's β from the common one (any coefficient).
+    pub beta_spread: f32,
+    /// Frames in time order.
+    pub frames: Vec<TrialFrame>,
+    /// Frames asked for that no fit covers: (index, time).
+    pub uncovered: Vec<(i64, f64)>,
+}
+
+/// A fit ready to be sampled: its motion on the segment clock and its capture transform.
+struct Sampled<'a> {
+    fit: &'a SegmentFit,
+    motion: Motion,
+    root_rest: Vec3,
+}
+
+impl Sampled<'_> {
+    fn pose_at(&self, time_s: f64, common_root: Vec3) -> Pose {
+        let p = self
+            .motion
+            .pose_at(time_s - self.fit.segment.start_s);
+        let (r, t) = self.fit.rigid();
+        let root_world = r * (self.root_rest + p.translation) + t;
+        let mut rotations = p.rotations;
+        rotations[0] = r * rotations[0];
+        Pose {
+            rotations,
+            translation: root_world - common_root,
+        }
+    }
+
+    fn weight(&self, time_s: f64) -> Option<f64> {
+        let s = &self.fit.segment;
+        let eps = 1e-9;
+        (time_s >= s.start_s - eps && time_s <= s.end_s + eps)
+            .then(|| (time_s - s.start_s).min(s.end_s - time_s).max(1e-6))
+    }
+}
+
+/// Stitches `fits` (any order) at the frames `times` (index, capture time).
+pub fn stitch(fits: &[&SegmentFit], model: &BodyModel, times: &[(i64, f64)]) -> TrialMotion {
+    let weights: Vec<f32> = fits
+        .iter()
+        .map(|f| (f.slots_with_scans + f.slots_with_markers).max(1) as f32)
+        .collect();
+    let total: f32 = weights.iter().sum();
+    let beta: [f32; NUM_BETAS] = std::array::from_fn(|k| {
+        fits.iter()
+            .zip(&weights)
+            .map(|(f, w)| f.beta[k] * w)
+            .sum::<f32>()
+            / total.max(1.0)
+    });
+    let beta_spread = fits
+        .iter()
+        .flat_map(|f| f.beta.iter().zip(&beta).map(|(a, b)| (a - b).abs()))
+        .fold(0.0f32, f32::max);
+    let common_root = Vec3::from(model.rest(&beta).1[0]);
+    let sampled: Vec<Sampled> = fits
+        .iter()
+        .map(|fit| {
+            let duration = fit.times_s.last().copied().unwrap_or(0.0).max(1e-3) as f64;
+            let mut motion = decode(&fit.chi).to_motion(fit.beta);
+            motion.rate_hz = (NUM_SLOTS - 1) as f64 / duration;
+            Sampled {
+                fit,
+                motion,
+                root_rest: Vec3::from(model.rest(&fit.beta).1[0]),
+            }
+        })
+        .collect();
+    let mut frames = Vec::new();
+    let mut uncovered = Vec::new();
+    for &(index, time_s) in times {
+        let mut covering: Vec<(usize, f64)> = sampled
+            .iter()
+            .enumerate()
+            .filter_map(|(i, s)| s.weight(time_s).map(|w| (i, w)))
+            .collect();
+        if covering.is_empty() {
+            uncovered.push((index, time_s));
+            continue;
+        }
+        covering.sort_by(|a, b| {
+            sampled[a.0]
+                .fit
+                .segment
+                .start_s
+                .total_cmp(&sampled[b.0].fit.segment.start_s)
+        });
+        let mut pose = sampled[covering[0].0].pose_at(time_s, common_root);
+        let mut acc = covering[0].1;
+        for &(i, w) in &covering[1..] {
+            let next = sampled[i].pose_at(time_s, common_root);
+            let u = (w / (acc + w)) as f32;
+            pose = blend(&pose, &next, u);
+            acc += w;
+        }
+        frames.push(TrialFrame {
+            index,
+            time_s,
+            pose,
+            segments: covering.iter().map(|c| c.0).collect(),
+        });
+    }
+    TrialMotion {
+        beta,
+        beta_spread,
+        frames,
+        uncovered,
+    }
+}
+
+/// `a` moved by `u` ∈ [0, 1] toward `b`.
+pub fn blend(a: &Pose, b: &Pose, u: f32) -> Pose {
+    Pose {
+        rotations: std::array::from_fn(|j| slerp(&a.rotations[j], &b.rotations[j], u)),
+        translation: a.translation * (1.0 - u) + b.translation * u,
+    }
+}
+
+/// The largest displacement of any joint between consecutive frames (m) and the frame (position
+/// in `frames`) it ends at; `(0, 0)` for fewer than two frames.
+pub fn largest_joint_jump(rest_joints: &[[f32; 3]], poses: &[Pose]) -> (f64, usize) {
+    let joints: Vec<[Vec3; NUM_JOINTS]> = poses
+        .iter()
+        .map(|p| forward_kinematics(rest_joints, p).joints)
+        .collect();
+    let mut best = (0.0f64, 0usize);
+    for f in 1..joints.len() {
+        let d = (0..NUM_JOINTS)
+            .map(|j| f64::from((joints[f][j] - joints[f - 1][j]).norm()))
+            .fold(0.0, f64::max);
+        if d > best.0 {
+            best = (d, f);
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::motion::clip::rot_z;
+
+    #[test]
+    fn blending_moves_rotations_and_translation_continuously() {
+        let a = Pose::default();
+        let mut b = Pose::default();
+        b.rotations[4] = rot_z(0.8);
+        b.translation = Vec3::new(0.2, 0.0, 0.0);
+        let half = blend(&a, &b, 0.5);
+        let angle = crate::math::na::UnitQuaternion::from_matrix(&half.rotations[4]).angle();
+        assert!((angle - 0.4).abs() < 1e-4, "{angle}");
+        assert!((half.translation.x - 0.1).abs() < 1e-6);
+        assert_eq!(blend(&a, &b, 0.0), a);
+    }
+}
