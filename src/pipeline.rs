@@ -89,7 +89,11 @@ fn load_capture(job: &FitJob) -> Result<(Capture, Vec<Segment>, Option<SegmentPl
         return Ok((cap, s, None));
     }
     let plan = cycles::plan(&cap).map_err(|e| {
-        CaptureError::format(&job.capture, "", format!("cutting the trial into segments: {e}"))
+        CaptureError::format(
+            &job.capture,
+            "",
+            format!("cutting the trial into segments: {e}"),
+        )
     })?;
     for n in &plan.notes {
         tracing::info!("{}: {n}", job.capture.display());

@@ -16,3 +16,4 @@ mod fit;
 mod fit_gradient;
 mod motion;
 mod synth;
+mod trial;

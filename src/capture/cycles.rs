@@ -21,6 +21,14 @@ pub const MIN_CYCLE_S: f64 = 0.6;
 pub const MAX_CYCLE_S: f64 = 2.2;
 /// Overlap added on each side of a segment (s).
 pub const OVERLAP_S: f64 = 0.1;
+/// A strike interval longer than this many median cycles is cut into cycles.
+pub const SPLIT_FACTOR: f64 = 1.6;
+/// Data before the first strike (after the last) up to this long (s) join that cycle.
+pub const ABSORB_S: f64 = 0.1;
+/// Data before the first cycle (after the last) up to this long (s) get a window of one median
+/// cycle from the start (up to the end), overlapping that cycle: the decoder fits whole cycles
+/// far better than fractions of one.
+pub const EDGE_S: f64 = 0.6;
 /// Longest non-gait segment (s).
 pub const STRETCH_S: f64 = 1.2;
 
@@ -106,7 +114,7 @@ pub fn plan(cap: &Capture) -> Result<SegmentPlan, String> {
         .into_iter()
         .filter(|e| (lo..=hi).contains(&e.time_s))
         .collect();
-    let cycles = cycles_of(&events);
+    let cycles = cycles_of(&events, &mut notes);
     if source.is_some() && cycles.is_empty() {
         notes.push(format!(
             "no two foot strikes of one foot {MIN_CYCLE_S}-{MAX_CYCLE_S} s apart: no gait cycles"
@@ -134,8 +142,10 @@ fn strikes_of_one_foot(ev: &[GaitEvent]) -> usize {
         .unwrap_or(0)
 }
 
-/// Consecutive cycles of the foot with more strikes (left on a tie).
-fn cycles_of(events: &[GaitEvent]) -> Vec<(Foot, f64, f64)> {
+/// Consecutive cycles of the foot with more strikes (left on a tie). An interval much longer
+/// than the median cycle while the other foot kept striking once per cycle (a strike the
+/// detection missed) is cut into equal cycles, and said so in `notes`.
+fn cycles_of(events: &[GaitEvent], notes: &mut Vec<String>) -> Vec<(Foot, f64, f64)> {
     let strikes = |f: Foot| -> Vec<f64> {
         events
             .iter()
@@ -144,37 +154,88 @@ fn cycles_of(events: &[GaitEvent]) -> Vec<(Foot, f64, f64)> {
             .collect()
     };
     let (l, r) = (strikes(Foot::Left), strikes(Foot::Right));
-    let (foot, s) = if r.len() > l.len() {
-        (Foot::Right, r)
+    let (foot, s, other) = if r.len() > l.len() {
+        (Foot::Right, r, l)
     } else {
-        (Foot::Left, l)
+        (Foot::Left, l, r)
     };
-    s.windows(2)
-        .filter(|w| (MIN_CYCLE_S..=MAX_CYCLE_S).contains(&(w[1] - w[0])))
-        .map(|w| (foot, w[0], w[1]))
-        .collect()
+    let mut d: Vec<f64> = s
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| (MIN_CYCLE_S..=MAX_CYCLE_S).contains(d))
+        .collect();
+    d.sort_by(f64::total_cmp);
+    let median = d.get(d.len() / 2).copied();
+    let mut out = Vec::new();
+    for w in s.windows(2) {
+        let len = w[1] - w[0];
+        // Walking on (not a stop) when the other foot struck once per cycle in between.
+        let between = other.iter().filter(|&&t| t > w[0] && t < w[1]).count();
+        let parts = match median {
+            Some(m) if len > SPLIT_FACTOR * m && between >= (len / m).round() as usize => {
+                (len / m).round() as usize
+            }
+            _ => 1,
+        };
+        let part = len / parts as f64;
+        if !(MIN_CYCLE_S..=MAX_CYCLE_S).contains(&part) {
+            continue;
+        }
+        if parts > 1 {
+            notes.push(format!(
+                "{foot:?} foot strikes at {:.3} and {:.3} s are {parts} median cycles apart (a strike was not detected): cut into {parts} cycles",
+                w[0], w[1]
+            ));
+        }
+        for k in 0..parts {
+            out.push((foot, w[0] + k as f64 * part, w[0] + (k + 1) as f64 * part));
+        }
+    }
+    out
 }
 
 /// Segments over `[lo, hi]`: the cycles with their overlap, and equal parts elsewhere.
 fn cover(lo: f64, hi: f64, cycles: &[(Foot, f64, f64)]) -> Result<Vec<PlannedSegment>, String> {
     let mut pieces: Vec<(f64, f64, SegmentKind)> = Vec::new();
+    let mut periods: Vec<f64> = cycles.iter().map(|c| c.2 - c.1).collect();
+    periods.sort_by(f64::total_cmp);
+    let period = periods.get(periods.len() / 2).copied();
+    let eps = 0.5 / 100.0;
     let mut t = lo;
-    for &(foot, a, b) in cycles {
-        if a - t > 0.5 / 100.0 {
-            stretch(t, a, &mut pieces);
+    for (i, &(foot, sa, sb)) in cycles.iter().enumerate() {
+        // A sliver before the first strike (after the last) joins the cycle.
+        let a = if i == 0 && sa - lo <= ABSORB_S {
+            lo
+        } else {
+            sa
+        };
+        let last = i + 1 == cycles.len();
+        let b = if last && hi - sb <= ABSORB_S { hi } else { sb };
+        if a - t > eps {
+            match period {
+                // A short start: one cycle-long window from the start (phase-shifted gait).
+                Some(p) if i == 0 && a - lo <= EDGE_S => {
+                    pieces.push((lo, (lo + p).min(hi), SegmentKind::Other));
+                }
+                _ => stretch(t, a, &mut pieces),
+            }
         }
         pieces.push((
             a,
             b,
             SegmentKind::Cycle {
                 foot,
-                strikes: [a, b],
+                strikes: [sa, sb],
             },
         ));
         t = b;
     }
-    if hi - t > 0.5 / 100.0 {
-        stretch(t, hi, &mut pieces);
+    if hi - t > eps {
+        match period {
+            // A short end: one cycle-long window up to the end.
+            Some(p) if hi - t <= EDGE_S => pieces.push(((hi - p).max(lo), hi, SegmentKind::Other)),
+            _ => stretch(t, hi, &mut pieces),
+        }
     }
     let max = MAX_DURATION_S as f64;
     let min = MIN_DURATION_S as f64;
@@ -240,8 +301,10 @@ mod tests {
             strike(Foot::Left, 6.2),
             strike(Foot::Left, 7.3),
         ];
-        let c = cycles_of(&ev);
+        let mut notes = Vec::new();
+        let c = cycles_of(&ev, &mut notes);
         assert_eq!(c.len(), 3);
+        assert!(notes.is_empty());
         let segs = cover(0.0, 8.0, &c).expect("plan");
         // Every time is inside a segment; consecutive segments overlap or touch.
         for w in segs.windows(2) {
@@ -265,5 +328,33 @@ mod tests {
             .filter(|s| s.segment.end_s < 6.5)
             .collect();
         assert_eq!(stop.len(), 3);
+        // 0.7 s after the last strike: a part of its own.
+        let last = segs.last().expect("segments");
+        assert_eq!(last.kind, SegmentKind::Other);
+        assert!((last.segment.duration_s() - 0.8).abs() < 1e-9);
+        // 0.4 s after it: a window of one cycle (1.1 s) up to the end, plus the overlap.
+        let segs = cover(0.0, 7.7, &c).expect("plan");
+        let last = segs.last().expect("segments");
+        assert_eq!(last.kind, SegmentKind::Other);
+        assert!((last.segment.start_s - 6.5).abs() < 1e-9, "{last:?}");
+        assert_eq!(last.segment.end_s, 7.7);
+    }
+
+    #[test]
+    fn a_missed_strike_splits_a_double_cycle() {
+        let mut ev: Vec<GaitEvent> = [0.5, 1.6, 3.8, 4.9]
+            .iter()
+            .map(|&t| strike(Foot::Left, t))
+            .collect();
+        ev.extend(
+            [1.05, 2.15, 3.25, 4.35]
+                .iter()
+                .map(|&t| strike(Foot::Right, t)),
+        );
+        let mut notes = Vec::new();
+        let c = cycles_of(&ev, &mut notes);
+        assert_eq!(c.len(), 4, "{c:?}");
+        assert!((c[1].2 - 2.7).abs() < 1e-9 && (c[2].1 - 2.7).abs() < 1e-9);
+        assert_eq!(notes.len(), 1);
     }
 }

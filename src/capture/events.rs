@@ -31,6 +31,9 @@ pub const STRIKE_SPEED: f64 = 0.2;
 /// within −0.15…+0.2 s of the toe-behind minimum.
 pub const OFF_SPEED: f64 = 0.7;
 
+/// Gaps in a foot signal up to this long (s) are bridged linearly before events are searched.
+pub const MAX_GAP_S: f64 = 0.2;
+
 /// Which foot.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -159,7 +162,14 @@ fn sort(events: &mut [GaitEvent]) {
 
 const HEELS: [&str; 6] = ["hee", "heel", "cal", "fcc", "calc", "calcaneus"];
 const ANKLES: [&str; 8] = [
-    "ank", "ankle", "lmal", "mall", "fal", "lma", "lmmal", "malleolus",
+    "ank",
+    "ankle",
+    "lmal",
+    "mall",
+    "fal",
+    "lma",
+    "lmmal",
+    "malleolus",
 ];
 const TOES: [&str; 12] = [
     "toe", "mt2", "fm2", "met", "mt1", "fm1", "fmh", "mt", "toe2", "mt5", "fm5", "vmh",
@@ -217,10 +227,8 @@ pub fn detect(tracks: &MarkerTracks, up: Vec3) -> Result<(Vec<GaitEvent>, EventS
             ANKLES.join("/")
         ));
     }
-    let toe: Vec<Option<(usize, String)>> = feet
-        .iter()
-        .map(|&f| find_side(tracks, f, &TOES))
-        .collect();
+    let toe: Vec<Option<(usize, String)>> =
+        feet.iter().map(|&f| find_side(tracks, f, &TOES)).collect();
     let pelvis = pelvis_points(tracks);
     let n = tracks.data.num_frames;
     let rate = tracks.data.rate_hz;
@@ -275,9 +283,11 @@ pub fn detect(tracks: &MarkerTracks, up: Vec3) -> Result<(Vec<GaitEvent>, EventS
                 .collect()
         };
         let Some((h, _)) = &heel[s] else { continue };
-        let heel_sig = smooth_scalar(&along(Some(*h)), (0.02 * rate).round() as usize);
+        let max_gap = (MAX_GAP_S * rate).round() as usize;
+        let sm = (0.02 * rate).round() as usize;
+        let heel_sig = smooth_scalar(&fill_gaps(&along(Some(*h)), max_gap), sm);
         let toe_pt = toe[s].as_ref().map_or(*h, |t| t.0);
-        let toe_sig = smooth_scalar(&along(Some(toe_pt)), (0.02 * rate).round() as usize);
+        let toe_sig = smooth_scalar(&fill_gaps(&along(Some(toe_pt)), max_gap), sm);
         let heel_speed = speed(tracks, *h, rate);
         let toe_speed = speed(tracks, toe_pt, rate);
         for f in extrema(&heel_sig, min_gap, true) {
@@ -311,6 +321,28 @@ pub fn detect(tracks: &MarkerTracks, up: Vec3) -> Result<(Vec<GaitEvent>, EventS
         pelvis: pelvis.iter().map(|&i| tracks.labels[i].clone()).collect(),
     };
     Ok((events, source))
+}
+
+/// `x` with runs of missing values of at most `max_len` between two present ones filled linearly.
+fn fill_gaps(x: &[Option<f64>], max_len: usize) -> Vec<Option<f64>> {
+    let mut out = x.to_vec();
+    let mut last: Option<usize> = None;
+    for i in 0..x.len() {
+        if let Some(b) = x[i] {
+            if let Some(l) = last
+                && i - l > 1
+                && i - l - 1 <= max_len
+                && let Some(a) = x[l]
+            {
+                for k in l + 1..i {
+                    let u = (k - l) as f64 / (i - l) as f64;
+                    out[k] = Some(a + (b - a) * u);
+                }
+            }
+            last = Some(i);
+        }
+    }
+    out
 }
 
 /// Speed of a marker (m/s) by central differences over ±10 ms (at least one frame).
@@ -471,6 +503,24 @@ mod tests {
     }
 
     #[test]
+    fn short_gaps_are_bridged_and_long_ones_kept() {
+        let x = [
+            Some(0.0),
+            None,
+            None,
+            Some(3.0),
+            None,
+            None,
+            None,
+            Some(0.0),
+        ];
+        let y = fill_gaps(&x, 2);
+        assert_eq!(y[1], Some(1.0));
+        assert_eq!(y[2], Some(2.0));
+        assert_eq!(y[5], None);
+    }
+
+    #[test]
     fn extrema_need_a_whole_window_and_a_sign() {
         // sin peaks at 12.2 + 50 k.
         let x: Vec<Option<f64>> = (0..200)
@@ -482,7 +532,9 @@ mod tests {
         y[60] = None;
         assert_eq!(extrema(&y, 10, true), vec![12, 112, 162]);
         // A window cut by the end of the data still counts; a slope at the very start does not.
-        let z: Vec<Option<f64>> = (0..30).map(|i| Some(1.0 - (i as f64 - 4.0).powi(2) / 100.0)).collect();
+        let z: Vec<Option<f64>> = (0..30)
+            .map(|i| Some(1.0 - (i as f64 - 4.0).powi(2) / 100.0))
+            .collect();
         assert_eq!(extrema(&z, 10, true), vec![4]);
         let down: Vec<Option<f64>> = (0..30).map(|i| Some(1.0 - i as f64 / 30.0)).collect();
         assert!(extrema(&down, 10, true).is_empty());

@@ -55,11 +55,19 @@ pub fn compare(path: &Path) -> Result<EventAgreement, Error> {
         .map_err(|e| crate::error::CaptureError::format(path, "", e))?;
     let rate = m.data.rate_hz;
     let stats = |kind: EventKind| {
-        let r: Vec<GaitEvent> = reference.iter().filter(|e| e.kind == kind).copied().collect();
+        let r: Vec<GaitEvent> = reference
+            .iter()
+            .filter(|e| e.kind == kind)
+            .copied()
+            .collect();
         let (d, _) = events::agreement(&r, &detected, TOLERANCE_S);
         let mut a: Vec<f64> = d.iter().map(|x| (x * rate).abs()).collect();
         a.sort_by(f64::total_cmp);
-        let med = if a.is_empty() { f64::NAN } else { a[a.len() / 2] };
+        let med = if a.is_empty() {
+            f64::NAN
+        } else {
+            a[a.len() / 2]
+        };
         let max = a.last().copied().unwrap_or(f64::NAN);
         let bias = if d.is_empty() {
             f64::NAN
@@ -88,7 +96,9 @@ pub fn table(rows: &[(PathBuf, Result<EventAgreement, String>)]) -> String {
         "file                                   rate   strikes found  med   max  bias |  offs found  med   max  bias (frames)\n",
     );
     for (p, r) in rows {
-        let name = p.file_name().map_or(p.display().to_string(), |n| n.to_string_lossy().into_owned());
+        let name = p.file_name().map_or(p.display().to_string(), |n| {
+            n.to_string_lossy().into_owned()
+        });
         match r {
             Ok(a) => {
                 let _ = writeln!(

@@ -16,8 +16,8 @@ use crate::decoder::model::Cvae;
 use crate::error::Error;
 use crate::fit::FitOptions;
 use crate::pipeline::{FitJob, run_fit_with};
-use crate::synth::rig::RigToml;
 use crate::synth::MotionSource;
+use crate::synth::rig::RigToml;
 use crate::synth::{SynthBody, SynthJob, run_with_truth};
 
 /// What to simulate.
@@ -56,10 +56,13 @@ pub struct TrialEval {
     pub vertex_error_mm: [f64; 3],
     /// Capture time of the worst frame (s).
     pub worst_frame_s: f64,
-    /// Largest joint jump between consecutive frames (mm): stitched, truth.
-    pub largest_jump_mm: [f64; 2],
+    /// Largest joint jump between consecutive frames (mm): stitched, truth, stitched within
+    /// 0.15 s of a segment end (the seams).
+    pub largest_jump_mm: [f64; 3],
     /// Wall time of the whole fit and the sum of its segments' fits (s).
     pub wall_s: [f64; 2],
+    /// Every written frame: capture time (s), mean vertex error (mm).
+    pub per_frame: Vec<[f64; 2]>,
 }
 
 /// Runs the evaluation.
@@ -145,7 +148,11 @@ pub fn run(job: &TrialEvalJob, decoder: &Cvae, model: &BodyModel) -> Result<Tria
         })
         .collect();
     // Every scanner frame of the capture against the truth at its time.
-    let scans = truth_cap.scans.as_ref().map(|s| s.frames.clone()).unwrap_or_default();
+    let scans = truth_cap
+        .scans
+        .as_ref()
+        .map(|s| s.frames.clone())
+        .unwrap_or_default();
     let mut errors: Vec<(f64, f64)> = Vec::new();
     let mut truth_poses: Vec<Pose> = Vec::new();
     let meshes = out.join("trial").join("meshes");
@@ -161,7 +168,9 @@ pub fn run(job: &TrialEvalJob, decoder: &Cvae, model: &BodyModel) -> Result<Tria
             .iter()
             .zip(&t)
             .map(|(a, b)| {
-                f64::from(((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt())
+                f64::from(
+                    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt(),
+                )
             })
             .sum::<f64>()
             / t.len() as f64;
@@ -193,8 +202,10 @@ pub fn run(job: &TrialEvalJob, decoder: &Cvae, model: &BodyModel) -> Result<Tria
         largest_jump_mm: [
             report["largest_joint_jump_mm"].as_f64().unwrap_or(f64::NAN),
             truth_jump,
+            report["largest_seam_jump_mm"].as_f64().unwrap_or(f64::NAN),
         ],
         wall_s: [wall, seg_sum],
+        per_frame: errors.iter().map(|&(e, t)| [t, e]).collect(),
     })
 }
 
@@ -209,7 +220,11 @@ fn read_json(path: &Path) -> Result<serde_json::Value, Error> {
 pub fn table(r: &TrialEval) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
-    let cycles = r.segments.iter().filter(|x| x.0.ends_with("_cycle")).count();
+    let cycles = r
+        .segments
+        .iter()
+        .filter(|x| x.0.ends_with("_cycle"))
+        .count();
     let _ = writeln!(
         s,
         "trial {:.1} s: {} segments ({} gait cycles) for {} truth cycles; cycle starts off by median {:.0} ms, worst {:.0} ms",
@@ -232,8 +247,8 @@ pub fn table(r: &TrialEval) -> String {
     );
     let _ = writeln!(
         s,
-        "largest joint jump between frames: {:.1} mm (truth {:.1} mm)",
-        r.largest_jump_mm[0], r.largest_jump_mm[1]
+        "largest joint jump between frames: {:.2} mm (truth {:.2} mm); at the seams between segments {:.2} mm",
+        r.largest_jump_mm[0], r.largest_jump_mm[1], r.largest_jump_mm[2]
     );
     let _ = writeln!(
         s,

@@ -35,10 +35,7 @@ pub struct BvhMotion<'a> {
 pub fn euler_zxy_deg(r: &Mat3) -> [f32; 3] {
     let x = r[(2, 1)].clamp(-1.0, 1.0).asin();
     let (z, y) = if x.cos().abs() > 1e-6 {
-        (
-            (-r[(0, 1)]).atan2(r[(1, 1)]),
-            (-r[(2, 0)]).atan2(r[(2, 2)]),
-        )
+        ((-r[(0, 1)]).atan2(r[(1, 1)]), (-r[(2, 0)]).atan2(r[(2, 2)]))
     } else {
         // Gimbal lock: the z and y rotations share an axis; put it all in z.
         (r[(1, 0)].atan2(r[(0, 0)]), 0.0)
@@ -161,7 +158,11 @@ mod tests {
 
     #[test]
     fn euler_zxy_round_trips() {
-        for (a, b, g) in [(0.3f32, -0.4f32, 1.1f32), (-2.0, 0.2, -0.7), (0.0, 0.0, 0.0)] {
+        for (a, b, g) in [
+            (0.3f32, -0.4f32, 1.1f32),
+            (-2.0, 0.2, -0.7),
+            (0.0, 0.0, 0.0),
+        ] {
             let r = *(na::Rotation3::from_axis_angle(&Vec3::z_axis(), a)
                 * na::Rotation3::from_axis_angle(&Vec3::x_axis(), b)
                 * na::Rotation3::from_axis_angle(&Vec3::y_axis(), g))

@@ -139,10 +139,10 @@ pub fn encode_glb(a: &SkinnedAnimation) -> Result<Vec<u8>, String> {
     if a.times_s.windows(2).any(|w| !(w[1] > w[0])) || !a.times_s[0].is_finite() {
         return Err("keyframe times must increase".into());
     }
-    let finite = a
-        .poses
-        .iter()
-        .all(|p| p.translation.iter().all(|x| x.is_finite()) && p.rotations.iter().all(|r| r.iter().all(|x| x.is_finite())));
+    let finite = a.poses.iter().all(|p| {
+        p.translation.iter().all(|x| x.is_finite())
+            && p.rotations.iter().all(|r| r.iter().all(|x| x.is_finite()))
+    });
     if !finite {
         return Err("a pose holds a non-finite value".into());
     }

@@ -369,7 +369,10 @@ fn plan_of(cap: &Capture, warnings: &mut Warnings) -> Option<SegmentPlan> {
     match crate::capture::cycles::plan(cap) {
         Ok(p) => Some(p),
         Err(e) => {
-            warnings.push(cap.root.display().to_string(), format!("no segments can be planned: {e}"));
+            warnings.push(
+                cap.root.display().to_string(),
+                format!("no segments can be planned: {e}"),
+            );
             None
         }
     }

@@ -189,12 +189,20 @@ fn fmt_plan(out: &mut String, p: &crate::capture::cycles::SegmentPlan) {
                 l(&heel[1]),
                 l(&toe[0]),
                 l(&toe[1]),
-                if pelvis.is_empty() { "all markers".into() } else { pelvis.join(" ") }
+                if pelvis.is_empty() {
+                    "all markers".into()
+                } else {
+                    pelvis.join(" ")
+                }
             )
         }
         None => "none".to_string(),
     };
-    let strikes = p.events.iter().filter(|e| e.kind == EventKind::FootStrike).count();
+    let strikes = p
+        .events
+        .iter()
+        .filter(|e| e.kind == EventKind::FootStrike)
+        .count();
     let _ = writeln!(
         out,
         "trial plan   {} segments over {:.3} – {:.3} s; {} foot strikes, {} foot offs from {source}",

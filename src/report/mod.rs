@@ -6,5 +6,6 @@ pub mod gait;
 pub mod inspect;
 mod inspect_text;
 pub mod plot;
+pub mod preview;
 
 pub use inspect::{Inspection, inspect};

@@ -110,7 +110,7 @@ pub fn line_charts(
                 .caption(&panel.title, ("sans-serif", 16))
                 .margin(8)
                 .x_label_area_size(32)
-                .y_label_area_size(48);
+                .y_label_area_size(64);
             macro_rules! draw {
                 ($chart:expr) => {{
                     let mut chart = $chart;

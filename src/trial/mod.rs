@@ -10,6 +10,8 @@
 //!   trial.glb                 the animated skinned body (glTF 2.0, opens in Blender and viewers)
 //!   trial.bvh                 the skeleton animation (MotionBuilder joint names, cm, Y up)
 //!   trial.json                frames, segments, shape spread, largest joint jump, what was left out
+//!   preview.png               a filmstrip: six frames front and side, scan points and markers
+//!                             coloured by their distance to the mesh
 //! ```
 
 pub mod stitch;
@@ -30,6 +32,9 @@ use crate::math::Mat3;
 use crate::warnings::Warnings;
 pub use stitch::{TrialFrame, TrialMotion, largest_joint_jump, stitch};
 
+/// Blending priority of a segment that is not a whole gait cycle (see [`stitch`]).
+pub const OTHER_PRIORITY: f64 = 0.1;
+
 /// Where the output frame times come from.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -44,11 +49,19 @@ pub enum FrameClock {
 
 /// The output frames `(index, capture time)` in `[lo, hi]`: the scanner frames, else the mocap
 /// frames (their C3D frame numbers), or every `1/rate` s from `lo` when a rate is given.
-pub fn frame_times(cap: &Capture, lo: f64, hi: f64, rate: Option<f64>) -> (Vec<(i64, f64)>, FrameClock) {
+pub fn frame_times(
+    cap: &Capture,
+    lo: f64,
+    hi: f64,
+    rate: Option<f64>,
+) -> (Vec<(i64, f64)>, FrameClock) {
     let eps = 1e-9;
     if let Some(r) = rate {
         let n = ((hi - lo) * r + eps).floor() as i64;
-        return ((0..=n).map(|k| (k, lo + k as f64 / r)).collect(), FrameClock::Rate(r));
+        return (
+            (0..=n).map(|k| (k, lo + k as f64 / r)).collect(),
+            FrameClock::Rate(r),
+        );
     }
     if let Some(s) = &cap.scans {
         let t = s
@@ -98,6 +111,9 @@ pub struct TrialReport {
     pub largest_joint_jump_mm: f64,
     /// Frame index and time where that jump ends.
     pub largest_jump_at: (i64, f64),
+    /// The largest joint jump (mm) between frames within 0.15 s of a segment's start or end,
+    /// where fits are joined.
+    pub largest_seam_jump_mm: f64,
     /// The segment plan (events and why each segment).
     pub plan: SegmentPlan,
     /// BVH frame rate (Hz; the median frame interval).
@@ -153,13 +169,33 @@ pub fn write_trial(
         return Err(Error::Segments {
             failed: failed.len(),
             total: failed.len(),
-            details: format!("no segment of the trial was fitted ({}): nothing to stitch", failed.join("; ")),
+            details: format!(
+                "no segment of the trial was fitted ({}): nothing to stitch",
+                failed.join("; ")
+            ),
         });
     }
-    let lo = fits.iter().map(|f| f.segment.start_s).fold(f64::INFINITY, f64::min);
-    let hi = fits.iter().map(|f| f.segment.end_s).fold(f64::NEG_INFINITY, f64::max);
+    let lo = fits
+        .iter()
+        .map(|f| f.segment.start_s)
+        .fold(f64::INFINITY, f64::min);
+    let hi = fits
+        .iter()
+        .map(|f| f.segment.end_s)
+        .fold(f64::NEG_INFINITY, f64::max);
     let (times, clock) = frame_times(cap, lo, hi, rate);
-    let motion = stitch(fits, model, &times);
+    // Whole gait cycles outweigh the edge windows and non-gait parts in long overlaps.
+    let weighted: Vec<(&SegmentFit, f64)> = fits
+        .iter()
+        .map(|&f| {
+            let cycle = plan.segments.iter().any(|p| {
+                p.segment.name == f.segment.name
+                    && matches!(p.kind, crate::capture::cycles::SegmentKind::Cycle { .. })
+            });
+            (f, if cycle { 1.0 } else { OTHER_PRIORITY })
+        })
+        .collect();
+    let motion = stitch(&weighted, model, &times);
     if motion.frames.is_empty() {
         return Err(Error::Usage(format!(
             "no output frame in {lo:.3}-{hi:.3} s: nothing to write"
@@ -179,6 +215,18 @@ pub fn write_trial(
     let poses: Vec<Pose> = motion.frames.iter().map(|f| f.pose.clone()).collect();
     let (jump, at) = largest_joint_jump(&rest_j, &poses);
     let at_frame = &motion.frames[at];
+    let near_seam = |t: f64| {
+        fits.iter()
+            .any(|f| (t - f.segment.start_s).abs() <= 0.15 || (t - f.segment.end_s).abs() <= 0.15)
+    };
+    let seam_jump = stitch::joint_jumps(&rest_j, &poses)
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| {
+            near_seam(motion.frames[i + 1].time_s) || near_seam(motion.frames[*i].time_s)
+        })
+        .map(|(_, d)| *d)
+        .fold(0.0, f64::max);
     // BVH at a constant rate: the median frame interval.
     let mut dts: Vec<f64> = motion
         .frames
@@ -186,12 +234,16 @@ pub fn write_trial(
         .map(|w| w[1].time_s - w[0].time_s)
         .collect();
     dts.sort_by(f64::total_cmp);
-    let dt = dts.get(dts.len() / 2).copied().unwrap_or(1.0 / 30.0).max(1e-4);
+    let dt = dts
+        .get(dts.len() / 2)
+        .copied()
+        .unwrap_or(1.0 / 30.0)
+        .max(1e-4);
     let t0 = motion.frames[0].time_s;
     let t1 = motion.frames[motion.frames.len() - 1].time_s;
     let n_bvh = ((t1 - t0) / dt + 1e-6).floor() as i64;
     let bvh_times: Vec<(i64, f64)> = (0..=n_bvh).map(|k| (k, t0 + k as f64 * dt)).collect();
-    let bvh_motion = stitch(fits, model, &bvh_times);
+    let bvh_motion = stitch(&weighted, model, &bvh_times);
     if bvh_motion.uncovered.len() > 0 {
         warnings.push(
             &src,
@@ -216,6 +268,7 @@ pub fn write_trial(
         beta_spread: motion.beta_spread,
         largest_joint_jump_mm: jump * 1000.0,
         largest_jump_at: (at_frame.index, at_frame.time_s),
+        largest_seam_jump_mm: seam_jump * 1000.0,
         plan,
         bvh_rate_hz: 1.0 / dt,
         joint_names: JOINT_NAMES.to_vec(),
@@ -242,7 +295,11 @@ pub fn write_trial(
             .collect::<Result<Vec<()>, _>>()?;
         write_params(&tmp.join("params.npz"), &motion, &rest_j)?;
         let skin = top4(model);
-        let times: Vec<f32> = motion.frames.iter().map(|f| (f.time_s - t0) as f32).collect();
+        let times: Vec<f32> = motion
+            .frames
+            .iter()
+            .map(|f| (f.time_s - t0) as f32)
+            .collect();
         let glb = crate::io::glb::encode_glb(&crate::io::glb::SkinnedAnimation {
             vertices: &rest_v,
             faces: &model.faces,
@@ -271,11 +328,83 @@ pub fn write_trial(
         })
         .map_err(|e| Error::encode("trial.bvh", e))?;
         write_bytes_atomic(&tmp.join("trial.bvh"), bvh.as_bytes())?;
+        crate::report::preview::write_preview(
+            &tmp.join("preview.png"),
+            &preview_frames(cap, &motion, model, &rest_v, &rest_j),
+            up_axis(cap.calib.up),
+        )?;
         let text = crate::error::to_json_pretty(&report, "trial.json")?;
         write_bytes_atomic(&tmp.join("trial.json"), text.as_bytes())?;
         Ok(())
     })?;
     Ok(report)
+}
+
+/// The capture axis nearest to `up`.
+fn up_axis(up: crate::math::Vec3) -> usize {
+    (0..3)
+        .max_by(|&a, &b| up[a].abs().total_cmp(&up[b].abs()))
+        .unwrap_or(2)
+}
+
+/// Six frames spread over the trial, with their scan points and markers.
+fn preview_frames(
+    cap: &Capture,
+    m: &TrialMotion,
+    model: &BodyModel,
+    rest_v: &[[f32; 3]],
+    rest_j: &[[f32; 3]],
+) -> Vec<crate::report::preview::PreviewFrame> {
+    let n = m.frames.len();
+    let count = n.min(6);
+    let mut picks: Vec<usize> = (0..count)
+        .map(|k| {
+            if count > 1 {
+                k * (n - 1) / (count - 1)
+            } else {
+                0
+            }
+        })
+        .collect();
+    picks.dedup();
+    picks
+        .into_iter()
+        .map(|i| {
+            let f = &m.frames[i];
+            let skel = crate::body::model::forward_kinematics(rest_j, &f.pose);
+            let mesh = crate::body::model::skin(rest_v, &model.weights, &skel);
+            let scan = cap
+                .scans
+                .as_ref()
+                .and_then(|s| s.frames.iter().find(|s| s.index == f.index))
+                .map(|s| s.points.clone())
+                .unwrap_or_default();
+            let markers = cap
+                .markers
+                .as_ref()
+                .and_then(|mk| {
+                    let k = (0..mk.data.num_frames).min_by(|a, b| {
+                        (mk.time_s(*a) - f.time_s)
+                            .abs()
+                            .total_cmp(&(mk.time_s(*b) - f.time_s).abs())
+                    })?;
+                    (((mk.time_s(k) - f.time_s).abs()) < 0.05).then(|| {
+                        (0..mk.labels.len())
+                            .filter(|&j| mk.used[j])
+                            .filter_map(|j| mk.position(k, j))
+                            .collect()
+                    })
+                })
+                .unwrap_or_default();
+            crate::report::preview::PreviewFrame {
+                index: f.index,
+                time_s: f.time_s,
+                mesh,
+                scan,
+                markers,
+            }
+        })
+        .collect()
 }
 
 /// One pose per asked time: a stitched frame, or the previous one where no fit covers it.
@@ -310,7 +439,11 @@ fn write_params(path: &Path, m: &TrialMotion, rest_j: &[[f32; 3]]) -> Result<(),
                 .collect::<Vec<_>>()
         })
         .collect();
-    let tr: Vec<f32> = m.frames.iter().flat_map(|f| f.pose.translation.iter().copied().collect::<Vec<_>>()).collect();
+    let tr: Vec<f32> = m
+        .frames
+        .iter()
+        .flat_map(|f| f.pose.translation.iter().copied().collect::<Vec<_>>())
+        .collect();
     let joints: Vec<f32> = m
         .frames
         .iter()

@@ -4,17 +4,22 @@
 //! - One body shape: the fits' β averaged, weighted by their observed slots (the spread is
 //!   reported). Each fit's root joint keeps its place in the capture frame under the common shape.
 //! - A frame inside one segment takes that fit's pose at its time (slerp / lerp between slots).
-//!   Inside an overlap, the poses are blended with tent weights (the distance to each segment's
-//!   nearer end), so the weight moves linearly from the ending fit to the starting one: joint
-//!   rotations in rotation space (slerp), the root translation linearly.
+//!   Inside an overlap, the poses are blended: joint rotations in rotation space (slerp), the root
+//!   translation linearly. Each fit's ramp rises from 0 at its ends to 1 at [`BLEND_S`] inside.
+//!   Fits of equal priority are blended by their ramps, so across an overlap the weight moves
+//!   linearly from the ending fit to the starting one. A fit of a whole gait cycle (priority 1)
+//!   owns its frames over a lower-priority one (an edge window, a non-gait part) and hands over
+//!   along its ramp: linearly over its last (first) [`BLEND_S`].
 //! - A frame no successful fit covers is left out and counted.
-
 
 use crate::body::model::{BodyModel, NUM_BETAS, NUM_JOINTS, Pose, forward_kinematics};
 use crate::fit::SegmentFit;
 use crate::math::Vec3;
 use crate::motion::chi::{NUM_SLOTS, decode};
 use crate::motion::clip::{Motion, slerp};
+
+/// The distance to a segment's end (s) over which its weight falls to zero.
+pub const BLEND_S: f64 = 0.1;
 
 /// One output frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -46,15 +51,14 @@ pub struct TrialMotion {
 /// A fit ready to be sampled: its motion on the segment clock and its capture transform.
 struct Sampled<'a> {
     fit: &'a SegmentFit,
+    priority: f64,
     motion: Motion,
     root_rest: Vec3,
 }
 
 impl Sampled<'_> {
     fn pose_at(&self, time_s: f64, common_root: Vec3) -> Pose {
-        let p = self
-            .motion
-            .pose_at(time_s - self.fit.segment.start_s);
+        let p = self.motion.pose_at(time_s - self.fit.segment.start_s);
         let (r, t) = self.fit.rigid();
         let root_world = r * (self.root_rest + p.translation) + t;
         let mut rotations = p.rotations;
@@ -69,37 +73,39 @@ impl Sampled<'_> {
         let s = &self.fit.segment;
         let eps = 1e-9;
         (time_s >= s.start_s - eps && time_s <= s.end_s + eps)
-            .then(|| (time_s - s.start_s).min(s.end_s - time_s).max(1e-6))
+            .then(|| ((time_s - s.start_s).min(s.end_s - time_s) / BLEND_S).clamp(1e-6, 1.0))
     }
 }
 
-/// Stitches `fits` (any order) at the frames `times` (index, capture time).
-pub fn stitch(fits: &[&SegmentFit], model: &BodyModel, times: &[(i64, f64)]) -> TrialMotion {
+/// Stitches `fits` (any order; each with its blending priority in (0, 1]) at the frames `times`
+/// (index, capture time).
+pub fn stitch(fits: &[(&SegmentFit, f64)], model: &BodyModel, times: &[(i64, f64)]) -> TrialMotion {
     let weights: Vec<f32> = fits
         .iter()
-        .map(|f| (f.slots_with_scans + f.slots_with_markers).max(1) as f32)
+        .map(|(f, _)| (f.slots_with_scans + f.slots_with_markers).max(1) as f32)
         .collect();
     let total: f32 = weights.iter().sum();
     let beta: [f32; NUM_BETAS] = std::array::from_fn(|k| {
         fits.iter()
             .zip(&weights)
-            .map(|(f, w)| f.beta[k] * w)
+            .map(|((f, _), w)| f.beta[k] * w)
             .sum::<f32>()
             / total.max(1.0)
     });
     let beta_spread = fits
         .iter()
-        .flat_map(|f| f.beta.iter().zip(&beta).map(|(a, b)| (a - b).abs()))
+        .flat_map(|(f, _)| f.beta.iter().zip(&beta).map(|(a, b)| (a - b).abs()))
         .fold(0.0f32, f32::max);
     let common_root = Vec3::from(model.rest(&beta).1[0]);
     let sampled: Vec<Sampled> = fits
         .iter()
-        .map(|fit| {
+        .map(|&(fit, priority)| {
             let duration = fit.times_s.last().copied().unwrap_or(0.0).max(1e-3) as f64;
             let mut motion = decode(&fit.chi).to_motion(fit.beta);
             motion.rate_hz = (NUM_SLOTS - 1) as f64 / duration;
             Sampled {
                 fit,
+                priority: priority.clamp(1e-3, 1.0),
                 motion,
                 root_rest: Vec3::from(model.rest(&fit.beta).1[0]),
             }
@@ -117,21 +123,35 @@ pub fn stitch(fits: &[&SegmentFit], model: &BodyModel, times: &[(i64, f64)]) -> 
             uncovered.push((index, time_s));
             continue;
         }
+        // Groups of equal priority, lowest first; each blended by its ramps.
         covering.sort_by(|a, b| {
-            sampled[a.0]
-                .fit
-                .segment
-                .start_s
-                .total_cmp(&sampled[b.0].fit.segment.start_s)
+            let (sa, sb) = (&sampled[a.0], &sampled[b.0]);
+            sa.priority
+                .total_cmp(&sb.priority)
+                .then(sa.fit.segment.start_s.total_cmp(&sb.fit.segment.start_s))
         });
-        let mut pose = sampled[covering[0].0].pose_at(time_s, common_root);
-        let mut acc = covering[0].1;
-        for &(i, w) in &covering[1..] {
-            let next = sampled[i].pose_at(time_s, common_root);
-            let u = (w / (acc + w)) as f32;
-            pose = blend(&pose, &next, u);
-            acc += w;
+        let mut pose: Option<Pose> = None;
+        let mut k = 0;
+        while k < covering.len() {
+            let pr = sampled[covering[k].0].priority;
+            let mut group = sampled[covering[k].0].pose_at(time_s, common_root);
+            let mut acc = covering[k].1;
+            let mut ramp = covering[k].1;
+            k += 1;
+            while k < covering.len() && sampled[covering[k].0].priority == pr {
+                let (i, w) = covering[k];
+                let next = sampled[i].pose_at(time_s, common_root);
+                group = blend(&group, &next, (w / (acc + w)) as f32);
+                acc += w;
+                ramp = ramp.max(w);
+                k += 1;
+            }
+            pose = Some(match pose {
+                None => group,
+                Some(low) => blend(&low, &group, ramp as f32),
+            });
         }
+        let Some(pose) = pose else { continue };
         frames.push(TrialFrame {
             index,
             time_s,
@@ -155,23 +175,33 @@ pub fn blend(a: &Pose, b: &Pose, u: f32) -> Pose {
     }
 }
 
-/// The largest displacement of any joint between consecutive frames (m) and the frame (position
-/// in `frames`) it ends at; `(0, 0)` for fewer than two frames.
-pub fn largest_joint_jump(rest_joints: &[[f32; 3]], poses: &[Pose]) -> (f64, usize) {
+/// The largest displacement of any joint from each frame to the next (m); one value fewer than
+/// `poses`.
+pub fn joint_jumps(rest_joints: &[[f32; 3]], poses: &[Pose]) -> Vec<f64> {
     let joints: Vec<[Vec3; NUM_JOINTS]> = poses
         .iter()
         .map(|p| forward_kinematics(rest_joints, p).joints)
         .collect();
-    let mut best = (0.0f64, 0usize);
-    for f in 1..joints.len() {
-        let d = (0..NUM_JOINTS)
-            .map(|j| f64::from((joints[f][j] - joints[f - 1][j]).norm()))
-            .fold(0.0, f64::max);
-        if d > best.0 {
-            best = (d, f);
-        }
-    }
-    best
+    joints
+        .windows(2)
+        .map(|w| {
+            (0..NUM_JOINTS)
+                .map(|j| f64::from((w[1][j] - w[0][j]).norm()))
+                .fold(0.0, f64::max)
+        })
+        .collect()
+}
+
+/// The largest displacement of any joint between consecutive frames (m) and the frame (position
+/// in `poses`) it ends at; `(0, 0)` for fewer than two frames.
+pub fn largest_joint_jump(rest_joints: &[[f32; 3]], poses: &[Pose]) -> (f64, usize) {
+    joint_jumps(rest_joints, poses)
+        .iter()
+        .enumerate()
+        .fold(
+            (0.0, 0),
+            |best, (i, &d)| if d > best.0 { (d, i + 1) } else { best },
+        )
 }
 
 #[cfg(test)]

@@ -42,7 +42,9 @@ pub(super) fn read_events(
     if used > stored {
         warnings.push(
             src,
-            format!("EVENT:USED is {used} but EVENT:TIMES holds {stored} events; {stored} are read"),
+            format!(
+                "EVENT:USED is {used} but EVENT:TIMES holds {stored} events; {stored} are read"
+            ),
         );
     }
     let n = used.min(stored);
