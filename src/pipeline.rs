@@ -175,6 +175,21 @@ fn run_fit_loaded(
                 .filter_map(|o| o.error.as_ref().map(|e| format!("{}: {e}", o.name)))
                 .collect();
             let refs: Vec<&SegmentFit> = fits.iter().collect();
+            // Markers only: the output still follows the scanner's frames when there are scans.
+            let clock = if cap.scans.is_none() && job.capture.join("scans").is_dir() {
+                Capture::load(
+                    &job.capture,
+                    &CaptureOptions {
+                        skip_markers: true,
+                        max_points: Some(1),
+                        ..Default::default()
+                    },
+                )
+                .ok()
+                .and_then(|c| c.scans)
+            } else {
+                None
+            };
             let r = crate::trial::write_trial(
                 &job.out,
                 cap,
@@ -182,6 +197,7 @@ fn run_fit_loaded(
                 &refs,
                 failed,
                 model,
+                clock.as_ref(),
                 job.rate_hz,
                 &mut warnings,
             )?;

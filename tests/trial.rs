@@ -28,7 +28,7 @@ fn detected_gait_events_agree_with_the_event_group_of_a_real_trial() {
     }
 }
 
-/// A 2.6 s simulated walk, markers every 10 ms, scans at 20 Hz with 300 points.
+/// A 3.8 s simulated walk, markers every 10 ms, scans at 20 Hz with 300 points.
 fn walk(out: &Path) -> complete4d::synth::SynthTruth {
     let mut rig = RigToml::default();
     rig.scanner.rate_hz = 20.0;
@@ -38,7 +38,7 @@ fn walk(out: &Path) -> complete4d::synth::SynthTruth {
         body: SynthBody::Beta([0.3, -0.2, 0.1, 0.0, 0.0, 0.0, 0.1, 0.0]),
         rig,
         seed: 3,
-        duration_s: 2.6,
+        duration_s: 3.8,
         markers: true,
         truth_meshes: false,
         out: out.to_path_buf(),

@@ -28,6 +28,7 @@ use crate::capture::cycles::SegmentPlan;
 use crate::error::Error;
 use crate::fit::SegmentFit;
 use crate::io::atomic::{Replace, write_bytes_atomic, write_dir_atomic};
+use crate::io::scans::ScanSequence;
 use crate::math::Mat3;
 use crate::warnings::Warnings;
 pub use stitch::{TrialFrame, TrialMotion, largest_joint_jump, stitch};
@@ -47,9 +48,11 @@ pub enum FrameClock {
     Rate(f64),
 }
 
-/// The output frames `(index, capture time)` in `[lo, hi]`: the scanner frames, else the mocap
-/// frames (their C3D frame numbers), or every `1/rate` s from `lo` when a rate is given.
+/// The output frames `(index, capture time)` in `[lo, hi]`: the scanner frames (of `scans`, else
+/// the capture's), else the mocap frames (their C3D frame numbers), or every `1/rate` s from `lo`
+/// when a rate is given.
 pub fn frame_times(
+    scans: Option<&ScanSequence>,
     cap: &Capture,
     lo: f64,
     hi: f64,
@@ -63,7 +66,7 @@ pub fn frame_times(
             FrameClock::Rate(r),
         );
     }
-    if let Some(s) = &cap.scans {
+    if let Some(s) = scans.or(cap.scans.as_ref()) {
         let t = s
             .frames
             .iter()
@@ -149,7 +152,8 @@ fn top4(model: &BodyModel) -> Vec<([u16; 4], [f32; 4])> {
     }
 }
 
-/// Stitches the fits of a planned trial and writes `out/trial/` (atomically).
+/// Stitches the fits of a planned trial and writes `out/trial/` (atomically). `clock` gives the
+/// scanner frames when the fit did not read the scans (markers only) but the capture has them.
 ///
 /// # Errors
 /// No successful fit, no frame to write, write failures.
@@ -161,6 +165,7 @@ pub fn write_trial(
     fits: &[&SegmentFit],
     failed: Vec<String>,
     model: &BodyModel,
+    clock: Option<&ScanSequence>,
     rate: Option<f64>,
     warnings: &mut Warnings,
 ) -> Result<TrialReport, Error> {
@@ -183,7 +188,7 @@ pub fn write_trial(
         .iter()
         .map(|f| f.segment.end_s)
         .fold(f64::NEG_INFINITY, f64::max);
-    let (times, clock) = frame_times(cap, lo, hi, rate);
+    let (times, clock) = frame_times(clock, cap, lo, hi, rate);
     // Whole gait cycles outweigh the edge windows and non-gait parts in long overlaps.
     let weighted: Vec<(&SegmentFit, f64)> = fits
         .iter()
