@@ -125,13 +125,14 @@ pub enum EvalCmd {
         #[arg(long)]
         json: Option<PathBuf>,
     },
-    /// Whole-trial completion of a simulated long capture (no segments given) against its truth.
+    /// Whole-trial completion of a simulated long capture (default: a 9 s turning walk with a
+    /// 1.5 s stop; no segments given) against its truth.
     Trial {
         /// Motion (as `synth --motion`).
-        #[arg(long, default_value = "gen:speed=1.2,curvature=0.12")]
+        #[arg(long, default_value = "gen:speed=1.2,curvature=0.12,stop=4:1.5")]
         motion: String,
         /// Duration (s).
-        #[arg(long, default_value_t = 8.0)]
+        #[arg(long, default_value_t = 9.0)]
         duration: f64,
         /// Scanner points per frame (0: markers only).
         #[arg(long, default_value_t = 10_000)]

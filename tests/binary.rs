@@ -146,15 +146,32 @@ fn a_bare_c3d_file_is_a_markers_only_capture() {
             .count(),
         100
     );
-    // Without segments it says what to give.
+    // Without segments it is a whole trial: one mesh per mocap frame, numbered as in the C3D.
     bin()
-        .args(["fit"])
+        .args(["-q", "fit"])
         .arg(fixture("sample_capture/markers.c3d"))
-        .arg("-o")
-        .arg(out.path().join("none"))
+        .args(["--refine", "0", "-o"])
+        .arg(out.path().join("whole"))
         .assert()
-        .code(2)
-        .stderr(predicates::str::contains("no segments"));
+        .success();
+    let data = complete4d::io::c3d::read_c3d(&fixture("sample_capture/markers.c3d")).unwrap();
+    let trial = out.path().join("whole/trial");
+    let meshes: Vec<String> = std::fs::read_dir(trial.join("meshes"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(meshes.len(), data.num_frames);
+    let first = format!("frame_{:06}.ply", data.first_frame);
+    assert!(meshes.contains(&first), "{first} missing");
+    for f in [
+        "params.npz",
+        "trial.glb",
+        "trial.bvh",
+        "preview.png",
+        "trial.json",
+    ] {
+        assert!(trial.join(f).is_file(), "{f}");
+    }
 }
 
 #[test]

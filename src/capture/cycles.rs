@@ -103,8 +103,17 @@ pub fn plan(cap: &Capture) -> Result<SegmentPlan, String> {
                 Err(e) => notes.push(format!("no gait events from the markers: {e}")),
             }
         }
-    } else {
-        notes.push("no markers: gait events are not detected from scans; the trial is cut into equal parts".into());
+    }
+    if found.is_none()
+        && let Some(sc) = &cap.scans
+    {
+        match events::detect_from_scans(sc, cap.calib.up) {
+            Ok(x) => found = Some(x),
+            Err(e) => notes.push(format!("no gait events from the scans: {e}")),
+        }
+    }
+    if found.is_none() {
+        notes.push("no gait events: the trial is cut into equal parts".into());
     }
     let (events, source) = match found {
         Some((e, s)) => (e, Some(s)),

@@ -93,7 +93,7 @@ pub fn compare(path: &Path) -> Result<EventAgreement, Error> {
 pub fn table(rows: &[(PathBuf, Result<EventAgreement, String>)]) -> String {
     use std::fmt::Write as _;
     let mut s = String::from(
-        "file                                   rate   strikes found  med   max  bias |  offs found  med   max  bias (frames)\n",
+        "file                                          rate   strikes found  med   max  bias |  offs found  med   max  bias (frames)\n",
     );
     for (p, r) in rows {
         let name = p.file_name().map_or(p.display().to_string(), |n| {
@@ -103,7 +103,7 @@ pub fn table(rows: &[(PathBuf, Result<EventAgreement, String>)]) -> String {
             Ok(a) => {
                 let _ = writeln!(
                     s,
-                    "{name:<38} {:>5.0}  {:>3}/{:<3}      {:>4.1} {:>5.1} {:>+5.1} | {:>3}/{:<3}   {:>4.1} {:>5.1} {:>+5.1}",
+                    "{name:<45} {:>5.0}  {:>3}/{:<3}      {:>4.1} {:>5.1} {:>+5.1} | {:>3}/{:<3}   {:>4.1} {:>5.1} {:>+5.1}",
                     a.rate_hz,
                     a.matched[0],
                     a.reference[0],
@@ -118,7 +118,7 @@ pub fn table(rows: &[(PathBuf, Result<EventAgreement, String>)]) -> String {
                 );
             }
             Err(e) => {
-                let _ = writeln!(s, "{name:<38} skipped: {e}");
+                let _ = writeln!(s, "{name:<45} skipped: {e}");
             }
         }
     }

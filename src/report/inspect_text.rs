@@ -196,6 +196,9 @@ fn fmt_plan(out: &mut String, p: &crate::capture::cycles::SegmentPlan) {
                 }
             )
         }
+        Some(EventSource::Scans { floor_m }) => {
+            format!("the scans (feet: points within 12 cm of the floor at {floor_m:.3} m)")
+        }
         None => "none".to_string(),
     };
     let strikes = p

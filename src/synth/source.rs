@@ -18,21 +18,84 @@ pub enum MotionSource {
     Bvh(PathBuf),
     /// A dataset segment.
     Segment(PathBuf, usize),
-    /// The locomotion generator.
-    Generator(GaitParams),
+    /// The locomotion generator, with an optional pause.
+    Generator(GaitParams, Option<Pause>),
+}
+
+/// A pause in a generated motion: it slows to a halt mid-stride over [`PAUSE_RAMP_S`] from
+/// `at_s`, holds still for `duration_s`, and speeds up again over [`PAUSE_RAMP_S`] (a time warp of
+/// the same motion, so the feet stay where they are).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pause {
+    /// When it starts slowing down (s from the first frame).
+    pub at_s: f64,
+    /// How long it stands still (s).
+    pub duration_s: f64,
+}
+
+/// Slowing down and speeding up (s).
+pub const PAUSE_RAMP_S: f64 = 0.4;
+
+impl Pause {
+    /// The motion's own time at output time `t`.
+    fn warp(&self, t: f64) -> f64 {
+        let (a, r, d) = (self.at_s, PAUSE_RAMP_S, self.duration_s);
+        if t < a {
+            t
+        } else if t < a + r {
+            let u = t - a;
+            a + u - u * u / (2.0 * r)
+        } else if t < a + r + d {
+            a + r / 2.0
+        } else if t < a + 2.0 * r + d {
+            let u = t - (a + r + d);
+            a + r / 2.0 + u * u / (2.0 * r)
+        } else {
+            t - (r + d)
+        }
+    }
+
+    /// `m` with the pause; gait cycles that overlap it are dropped, later ones delayed.
+    fn apply(&self, m: &Motion, cycles: &[(f64, f64)]) -> (Motion, Vec<(f64, f64)>) {
+        let extra = PAUSE_RAMP_S + self.duration_s;
+        let n = m.len() + (extra * m.rate_hz).round() as usize;
+        let poses: Vec<_> = (0..n)
+            .map(|f| m.pose_at(self.warp(f as f64 / m.rate_hz)))
+            .collect();
+        let out = Motion {
+            rate_hz: m.rate_hz,
+            beta: m.beta,
+            rotations: poses.iter().map(|p| p.rotations).collect(),
+            translation: poses.iter().map(|p| p.translation).collect(),
+        };
+        let kept = cycles
+            .iter()
+            .filter_map(|&(a, b)| {
+                if b <= self.at_s {
+                    Some((a, b))
+                } else if a >= self.at_s + PAUSE_RAMP_S {
+                    Some((a + extra, b + extra))
+                } else {
+                    None
+                }
+            })
+            .collect();
+        (out, kept)
+    }
 }
 
 impl MotionSource {
     /// Parses `FILE.bvh`, `DATASET:INDEX` or `gen:key=value,…` (kind=walk|run,
     /// dir=forward|backward|side_left|side_right, speed=M/S, curvature=1/M,
     /// arms=swing|carry_head|carry_front|handrail_left|handrail_right, swing=AMPLITUDE,
-    /// lean=DEG, style=0..1, subject=N).
+    /// lean=DEG, style=0..1, subject=N, stop=AT_S:DURATION_S).
     ///
     /// # Errors
     /// A message naming what is wrong.
     pub fn parse(text: &str) -> Result<Self, String> {
         if let Some(rest) = text.strip_prefix("gen:").or((text == "gen").then_some("")) {
             let mut p = GaitParams::default();
+            let mut pause = None;
             for kv in rest.split(',').map(str::trim).filter(|s| !s.is_empty()) {
                 let (k, v) = kv
                     .split_once('=')
@@ -89,10 +152,29 @@ impl MotionSource {
                     "subject" => {
                         p.style_seed = v.parse().map_err(|_| format!("subject={v}: an integer"))?
                     }
+                    "stop" => {
+                        let bad = || format!("stop={v}: AT_S:DURATION_S, both ≥ 0 and finite");
+                        let (a, d) = v.split_once(':').ok_or_else(bad)?;
+                        let (a, d): (f64, f64) = (
+                            a.trim().parse().map_err(|_| bad())?,
+                            d.trim().parse().map_err(|_| bad())?,
+                        );
+                        if !(a.is_finite()
+                            && d.is_finite()
+                            && a >= 0.0
+                            && (0.0..=60.0).contains(&d))
+                        {
+                            return Err(bad());
+                        }
+                        pause = Some(Pause {
+                            at_s: a,
+                            duration_s: d,
+                        });
+                    }
                     _ => return Err(format!("unknown generator option {k:?}")),
                 }
             }
-            return Ok(MotionSource::Generator(p));
+            return Ok(MotionSource::Generator(p, pause));
         }
         if text.to_ascii_lowercase().ends_with(".bvh") {
             return Ok(MotionSource::Bvh(PathBuf::from(text)));
@@ -118,7 +200,7 @@ pub fn source_motion(
     beta: [f32; 8],
 ) -> Result<(Motion, Vec<(f64, f64)>), Error> {
     match source {
-        MotionSource::Generator(p) => {
+        MotionSource::Generator(p, pause) => {
             let template = shipped_template()?;
             let g = generate(&template, model, beta, p, 12);
             // Skip the first cycle (the start of the contact simulation); cycles follow.
@@ -131,8 +213,11 @@ pub fn source_motion(
                         (k + 1) as f64 * g.cycle_s as f64,
                     )
                 })
-                .collect();
-            Ok((m, cycles))
+                .collect::<Vec<_>>();
+            Ok(match pause {
+                Some(pause) => pause.apply(&m, &cycles),
+                None => (m, cycles),
+            })
         }
         MotionSource::Bvh(p) => {
             let bvh = crate::io::bvh::read_bvh(p)?;
@@ -218,4 +303,29 @@ pub fn motion_endpoint(
         _ => beta,
     };
     Ok((segment_chi(&src, model, b, text)?, b))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_pause_is_a_continuous_time_warp() {
+        let p = Pause {
+            at_s: 2.0,
+            duration_s: 1.0,
+        };
+        let dt = 1e-3;
+        let mut t = 0.0;
+        while t < 6.0 {
+            let rate = (p.warp(t + dt) - p.warp(t)) / dt;
+            assert!((-1e-9..=1.0 + 1e-6).contains(&rate), "{t}: {rate}");
+            t += dt;
+        }
+        assert_eq!(p.warp(1.0), 1.0);
+        assert!((p.warp(2.6) - 2.2).abs() < 1e-12);
+        assert!((p.warp(5.0) - (5.0 - 1.4)).abs() < 1e-12);
+        assert!(MotionSource::parse("gen:stop=4:1.5").is_ok());
+        assert!(MotionSource::parse("gen:stop=4").is_err());
+    }
 }

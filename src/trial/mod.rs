@@ -14,6 +14,7 @@
 //!                             coloured by their distance to the mesh
 //! ```
 
+mod files;
 pub mod stitch;
 
 use std::path::{Path, PathBuf};
@@ -21,7 +22,7 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::body::model::{BodyModel, JOINT_NAMES, NUM_JOINTS, PARENTS, Pose, SkinWeights};
+use crate::body::model::{BodyModel, JOINT_NAMES, PARENTS, Pose};
 use crate::capture::Capture;
 use crate::capture::align::up_rotation;
 use crate::capture::cycles::SegmentPlan;
@@ -35,6 +36,13 @@ pub use stitch::{TrialFrame, TrialMotion, largest_joint_jump, stitch};
 
 /// Blending priority of a segment that is not a whole gait cycle (see [`stitch`]).
 pub const OTHER_PRIORITY: f64 = 0.1;
+
+/// The rotation from a capture frame with `up` to glTF/BVH axes (Y up, the body facing +Z).
+pub fn to_y_up(up: crate::math::Vec3) -> Mat3 {
+    // Body frame Z up, facing −Y → Y up, facing +Z: (x, y, z) ↦ (x, z, −y).
+    let c = Mat3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0);
+    c * up_rotation(up).transpose()
+}
 
 /// Where the output frame times come from.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -123,33 +131,6 @@ pub struct TrialReport {
     pub bvh_rate_hz: f64,
     /// Joint names (params.npz order).
     pub joint_names: Vec<&'static str>,
-}
-
-/// The rotation from a capture frame with `up` to glTF/BVH axes (Y up, the body facing +Z).
-pub fn to_y_up(up: crate::math::Vec3) -> Mat3 {
-    // Body frame Z up, facing −Y → Y up, facing +Z: (x, y, z) ↦ (x, z, −y).
-    let c = Mat3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0);
-    c * up_rotation(up).transpose()
-}
-
-fn top4(model: &BodyModel) -> Vec<([u16; 4], [f32; 4])> {
-    match &model.weights {
-        SkinWeights::Top4 { indices, weights } => indices
-            .iter()
-            .zip(weights)
-            .map(|(i, w)| (i.map(|x| x as u16), *w))
-            .collect(),
-        SkinWeights::Dense(d) => d
-            .chunks(NUM_JOINTS)
-            .map(|row| {
-                let mut idx: Vec<usize> = (0..NUM_JOINTS).collect();
-                idx.sort_by(|a, b| row[*b].total_cmp(&row[*a]).then(a.cmp(b)));
-                let j: [usize; 4] = [idx[0], idx[1], idx[2], idx[3]];
-                let s: f32 = j.iter().map(|&k| row[k]).sum::<f32>().max(1e-12);
-                (j.map(|k| k as u16), j.map(|k| row[k] / s))
-            })
-            .collect(),
-    }
 }
 
 /// Stitches the fits of a planned trial and writes `out/trial/` (atomically). `clock` gives the
@@ -259,7 +240,7 @@ pub fn write_trial(
             ),
         );
     }
-    let bvh_poses = fill_uncovered(&bvh_times, &bvh_motion);
+    let bvh_poses = files::fill_uncovered(&bvh_times, &bvh_motion);
     let up = to_y_up(cap.calib.up);
     let report = TrialReport {
         dir: out.join("trial"),
@@ -298,8 +279,8 @@ pub fn write_trial(
                 )
             })
             .collect::<Result<Vec<()>, _>>()?;
-        write_params(&tmp.join("params.npz"), &motion, &rest_j)?;
-        let skin = top4(model);
+        files::write_params(&tmp.join("params.npz"), &motion, &rest_j)?;
+        let skin = files::top4(model);
         let times: Vec<f32> = motion
             .frames
             .iter()
@@ -335,142 +316,12 @@ pub fn write_trial(
         write_bytes_atomic(&tmp.join("trial.bvh"), bvh.as_bytes())?;
         crate::report::preview::write_preview(
             &tmp.join("preview.png"),
-            &preview_frames(cap, &motion, model, &rest_v, &rest_j),
-            up_axis(cap.calib.up),
+            &files::preview_frames(cap, &motion, model, &rest_v, &rest_j),
+            files::up_axis(cap.calib.up),
         )?;
         let text = crate::error::to_json_pretty(&report, "trial.json")?;
         write_bytes_atomic(&tmp.join("trial.json"), text.as_bytes())?;
         Ok(())
     })?;
     Ok(report)
-}
-
-/// The capture axis nearest to `up`.
-fn up_axis(up: crate::math::Vec3) -> usize {
-    (0..3)
-        .max_by(|&a, &b| up[a].abs().total_cmp(&up[b].abs()))
-        .unwrap_or(2)
-}
-
-/// Six frames spread over the trial, with their scan points and markers.
-fn preview_frames(
-    cap: &Capture,
-    m: &TrialMotion,
-    model: &BodyModel,
-    rest_v: &[[f32; 3]],
-    rest_j: &[[f32; 3]],
-) -> Vec<crate::report::preview::PreviewFrame> {
-    let n = m.frames.len();
-    let count = n.min(6);
-    let mut picks: Vec<usize> = (0..count)
-        .map(|k| {
-            if count > 1 {
-                k * (n - 1) / (count - 1)
-            } else {
-                0
-            }
-        })
-        .collect();
-    picks.dedup();
-    picks
-        .into_iter()
-        .map(|i| {
-            let f = &m.frames[i];
-            let skel = crate::body::model::forward_kinematics(rest_j, &f.pose);
-            let mesh = crate::body::model::skin(rest_v, &model.weights, &skel);
-            let scan = cap
-                .scans
-                .as_ref()
-                .and_then(|s| s.frames.iter().find(|s| s.index == f.index))
-                .map(|s| s.points.clone())
-                .unwrap_or_default();
-            let markers = cap
-                .markers
-                .as_ref()
-                .and_then(|mk| {
-                    let k = (0..mk.data.num_frames).min_by(|a, b| {
-                        (mk.time_s(*a) - f.time_s)
-                            .abs()
-                            .total_cmp(&(mk.time_s(*b) - f.time_s).abs())
-                    })?;
-                    (((mk.time_s(k) - f.time_s).abs()) < 0.05).then(|| {
-                        (0..mk.labels.len())
-                            .filter(|&j| mk.used[j])
-                            .filter_map(|j| mk.position(k, j))
-                            .collect()
-                    })
-                })
-                .unwrap_or_default();
-            crate::report::preview::PreviewFrame {
-                index: f.index,
-                time_s: f.time_s,
-                mesh,
-                scan,
-                markers,
-            }
-        })
-        .collect()
-}
-
-/// One pose per asked time: a stitched frame, or the previous one where no fit covers it.
-fn fill_uncovered(times: &[(i64, f64)], m: &TrialMotion) -> Vec<Pose> {
-    let mut out = Vec::with_capacity(times.len());
-    let mut it = m.frames.iter().peekable();
-    let mut last = m.frames.first().map(|f| f.pose.clone()).unwrap_or_default();
-    for &(index, _) in times {
-        if let Some(f) = it.peek()
-            && f.index == index
-        {
-            last = f.pose.clone();
-            it.next();
-        }
-        out.push(last.clone());
-    }
-    out
-}
-
-fn write_params(path: &Path, m: &TrialMotion, rest_j: &[[f32; 3]]) -> Result<(), Error> {
-    let n = m.frames.len() as u64;
-    let t: Vec<f32> = m.frames.iter().map(|f| f.time_s as f32).collect();
-    let idx: Vec<f32> = m.frames.iter().map(|f| f.index as f32).collect();
-    let rot: Vec<f32> = m
-        .frames
-        .iter()
-        .flat_map(|f| {
-            f.pose
-                .rotations
-                .iter()
-                .flat_map(|r| (0..3).flat_map(move |i| (0..3).map(move |j| r[(i, j)])))
-                .collect::<Vec<_>>()
-        })
-        .collect();
-    let tr: Vec<f32> = m
-        .frames
-        .iter()
-        .flat_map(|f| f.pose.translation.iter().copied().collect::<Vec<_>>())
-        .collect();
-    let joints: Vec<f32> = m
-        .frames
-        .iter()
-        .flat_map(|f| {
-            crate::body::model::forward_kinematics(rest_j, &f.pose)
-                .joints
-                .iter()
-                .flat_map(|p| [p.x, p.y, p.z])
-                .collect::<Vec<_>>()
-        })
-        .collect();
-    let nj = NUM_JOINTS as u64;
-    crate::io::params::write_npz(
-        path,
-        &[
-            ("time_s", vec![n], &t),
-            ("frame_index", vec![n], &idx),
-            ("rotations", vec![n, nj, 3, 3], &rot),
-            ("translation", vec![n, 3], &tr),
-            ("joints", vec![n, nj, 3], &joints),
-            ("beta", vec![8], &m.beta),
-        ],
-    )?;
-    Ok(())
 }

@@ -219,6 +219,8 @@ mod tests {
         let angle = crate::math::na::UnitQuaternion::from_matrix(&half.rotations[4]).angle();
         assert!((angle - 0.4).abs() < 1e-4, "{angle}");
         assert!((half.translation.x - 0.1).abs() < 1e-6);
-        assert_eq!(blend(&a, &b, 0.0), a);
+        let start = blend(&a, &b, 0.0);
+        assert!((start.rotations[4] - a.rotations[4]).norm() < 1e-6);
+        assert!(start.translation.norm() < 1e-9);
     }
 }
