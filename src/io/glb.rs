@@ -54,7 +54,7 @@ fn view(
     bytes: &[u8],
     target: Option<json::buffer::Target>,
 ) -> json::Index<json::buffer::View> {
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let offset = bin.len();
@@ -136,7 +136,7 @@ pub fn encode_glb(a: &SkinnedAnimation) -> Result<Vec<u8>, String> {
     if a.times_s.len() != a.poses.len() || a.times_s.is_empty() {
         return Err("one pose per keyframe time, at least one, is needed".into());
     }
-    if a.times_s.windows(2).any(|w| !(w[1] > w[0])) || !a.times_s[0].is_finite() {
+    if a.times_s.windows(2).any(|w| w[1].is_nan() || w[1] <= w[0]) || !a.times_s[0].is_finite() {
         return Err("keyframe times must increase".into());
     }
     let finite = a.poses.iter().all(|p| {
@@ -348,7 +348,7 @@ pub fn encode_glb(a: &SkinnedAnimation) -> Result<Vec<u8>, String> {
         nodes: vec![body_node, capture_node],
     });
     root.scene = Some(json::Index::new(0));
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     root.push(json::Buffer {

@@ -230,7 +230,7 @@ pub fn write_trial(
     let n_bvh = ((t1 - t0) / dt + 1e-6).floor() as i64;
     let bvh_times: Vec<(i64, f64)> = (0..=n_bvh).map(|k| (k, t0 + k as f64 * dt)).collect();
     let bvh_motion = stitch(&weighted, model, &bvh_times);
-    if bvh_motion.uncovered.len() > 0 {
+    if !bvh_motion.uncovered.is_empty() {
         warnings.push(
             &src,
             format!(

@@ -32,7 +32,7 @@ pub(super) fn crossing(
     level: f64,
     rising: bool,
 ) -> Option<f64> {
-    if !(level > 0.0) {
+    if level.is_nan() || level <= 0.0 {
         return None;
     }
     let lo = window.0.max(1.0).floor() as usize;
