@@ -22,10 +22,7 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             })?;
             drop(bar);
             print!("{}", complete4d::decoder::eval::table(&rows, n));
-            if let Some(p) = json {
-                let text = complete4d::error::to_json_pretty(&rows, "reconstruction table")?;
-                complete4d::io::atomic::write_bytes_atomic(&p, text.as_bytes())?;
-            }
+            write_json(json, &rows, "reconstruction table")?;
         }
         EvalCmd::Completion {
             dataset,
@@ -53,10 +50,7 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             })?;
             drop(bar);
             print!("{}", table(&results));
-            if let Some(p) = json {
-                let text = complete4d::error::to_json_pretty(&results, "completion results")?;
-                complete4d::io::atomic::write_bytes_atomic(&p, text.as_bytes())?;
-            }
+            write_json(json, &results, "completion results")?;
         }
         EvalCmd::Real {
             decoder,
@@ -91,11 +85,8 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
                 .map(|f| (f.clone(), compare(f).map_err(|e| e.to_string())))
                 .collect();
             print!("{}", table(&rows));
-            if let Some(p) = json {
-                let ok: Vec<_> = rows.iter().filter_map(|r| r.1.as_ref().ok()).collect();
-                let text = complete4d::error::to_json_pretty(&ok, "event agreement")?;
-                complete4d::io::atomic::write_bytes_atomic(&p, text.as_bytes())?;
-            }
+            let ok: Vec<_> = rows.iter().filter_map(|r| r.1.as_ref().ok()).collect();
+            write_json(json, &ok, "event agreement")?;
         }
         EvalCmd::Trial {
             motion,
@@ -133,11 +124,21 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             };
             let r = run(&job, &dec, &model)?;
             print!("{}", table(&r));
-            if let Some(p) = json {
-                let text = complete4d::error::to_json_pretty(&r, "trial evaluation")?;
-                complete4d::io::atomic::write_bytes_atomic(&p, text.as_bytes())?;
-            }
+            write_json(json, &r, "trial evaluation")?;
         }
+    }
+    Ok(())
+}
+
+/// Writes `value` as pretty JSON to `path` when one is given.
+fn write_json<T: serde::Serialize + ?Sized>(
+    path: Option<std::path::PathBuf>,
+    value: &T,
+    what: &str,
+) -> anyhow::Result<()> {
+    if let Some(p) = path {
+        let text = complete4d::error::to_json_pretty(value, what)?;
+        complete4d::io::atomic::write_bytes_atomic(&p, text.as_bytes())?;
     }
     Ok(())
 }

@@ -151,27 +151,36 @@ pub fn detect(tracks: &MarkerTracks, up: Vec3) -> Result<(Vec<GaitEvent>, EventS
         let toe_sig = smooth_scalar(&fill_gaps(&along(Some(toe_pt)), max_gap), sm);
         let heel_speed = speed(tracks, *h, rate);
         let toe_speed = speed(tracks, toe_pt, rate);
-        for f in extrema(&heel_sig, min_gap, true) {
-            let v = STRIKE_SPEED * pelvis_speed(f);
-            let window = (f as f64 - 0.1 * rate, f as f64 + 0.2 * rate);
-            let at = crossing(&heel_speed, window, v, false)
-                .unwrap_or_else(|| refine_time(&heel_sig, f, true));
-            events.push(GaitEvent {
-                foot,
-                kind: EventKind::FootStrike,
-                time_s: tracks.time_s(0) + at / rate,
-            });
-        }
-        for f in extrema(&toe_sig, min_gap, false) {
-            let v = OFF_SPEED * pelvis_speed(f);
-            let window = (f as f64 - 0.15 * rate, f as f64 + 0.2 * rate);
-            let at = crossing(&toe_speed, window, v, true)
-                .unwrap_or_else(|| refine_time(&toe_sig, f, false));
-            events.push(GaitEvent {
-                foot,
-                kind: EventKind::FootOff,
-                time_s: tracks.time_s(0) + at / rate,
-            });
+        // (kind, position signal, speed, its threshold, search window around the extremum).
+        let searches = [
+            (
+                EventKind::FootStrike,
+                &heel_sig,
+                &heel_speed,
+                STRIKE_SPEED,
+                (0.1, 0.2),
+            ),
+            (
+                EventKind::FootOff,
+                &toe_sig,
+                &toe_speed,
+                OFF_SPEED,
+                (0.15, 0.2),
+            ),
+        ];
+        for (kind, sig, spd, level, (before, after)) in searches {
+            let strike = kind == EventKind::FootStrike;
+            for f in extrema(sig, min_gap, strike) {
+                let window = (f as f64 - before * rate, f as f64 + after * rate);
+                // A strike: the heel's speed falls under the level; an off: the toe's rises over.
+                let at = crossing(spd, window, level * pelvis_speed(f), !strike)
+                    .unwrap_or_else(|| refine_time(sig, f, strike));
+                events.push(GaitEvent {
+                    foot,
+                    kind,
+                    time_s: tracks.time_s(0) + at / rate,
+                });
+            }
         }
     }
     sort(&mut events);
