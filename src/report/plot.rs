@@ -74,6 +74,18 @@ fn range(panel: &Panel) -> ((f64, f64), (f64, f64)) {
     ((x0, x1), (y0 - pad, y1 + pad))
 }
 
+/// A tick label that fits the axis: powers of ten for large or small magnitudes (`1e7`), else
+/// at most three decimals without trailing zeros.
+fn short_number(v: f64) -> String {
+    let a = v.abs();
+    if a != 0.0 && !(1e-2..1e4).contains(&a) {
+        return format!("{v:.0e}");
+    }
+    let t = format!("{v:.3}");
+    let t = t.trim_end_matches('0').trim_end_matches('.');
+    if t == "-0" { "0".into() } else { t.to_string() }
+}
+
 /// Draws panels side by side (`columns` per row) into a PNG.
 ///
 /// # Errors
@@ -118,6 +130,7 @@ pub fn line_charts(
                         .configure_mesh()
                         .x_desc(panel.x_label.as_str())
                         .y_desc(panel.y_label.as_str())
+                        .y_label_formatter(&|v: &f64| short_number(*v))
                         .label_style(("sans-serif", 12))
                         .draw()
                         .map_err(|e| e.to_string())?;
@@ -190,5 +203,19 @@ pub fn line_charts(
             let _ = std::fs::remove_file(&tmp);
             Err(werr(m))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::short_number;
+
+    #[test]
+    fn tick_labels_stay_short() {
+        assert_eq!(short_number(1e7), "1e7");
+        assert_eq!(short_number(0.001), "1e-3");
+        assert_eq!(short_number(12.5), "12.5");
+        assert_eq!(short_number(100.0), "100");
+        assert_eq!(short_number(-0.0), "0");
     }
 }
