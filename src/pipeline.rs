@@ -52,15 +52,23 @@ pub struct SegmentOutcome {
     pub seconds: f64,
 }
 
+/// What a fit job did.
+#[derive(Debug, Clone)]
+pub struct FitRun {
+    /// Each segment's outcome.
+    pub segments: Vec<SegmentOutcome>,
+    /// Everything skipped or suspicious.
+    pub warnings: Warnings,
+    /// The stitched trial, when the segments were planned from the whole trial.
+    pub trial: Option<crate::trial::TrialReport>,
+}
+
 /// Runs the job; `progress(i, n, name)` before each segment.
 ///
 /// # Errors
 /// An unreadable capture, a capture without segments, write failures. Segment failures are
 /// reported in the outcomes instead.
-pub fn run_fit(
-    job: &FitJob,
-    progress: &dyn Fn(usize, usize, &str),
-) -> Result<(Vec<SegmentOutcome>, Warnings), Error> {
+pub fn run_fit(job: &FitJob, progress: &dyn Fn(usize, usize, &str)) -> Result<FitRun, Error> {
     let (cap, segments, plan) = load_capture(job)?;
     let device = crate::backend::autodiff_device();
     let decoder: Cvae = crate::decoder::load::load_or_shipped(job.decoder.as_deref(), &device)?;
@@ -111,7 +119,7 @@ pub fn run_fit_with(
     decoder: &Cvae,
     model: &BodyModel,
     progress: &dyn Fn(usize, usize, &str),
-) -> Result<(Vec<SegmentOutcome>, Warnings), Error> {
+) -> Result<FitRun, Error> {
     let (cap, segments, plan) = load_capture(job)?;
     run_fit_loaded(job, &cap, segments, plan, decoder, model, progress)
 }
@@ -124,7 +132,7 @@ fn run_fit_loaded(
     decoder: &Cvae,
     model: &BodyModel,
     progress: &dyn Fn(usize, usize, &str),
-) -> Result<(Vec<SegmentOutcome>, Warnings), Error> {
+) -> Result<FitRun, Error> {
     std::fs::create_dir_all(&job.out).map_err(|source| crate::error::WriteError {
         path: job.out.clone(),
         source,
@@ -169,6 +177,13 @@ fn run_fit_loaded(
         warnings.extend(w);
     }
     let trial = match plan {
+        Some(_) if fits.is_empty() => {
+            warnings.push(
+                job.capture.display().to_string(),
+                "no segment of the trial was fitted: no trial/ output",
+            );
+            None
+        }
         Some(plan) => {
             let failed: Vec<String> = outcomes
                 .iter()
@@ -216,5 +231,9 @@ fn run_fit_loaded(
     let summary = serde_json::json!({ "capture": job.capture, "options": job.options, "segments": outcomes, "trial": trial, "warnings": warnings });
     let text = crate::error::to_json_pretty(&summary, "report.json")?;
     write_bytes_atomic(&job.out.join("report.json"), text.as_bytes())?;
-    Ok((outcomes, warnings))
+    Ok(FitRun {
+        segments: outcomes,
+        warnings,
+        trial,
+    })
 }

@@ -113,7 +113,9 @@ fn a_whole_trial_is_cut_stitched_and_written_as_files_people_open() {
     let device = complete4d::backend::autodiff_device();
     let (decoder, _) = complete4d::decoder::load::shipped(&device).unwrap();
     let model = BodyModel::shipped().unwrap();
-    let (outcomes, _) = run_fit_with(&job, &decoder, &model, &|_, _, _| {}).unwrap();
+    let run = run_fit_with(&job, &decoder, &model, &|_, _, _| {}).unwrap();
+    let outcomes = run.segments;
+    assert!(run.trial.is_some());
     assert!(outcomes.iter().all(|o| o.error.is_none()), "{outcomes:?}");
     let trial = out.join("trial");
     let report: serde_json::Value =

@@ -199,7 +199,7 @@ fn run_entry(
             decoder: None,
             rate_hz: None,
         };
-        let (outcomes, _) = run_fit_with(&job, decoder, model, &|_, _, _| {})?;
+        let outcomes = run_fit_with(&job, decoder, model, &|_, _, _| {})?.segments;
         let failed: Vec<String> = outcomes
             .iter()
             .filter_map(|o| o.error.as_ref().map(|err| format!("{}: {err}", o.name)))

@@ -160,8 +160,9 @@ pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
         },
     };
     let bar = Bar::new("segments", quiet);
-    let (outcomes, _) = run_fit(&job, &|i, n, name| bar.set(i as u64, n as u64, name))?;
+    let run = run_fit(&job, &|i, n, name| bar.set(i as u64, n as u64, name))?;
     drop(bar);
+    let outcomes = run.segments;
     let mut failed = 0;
     for o in &outcomes {
         match (&o.dir, &o.error) {
@@ -179,6 +180,17 @@ pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
                 eprintln!("{}: failed: {}", o.name, e.as_deref().unwrap_or("unknown"));
             }
         }
+    }
+    if let Some(t) = &run.trial {
+        println!(
+            "trial: {} ({} frames, {:.3}-{:.3} s, {} segments; largest joint jump {:.1} mm)",
+            t.dir.display(),
+            t.frames,
+            t.time_range_s[0],
+            t.time_range_s[1],
+            t.segments.len(),
+            t.largest_joint_jump_mm
+        );
     }
     if failed > 0 {
         anyhow::bail!("{failed} of {} segments failed", outcomes.len());

@@ -5,12 +5,13 @@
 //! the truth mesh at every scanner frame (median, 95th percentile, worst), the largest joint jump
 //! between frames against the truth's own, and wall time against the sum of the segment fits.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::Serialize;
 
 use crate::body::model::{BodyModel, Pose};
 use crate::body::phenotype::Phenotype;
+use crate::capture::cycles::SegmentKind;
 use crate::capture::{Capture, CaptureOptions};
 use crate::decoder::model::Cvae;
 use crate::error::Error;
@@ -109,35 +110,30 @@ pub fn run(job: &TrialEvalJob, decoder: &Cvae, model: &BodyModel) -> Result<Tria
         rate_hz: None,
     };
     let t0 = std::time::Instant::now();
-    let (outcomes, _) = run_fit_with(&fit_job, decoder, model, &|i, n, name| {
+    let run = run_fit_with(&fit_job, decoder, model, &|i, n, name| {
         tracing::info!("segment {}/{n}: {name}", i + 1);
     })?;
+    let outcomes = &run.segments;
     let wall = t0.elapsed().as_secs_f64();
     let seg_sum: f64 = outcomes.iter().map(|o| o.seconds).sum();
-    let report: serde_json::Value = read_json(&out.join("trial").join("trial.json"))?;
-    let segments: Vec<(String, f64, f64)> = report["plan"]["segments"]
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .map(|s| {
-                    let g = &s["segment"];
-                    (
-                        g["name"].as_str().unwrap_or("").to_string(),
-                        g["start_s"].as_f64().unwrap_or(f64::NAN),
-                        g["end_s"].as_f64().unwrap_or(f64::NAN),
-                    )
-                })
-                .collect()
+    let report = run.trial.as_ref().ok_or_else(|| {
+        crate::error::CaptureError::format(&cap_dir, "", "no segment was fitted: no trial output")
+    })?;
+    let segments: Vec<(String, f64, f64)> = report
+        .plan
+        .segments
+        .iter()
+        .map(|s| (s.segment.name.clone(), s.segment.start_s, s.segment.end_s))
+        .collect();
+    let cycle_starts: Vec<f64> = report
+        .plan
+        .segments
+        .iter()
+        .filter_map(|s| match s.kind {
+            SegmentKind::Cycle { strikes, .. } => Some(strikes[0]),
+            SegmentKind::Other => None,
         })
-        .unwrap_or_default();
-    let cycle_starts: Vec<f64> = report["plan"]["segments"]
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|s| s["kind"]["cycle"]["strikes"][0].as_f64())
-                .collect()
-        })
-        .unwrap_or_default();
+        .collect();
     let cycle_start_offsets_ms = truth_cycles
         .iter()
         .map(|c| {
@@ -200,20 +196,13 @@ pub fn run(job: &TrialEvalJob, decoder: &Cvae, model: &BodyModel) -> Result<Tria
         vertex_error_mm: [q(0.5), q(0.95), worst.0],
         worst_frame_s: worst.1,
         largest_jump_mm: [
-            report["largest_joint_jump_mm"].as_f64().unwrap_or(f64::NAN),
+            report.largest_joint_jump_mm,
             truth_jump,
-            report["largest_seam_jump_mm"].as_f64().unwrap_or(f64::NAN),
+            report.largest_seam_jump_mm,
         ],
         wall_s: [wall, seg_sum],
         per_frame: errors.iter().map(|&(e, t)| [t, e]).collect(),
     })
-}
-
-fn read_json(path: &Path) -> Result<serde_json::Value, Error> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| crate::error::CaptureError::format(path, "", e.to_string()))?;
-    serde_json::from_str(&text)
-        .map_err(|e| crate::error::CaptureError::format(path, "", e.to_string()).into())
 }
 
 /// The summary table.
