@@ -5,7 +5,7 @@
 //! A cycle runs from one foot strike of the reference foot (the one with more strikes) to its
 //! next, when the two are [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`] apart; each segment is widened by
 //! [`OVERLAP_S`] on both sides so that consecutive fits share frames to blend. What no cycle
-//! covers is cut into equal parts of at most [`STRETCH_S`] (at least the decoder's 0.3 s).
+//! covers is cut into equal parts of about [`STRETCH_S`], each at least [`MIN_PART_S`] long.
 //! Without markers, the trial is cut into such parts throughout (reported).
 
 use serde::Serialize;
@@ -29,8 +29,10 @@ pub const ABSORB_S: f64 = 0.1;
 /// cycle from the start (up to the end), overlapping that cycle: the decoder fits whole cycles
 /// far better than fractions of one.
 pub const EDGE_S: f64 = 0.6;
-/// Longest non-gait segment (s).
+/// Length of the parts a non-gait stretch is cut into (s; the nearest count of parts).
 pub const STRETCH_S: f64 = 1.2;
+/// Shortest part that is not a cycle (s), widened into its neighbours when shorter.
+pub const MIN_PART_S: f64 = 1.0;
 
 /// Why a segment is there.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -260,6 +262,13 @@ fn cover(lo: f64, hi: f64, cycles: &[(Foot, f64, f64)]) -> Result<Vec<PlannedSeg
                 s += extra;
                 e -= extra;
             }
+            // A part that is not a cycle spans at least MIN_PART_S (the decoder fits whole
+            // cycles, not fractions), reaching into its neighbours, which outrank it.
+            let min = if kind == SegmentKind::Other {
+                MIN_PART_S.max(min)
+            } else {
+                min
+            };
             if e - s < min {
                 let c = 0.5 * (s + e);
                 s = (c - min / 2.0).max(lo);
@@ -278,9 +287,9 @@ fn cover(lo: f64, hi: f64, cycles: &[(Foot, f64, f64)]) -> Result<Vec<PlannedSeg
         .collect()
 }
 
-/// `[a, b]` in equal parts of at most [`STRETCH_S`].
+/// `[a, b]` in equal parts of about [`STRETCH_S`] (the nearest count).
 fn stretch(a: f64, b: f64, out: &mut Vec<(f64, f64, SegmentKind)>) {
-    let k = ((b - a) / STRETCH_S).ceil().max(1.0) as usize;
+    let k = ((b - a) / STRETCH_S).round().max(1.0) as usize;
     let d = (b - a) / k as f64;
     for i in 0..k {
         out.push((a + i as f64 * d, a + (i + 1) as f64 * d, SegmentKind::Other));
@@ -337,10 +346,11 @@ mod tests {
             .filter(|s| s.segment.end_s < 6.5)
             .collect();
         assert_eq!(stop.len(), 3);
-        // 0.7 s after the last strike: a part of its own.
+        // 0.7 s after the last strike: a part of its own, widened to 1 s into the cycle.
         let last = segs.last().expect("segments");
         assert_eq!(last.kind, SegmentKind::Other);
-        assert!((last.segment.duration_s() - 0.8).abs() < 1e-9);
+        assert!((last.segment.start_s - 7.0).abs() < 1e-9, "{last:?}");
+        assert!((last.segment.duration_s() - MIN_PART_S).abs() < 1e-9);
         // 0.4 s after it: a window of one cycle (1.1 s) up to the end, plus the overlap.
         let segs = cover(0.0, 7.7, &c).expect("plan");
         let last = segs.last().expect("segments");

@@ -7,8 +7,10 @@ use crate::body::model::{BodyModel, NUM_JOINTS, Pose, SkinWeights};
 use crate::capture::Capture;
 use crate::error::Error;
 
+/// Four (joint, weight) pairs per vertex for glTF; an unused slot (weight 0) names joint 0, as
+/// glTF validators expect.
 pub(super) fn top4(model: &BodyModel) -> Vec<([u16; 4], [f32; 4])> {
-    match &model.weights {
+    let pairs: Vec<([u16; 4], [f32; 4])> = match &model.weights {
         SkinWeights::Top4 { indices, weights } => indices
             .iter()
             .zip(weights)
@@ -24,7 +26,16 @@ pub(super) fn top4(model: &BodyModel) -> Vec<([u16; 4], [f32; 4])> {
                 (j.map(|k| k as u16), j.map(|k| row[k] / s))
             })
             .collect(),
-    }
+    };
+    pairs
+        .into_iter()
+        .map(|(j, w)| {
+            (
+                std::array::from_fn(|k| if w[k] == 0.0 { 0 } else { j[k] }),
+                w,
+            )
+        })
+        .collect()
 }
 
 /// The capture axis nearest to `up`.
