@@ -5,7 +5,7 @@
 //! A cycle runs from one foot strike of the reference foot (the one with more strikes) to its
 //! next, when the two are [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`] apart; each segment is widened by
 //! [`OVERLAP_S`] on both sides so that consecutive fits share frames to blend. What no cycle
-//! covers is cut into equal parts of about [`STRETCH_S`], each at least [`MIN_PART_S`] long.
+//! covers is cut into equal parts of at most [`STRETCH_S`], each at least [`MIN_PART_S`] long.
 //! Without markers, the trial is cut into such parts throughout (reported).
 
 use serde::Serialize;
@@ -29,7 +29,8 @@ pub const ABSORB_S: f64 = 0.1;
 /// cycle from the start (up to the end), overlapping that cycle: the decoder fits whole cycles
 /// far better than fractions of one.
 pub const EDGE_S: f64 = 0.6;
-/// Length of the parts a non-gait stretch is cut into (s; the nearest count of parts).
+/// Longest part a non-gait stretch is cut into (s): on a simulated 1.5 s stop, parts of 1.15 s
+/// fitted at 25 mm marker residual, parts of 1.38 s at 33 mm.
 pub const STRETCH_S: f64 = 1.2;
 /// Shortest part that is not a cycle (s), widened into its neighbours when shorter.
 pub const MIN_PART_S: f64 = 1.0;
@@ -287,9 +288,9 @@ fn cover(lo: f64, hi: f64, cycles: &[(Foot, f64, f64)]) -> Result<Vec<PlannedSeg
         .collect()
 }
 
-/// `[a, b]` in equal parts of about [`STRETCH_S`] (the nearest count).
+/// `[a, b]` in equal parts of at most [`STRETCH_S`] (up to [`OVERLAP_S`] more for one part).
 fn stretch(a: f64, b: f64, out: &mut Vec<(f64, f64, SegmentKind)>) {
-    let k = ((b - a) / STRETCH_S).round().max(1.0) as usize;
+    let k = ((b - a - OVERLAP_S) / STRETCH_S).ceil().max(1.0) as usize;
     let d = (b - a) / k as f64;
     for i in 0..k {
         out.push((a + i as f64 * d, a + (i + 1) as f64 * d, SegmentKind::Other));
