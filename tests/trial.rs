@@ -266,3 +266,29 @@ fn a_whole_trial_is_cut_stitched_and_written_as_files_people_open() {
     }
     assert_eq!(PARENTS.len(), names.len());
 }
+
+#[test]
+fn inspect_lists_the_segments_fit_would_use_and_why() {
+    let out = crate::common::bin()
+        .args(["-q", "inspect"])
+        .arg(fixture("c3d/vicon_zerowire.c3d"))
+        .assert()
+        .success()
+        .get_output()
+        .stdout
+        .clone();
+    let text = String::from_utf8(out).unwrap();
+    assert!(text.contains("from the C3D EVENT group"), "{text}");
+    assert!(text.contains("gait cycle, left foot strikes at"), "{text}");
+    let json = crate::common::bin()
+        .args(["-q", "inspect", "--json"])
+        .arg(fixture("c3d/vicon_zerowire.c3d"))
+        .assert()
+        .success()
+        .get_output()
+        .stdout
+        .clone();
+    let v: serde_json::Value = serde_json::from_slice(&json).unwrap();
+    assert_eq!(v["plan"]["source"]["source"], "c3d_events");
+    assert!(v["plan"]["segments"].as_array().unwrap().len() >= 2);
+}
