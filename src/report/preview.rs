@@ -1,5 +1,5 @@
 //! `trial/preview.png`: a filmstrip of the completed motion to look at first. Every Nth frame of
-//! the stitched trial from the front (capture x, up) and the side (capture y, up): the mesh in
+//! the stitched trial in the capture's two vertical axis planes (x–up and y–up): the mesh in
 //! grey, the frame's scan points and markers over it coloured by their distance to the mesh
 //! (green < 10 mm, yellow < 25 mm, orange < 50 mm, red beyond; markers sit 1–2 cm off the skin),
 //! so one sees at a glance where and when the fit is off.
@@ -39,7 +39,17 @@ const BINS: [(f32, (u8, u8, u8), &str); 4] = [
 /// [`WriteError`].
 pub fn write_preview(path: &Path, frames: &[PreviewFrame], up: usize) -> Result<(), WriteError> {
     let horizontal: Vec<usize> = (0..3).filter(|&a| a != up).collect();
-    let views = [("front", horizontal[0]), ("side", horizontal[1])];
+    let name = |a: usize| ["x", "y", "z"][a];
+    let views = [
+        (
+            format!("{}-{}", name(horizontal[0]), name(up)),
+            horizontal[0],
+        ),
+        (
+            format!("{}-{}", name(horizontal[1]), name(up)),
+            horizontal[1],
+        ),
+    ];
     let mut panels = Vec::new();
     for (view, a) in views {
         // One scale for every frame of a view: the frame's own centre, the largest extent.

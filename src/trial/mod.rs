@@ -10,7 +10,7 @@
 //!   trial.glb                 the animated skinned body (glTF 2.0, opens in Blender and viewers)
 //!   trial.bvh                 the skeleton animation (MotionBuilder joint names, cm, Y up)
 //!   trial.json                frames, segments, shape spread, largest joint jump, what was left out
-//!   preview.png               a filmstrip: six frames front and side, scan points and markers
+//!   preview.png               a filmstrip: six frames in the x–up and y–up planes, scan points and markers
 //!                             coloured by their distance to the mesh
 //! ```
 
