@@ -5,7 +5,8 @@
 //! as in the seed) as long as that frame is within half a scanner period of the slot; a sparser
 //! capture (or `frames`) leaves slots empty, and each frame fills only the slot nearest to it. Markers: each filled slot (or every slot, for markers-only data) takes, per
 //! marker, the linear interpolation of the two samples around the slot time when both exist
-//! (the nearest one within half a mocap period otherwise).
+//! (the nearest one within half a mocap period otherwise; across a gap of at most
+//! [`MAX_MARKER_GAP_S`], the samples on both sides of it).
 
 use std::collections::BTreeMap;
 
@@ -78,6 +79,11 @@ impl SlotData {
     }
 }
 
+/// A gap in a marker's samples up to this long (s) is bridged linearly at the slots inside it:
+/// a slot left without its marker lags behind its neighbours in the per-slot refinement (a
+/// 20 ms wrist gap made a 217 mm jump between two slots).
+pub const MAX_MARKER_GAP_S: f64 = 0.1;
+
 fn marker_at(m: &MarkerTracks, j: usize, t: f64) -> Option<[f32; 3]> {
     let n = m.data.num_frames;
     if n == 0 {
@@ -91,15 +97,28 @@ fn marker_at(m: &MarkerTracks, j: usize, t: f64) -> Option<[f32; 3]> {
     let i0 = (i.max(0.0) as usize).min(n - 1);
     let i1 = (i0 + 1).min(n - 1);
     let f = (x - i0 as f64).clamp(0.0, 1.0) as f32;
-    match (m.position(i0, j), m.position(i1, j)) {
-        (Some(a), Some(b)) => Some([
+    let lerp = |a: [f32; 3], b: [f32; 3], f: f32| {
+        [
             a[0] + (b[0] - a[0]) * f,
             a[1] + (b[1] - a[1]) * f,
             a[2] + (b[2] - a[2]) * f,
-        ]),
+        ]
+    };
+    match (m.position(i0, j), m.position(i1, j)) {
+        (Some(a), Some(b)) => Some(lerp(a, b, f)),
         (Some(a), None) if f <= 0.5 => Some(a),
         (None, Some(b)) if f >= 0.5 => Some(b),
-        _ => None,
+        _ => {
+            // Inside a gap: the samples on both sides, when the gap is short.
+            let reach = (MAX_MARKER_GAP_S * m.data.rate_hz).floor() as usize + 1;
+            let lo = (0..=i0.min(reach)).map(|k| i0 - k).find(|&k| m.position(k, j).is_some())?;
+            let hi = (i1..n.min(i1 + reach + 1)).find(|&k| m.position(k, j).is_some())?;
+            if hi <= lo || (hi - lo) as f64 > MAX_MARKER_GAP_S * m.data.rate_hz + 1.0 {
+                return None;
+            }
+            let (a, b) = (m.position(lo, j)?, m.position(hi, j)?);
+            Some(lerp(a, b, ((x - lo as f64) / (hi - lo) as f64).clamp(0.0, 1.0) as f32))
+        }
     }
 }
 
