@@ -111,13 +111,19 @@ fn marker_at(m: &MarkerTracks, j: usize, t: f64) -> Option<[f32; 3]> {
         _ => {
             // Inside a gap: the samples on both sides, when the gap is short.
             let reach = (MAX_MARKER_GAP_S * m.data.rate_hz).floor() as usize + 1;
-            let lo = (0..=i0.min(reach)).map(|k| i0 - k).find(|&k| m.position(k, j).is_some())?;
+            let lo = (0..=i0.min(reach))
+                .map(|k| i0 - k)
+                .find(|&k| m.position(k, j).is_some())?;
             let hi = (i1..n.min(i1 + reach + 1)).find(|&k| m.position(k, j).is_some())?;
             if hi <= lo || (hi - lo) as f64 > MAX_MARKER_GAP_S * m.data.rate_hz + 1.0 {
                 return None;
             }
             let (a, b) = (m.position(lo, j)?, m.position(hi, j)?);
-            Some(lerp(a, b, ((x - lo as f64) / (hi - lo) as f64).clamp(0.0, 1.0) as f32))
+            Some(lerp(
+                a,
+                b,
+                ((x - lo as f64) / (hi - lo) as f64).clamp(0.0, 1.0) as f32,
+            ))
         }
     }
 }
@@ -294,4 +300,51 @@ pub fn resample_segment(
         );
     }
     Ok(data)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::io::c3d::parse_c3d;
+    use crate::io::c3d_write::{C3dMarkers, encode_c3d};
+
+    /// One marker moving along x at 1 m/s, 100 Hz, with the samples in `gaps` missing.
+    fn tracks(gaps: std::ops::Range<usize>) -> MarkerTracks {
+        let n = 40;
+        let labels = vec!["RWRI".to_string()];
+        let positions: Vec<[f32; 3]> = (0..n).map(|f| [f as f32 * 0.01, 0.0, 1.0]).collect();
+        let valid: Vec<bool> = (0..n).map(|f| !gaps.contains(&f)).collect();
+        let bytes = encode_c3d(&C3dMarkers {
+            labels: &labels,
+            positions_m: &positions,
+            valid: &valid,
+            rate_hz: 100.0,
+            first_frame: 1,
+            company: "test",
+            software: "test",
+        })
+        .expect("encode");
+        let data = parse_c3d(&bytes, std::path::Path::new("mem.c3d")).expect("parse");
+        let positions_m = data.positions_m.clone();
+        MarkerTracks {
+            labels: data.labels.clone(),
+            used: vec![true],
+            positions_m,
+            time_offset_s: 0.0,
+            data,
+        }
+    }
+
+    #[test]
+    fn short_marker_gaps_are_bridged_and_long_ones_left_open() {
+        // Samples 10 and 11 missing: a slot at 0.105 s lies between 9 and 12.
+        let m = tracks(10..12);
+        let p = marker_at(&m, 0, 0.105).expect("bridged");
+        assert!((p[0] - 0.105).abs() < 1e-4, "{p:?}");
+        // 15 samples missing (0.15 s): no observation inside.
+        let m = tracks(10..25);
+        assert!(marker_at(&m, 0, 0.175).is_none());
+        // Next to a present sample the nearest one is used.
+        assert!(marker_at(&m, 0, 0.092).is_some());
+    }
 }
