@@ -5,7 +5,7 @@ use std::path::Path;
 
 use complete4d::body::BodyModel;
 use complete4d::body::model::{JOINT_NAMES, PARENTS, Pose, forward_kinematics};
-use complete4d::capture::cycles::{SegmentKind, plan};
+use complete4d::capture::cycles::plan;
 use complete4d::capture::resample::DataSelection;
 use complete4d::fit::FitOptions;
 use complete4d::math::{Mat3, Vec3, na};
@@ -64,14 +64,7 @@ fn a_whole_trial_is_cut_stitched_and_written_as_files_people_open() {
     // The plan: gait cycles from the foot markers whose strikes match the truth cycles.
     let cap = Capture::load(&cap_dir, &CaptureOptions::default()).unwrap();
     let p = plan(&cap).unwrap();
-    let starts: Vec<f64> = p
-        .segments
-        .iter()
-        .filter_map(|s| match s.kind {
-            SegmentKind::Cycle { strikes, .. } => Some(strikes[0]),
-            SegmentKind::Other => None,
-        })
-        .collect();
+    let starts = p.cycle_starts();
     assert!(starts.len() >= 2, "{p:?}");
     for c in &truth_cycles {
         if c.start_s > p.range_s[0] + 0.3 && c.end_s < p.range_s[1] - 0.3 {
@@ -269,26 +262,21 @@ fn a_whole_trial_is_cut_stitched_and_written_as_files_people_open() {
 
 #[test]
 fn inspect_lists_the_segments_fit_would_use_and_why() {
-    let out = crate::common::bin()
-        .args(["-q", "inspect"])
-        .arg(fixture("c3d/vicon_zerowire.c3d"))
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    let text = String::from_utf8(out).unwrap();
+    let inspect = |extra: &[&str]| -> Vec<u8> {
+        crate::common::bin()
+            .args(["-q", "inspect"])
+            .args(extra)
+            .arg(fixture("c3d/vicon_zerowire.c3d"))
+            .assert()
+            .success()
+            .get_output()
+            .stdout
+            .clone()
+    };
+    let text = String::from_utf8(inspect(&[])).unwrap();
     assert!(text.contains("from the C3D EVENT group"), "{text}");
     assert!(text.contains("gait cycle, left foot strikes at"), "{text}");
-    let json = crate::common::bin()
-        .args(["-q", "inspect", "--json"])
-        .arg(fixture("c3d/vicon_zerowire.c3d"))
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    let v: serde_json::Value = serde_json::from_slice(&json).unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&inspect(&["--json"])).unwrap();
     assert_eq!(v["plan"]["source"]["source"], "c3d_events");
     assert!(v["plan"]["segments"].as_array().unwrap().len() >= 2);
 }

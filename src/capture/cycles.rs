@@ -74,6 +74,19 @@ pub struct SegmentPlan {
     pub notes: Vec<String>,
 }
 
+impl SegmentPlan {
+    /// The first strike of each planned gait cycle (s).
+    pub fn cycle_starts(&self) -> Vec<f64> {
+        self.segments
+            .iter()
+            .filter_map(|s| match s.kind {
+                SegmentKind::Cycle { strikes, .. } => Some(strikes[0]),
+                SegmentKind::Other => None,
+            })
+            .collect()
+    }
+}
+
 /// Plans the segments of a capture (see the module text).
 ///
 /// # Errors

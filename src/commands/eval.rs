@@ -35,15 +35,7 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             tuning,
         } => {
             use complete4d::eval::completion::{run, table};
-            let base = tuned(
-                &tuning,
-                FitOptions {
-                    seed,
-                    ..Default::default()
-                },
-            )?;
-            let device = complete4d::backend::autodiff_device();
-            let dec = complete4d::decoder::load::load_or_shipped(decoder.as_deref(), &device)?;
+            let (base, dec) = seeded(&tuning, seed, decoder.as_deref())?;
             let bar = Bar::new("fits", quiet);
             let results = run(&dataset, count, &grid.0, &dec, &work, &base, &|i, n| {
                 bar.set(i as u64, n as u64, "")
@@ -103,15 +95,7 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             let motion = complete4d::synth::MotionSource::parse(&motion)
                 .map_err(super::UsageError)
                 .context("--motion")?;
-            let options = tuned(
-                &tuning,
-                FitOptions {
-                    seed,
-                    ..Default::default()
-                },
-            )?;
-            let device = complete4d::backend::autodiff_device();
-            let dec = complete4d::decoder::load::load_or_shipped(decoder.as_deref(), &device)?;
+            let (options, dec) = seeded(&tuning, seed, decoder.as_deref())?;
             let model = complete4d::body::model::BodyModel::shipped()?;
             let job = TrialEvalJob {
                 motion,
@@ -141,4 +125,22 @@ fn write_json<T: serde::Serialize + ?Sized>(
         complete4d::io::atomic::write_bytes_atomic(&p, text.as_bytes())?;
     }
     Ok(())
+}
+
+/// The fit options of the tuning flags with `seed`, and the decoder (given or shipped).
+fn seeded(
+    tuning: &crate::cli::TuningArgs,
+    seed: u64,
+    decoder: Option<&std::path::Path>,
+) -> anyhow::Result<(FitOptions, complete4d::decoder::model::Cvae)> {
+    let options = tuned(
+        tuning,
+        FitOptions {
+            seed,
+            ..Default::default()
+        },
+    )?;
+    let device = complete4d::backend::autodiff_device();
+    let dec = complete4d::decoder::load::load_or_shipped(decoder, &device)?;
+    Ok((options, dec))
 }

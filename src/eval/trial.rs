@@ -11,7 +11,6 @@ use serde::Serialize;
 
 use crate::body::model::{BodyModel, Pose};
 use crate::body::phenotype::Phenotype;
-use crate::capture::cycles::SegmentKind;
 use crate::capture::{Capture, CaptureOptions};
 use crate::decoder::model::Cvae;
 use crate::error::Error;
@@ -125,15 +124,7 @@ pub fn run(job: &TrialEvalJob, decoder: &Cvae, model: &BodyModel) -> Result<Tria
         .iter()
         .map(|s| (s.segment.name.clone(), s.segment.start_s, s.segment.end_s))
         .collect();
-    let cycle_starts: Vec<f64> = report
-        .plan
-        .segments
-        .iter()
-        .filter_map(|s| match s.kind {
-            SegmentKind::Cycle { strikes, .. } => Some(strikes[0]),
-            SegmentKind::Other => None,
-        })
-        .collect();
+    let cycle_starts = report.plan.cycle_starts();
     let cycle_start_offsets_ms = truth_cycles
         .iter()
         .map(|c| {
