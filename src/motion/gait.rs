@@ -39,89 +39,9 @@ use crate::motion::chi::{MAX_DURATION_S, MIN_DURATION_S};
 use crate::motion::clip::{Motion, SolePoints, rot_z};
 use crate::motion::feet::plant_feet;
 
+use crate::motion::gait_arms::{ArmAxes, apply_arms};
+pub use crate::motion::gait_params::{ArmStyle, Direction, GaitKind, GaitParams, random_params};
 pub use crate::motion::gait_template::{GaitTemplate, ORDER, shipped_template};
-
-/// Walking or running.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum GaitKind {
-    /// Walking (double support, no flight).
-    Walk,
-    /// Running or jogging (flight phase).
-    Run,
-}
-
-/// Direction of travel relative to the body.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Direction {
-    /// Facing the direction of travel.
-    Forward,
-    /// Walking backwards.
-    Backward,
-    /// Sidestepping to the left.
-    SideLeft,
-    /// Sidestepping to the right.
-    SideRight,
-}
-
-/// What the arms do.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ArmStyle {
-    /// Free swing, amplitude factor (1 = the template's).
-    Swing(f32),
-    /// Both hands holding an object on the head.
-    CarryHead,
-    /// Both hands holding an object in front of the body.
-    CarryFront,
-    /// Left hand on a handrail.
-    HandrailLeft,
-    /// Right hand on a handrail.
-    HandrailRight,
-}
-
-/// Generator controls.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct GaitParams {
-    /// Walking or running.
-    pub kind: GaitKind,
-    /// Direction of travel.
-    pub direction: Direction,
-    /// Speed (m/s), 0.4–4.
-    pub speed_m_s: f32,
-    /// Path curvature (1/m), positive turns left.
-    pub curvature_per_m: f32,
-    /// Arms.
-    pub arms: ArmStyle,
-    /// Forward trunk lean (degrees).
-    pub trunk_lean_deg: f32,
-    /// Left/right amplitude asymmetry (0 = symmetric, 0.3 = left 30 % larger).
-    pub asymmetry: f32,
-    /// Amount of per-subject style noise (0–1).
-    pub style: f32,
-    /// Seed of the style noise.
-    pub style_seed: u64,
-    /// Cycle-duration factor on the speed–cadence relation (1 = normative).
-    pub cadence_factor: f32,
-}
-
-impl Default for GaitParams {
-    fn default() -> Self {
-        Self {
-            kind: GaitKind::Walk,
-            direction: Direction::Forward,
-            speed_m_s: 1.3,
-            curvature_per_m: 0.0,
-            arms: ArmStyle::Swing(1.0),
-            trunk_lean_deg: 0.0,
-            asymmetry: 0.0,
-            style: 0.0,
-            style_seed: 0,
-            cadence_factor: 1.0,
-        }
-    }
-}
 
 pub(crate) fn wrap(a: f32) -> f32 {
     let t = std::f32::consts::TAU;
@@ -150,26 +70,8 @@ impl Style {
     }
 }
 
-/// Rest-skeleton axes the arm styles rotate about.
-struct ArmAxes {
-    /// Elbow flexion axis per side (left, right), in rest world axes.
-    elbow: [Vec3; 2],
-}
-
-impl ArmAxes {
-    fn of(model: &BodyModel, beta: &[f32; 8]) -> Self {
-        let (_, j) = model.rest(beta);
-        let v = |i: usize| Vec3::from(j[i]);
-        let axis = |s: usize, e: usize, w: usize, sign: f32| {
-            (v(e) - v(s)).cross(&(v(w) - v(e))).normalize() * sign
-        };
-        Self {
-            elbow: [axis(16, 18, 20, 1.0), axis(17, 19, 21, -1.0)],
-        }
-    }
-}
-
-fn rv(x: f32, y: f32, z: f32) -> Vec3 {
+/// A rotation vector from angles in degrees.
+pub(crate) fn rv(x: f32, y: f32, z: f32) -> Vec3 {
     Vec3::new(x.to_radians(), y.to_radians(), z.to_radians())
 }
 
@@ -510,46 +412,6 @@ fn fill_flight(z: &mut [f32], dt: f32) {
     }
 }
 
-fn apply_arms(
-    r: &mut [Vec3; NUM_JOINTS],
-    style: ArmStyle,
-    template: &GaitTemplate,
-    axes: &ArmAxes,
-) {
-    let hold = |r: &mut [Vec3; NUM_JOINTS], j: usize, v: Vec3| r[j] = v;
-    match style {
-        ArmStyle::Swing(a) => {
-            for j in [13usize, 14, 16, 17, 18, 19, 20, 21] {
-                let m = template.mean(j);
-                r[j] = m + (r[j] - m) * a;
-            }
-        }
-        ArmStyle::CarryHead => {
-            // Upper arms raised in the frontal plane, elbows bent so the hands meet above the head.
-            hold(r, 16, rv(0.0, -125.0, 0.0));
-            hold(r, 17, rv(0.0, 125.0, 0.0));
-            r[18] = axes.elbow[0] * 60f32.to_radians();
-            r[19] = axes.elbow[1] * 60f32.to_radians();
-            r[13] = rv(0.0, -10.0, 0.0);
-            r[14] = rv(0.0, 10.0, 0.0);
-        }
-        ArmStyle::CarryFront => {
-            hold(r, 16, rv(-30.0, 25.0, 0.0));
-            hold(r, 17, rv(-30.0, -25.0, 0.0));
-            r[18] = axes.elbow[0] * 45f32.to_radians();
-            r[19] = axes.elbow[1] * 45f32.to_radians();
-        }
-        ArmStyle::HandrailLeft => {
-            hold(r, 16, rv(-15.0, -20.0, 0.0));
-            r[18] = axes.elbow[0] * 20f32.to_radians();
-        }
-        ArmStyle::HandrailRight => {
-            hold(r, 17, rv(-15.0, 20.0, 0.0));
-            r[19] = axes.elbow[1] * 20f32.to_radians();
-        }
-    }
-}
-
 /// Stance-foot skating: for each foot, the horizontal distance its heel and ball points travel
 /// while they are in contact (within `contact_m` of the floor at two consecutive frames), per
 /// cycle of `cycle_s`, in mm.
@@ -582,58 +444,6 @@ pub fn template_pose(template: &GaitTemplate, phase: f32) -> Pose {
     Pose {
         rotations: std::array::from_fn(|j| matrix_from_axis_angle(&template.rotvec(j, phase))),
         translation: Vec3::zeros(),
-    }
-}
-
-/// Random controls covering the training distribution.
-pub fn random_params(rng: &mut ChaCha8Rng) -> GaitParams {
-    let u = |rng: &mut ChaCha8Rng, a: f32, b: f32| a + (b - a) * rng.random::<f32>();
-    let pick = rng.random::<f32>();
-    let (kind, direction, speed) = if pick < 0.45 {
-        (GaitKind::Walk, Direction::Forward, u(rng, 0.4, 2.2))
-    } else if pick < 0.55 {
-        (GaitKind::Walk, Direction::Backward, u(rng, 0.4, 1.4))
-    } else if pick < 0.65 {
-        (
-            GaitKind::Walk,
-            if rng.random::<bool>() {
-                Direction::SideLeft
-            } else {
-                Direction::SideRight
-            },
-            u(rng, 0.3, 1.0),
-        )
-    } else {
-        (GaitKind::Run, Direction::Forward, u(rng, 2.0, 4.0))
-    };
-    let curvature = if rng.random::<f32>() < 0.35 {
-        u(rng, -0.6, 0.6)
-    } else {
-        0.0
-    };
-    let a = rng.random::<f32>();
-    let arms = if a < 0.7 {
-        ArmStyle::Swing(u(rng, 0.2, 1.6))
-    } else if a < 0.78 {
-        ArmStyle::CarryHead
-    } else if a < 0.88 {
-        ArmStyle::CarryFront
-    } else if a < 0.94 {
-        ArmStyle::HandrailLeft
-    } else {
-        ArmStyle::HandrailRight
-    };
-    GaitParams {
-        kind,
-        direction,
-        speed_m_s: speed,
-        curvature_per_m: curvature,
-        arms,
-        trunk_lean_deg: u(rng, -4.0, 10.0),
-        asymmetry: u(rng, -0.15, 0.15),
-        style: u(rng, 0.0, 1.0),
-        style_seed: rng.random(),
-        cadence_factor: u(rng, 0.85, 1.15),
     }
 }
 

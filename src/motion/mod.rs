@@ -7,6 +7,8 @@ pub mod dataset;
 mod dataset_stats;
 pub mod feet;
 pub mod gait;
+mod gait_arms;
+mod gait_params;
 mod gait_template;
 mod real_clips;
 pub mod retarget;

@@ -18,16 +18,18 @@
 //! Sample `k` (0-based in the file) is at `(first_frame − 1 + k) / rate_hz` on the C3D clock.
 //! Writing goes through c3dio (see `synth`), which is also this reader's test oracle.
 
+mod data;
 mod events;
 mod params;
+mod points;
 
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::Serialize;
 
 use crate::error::C3dError;
 use crate::warnings::Warnings;
+pub use data::{MarkerData, PointKind};
 pub use events::C3dEvent;
 use params::parse_params;
 
@@ -68,104 +70,6 @@ impl Processor {
                 f32::from_le_bytes([b[2], b[3], b[0], b[1]]) / 4.0
             }
         }
-    }
-}
-
-/// What kind of entry a C3D point is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PointKind {
-    /// A labelled marker (or a virtual point the vendor computed from markers).
-    Marker,
-    /// An unlabelled trajectory (`*NN` or empty label).
-    Unlabelled,
-    /// A model output stored as a point (listed in POINT:ANGLES/FORCES/MOMENTS/POWERS/…).
-    ModelOutput,
-}
-
-/// Marker trajectories read from a C3D file, in metres, on the C3D clock.
-#[derive(Debug, Clone)]
-pub struct MarkerData {
-    /// The file read.
-    pub path: PathBuf,
-    /// Frames per second.
-    pub rate_hz: f64,
-    /// Header first frame number (often not 1).
-    pub first_frame: u32,
-    /// Number of frames read.
-    pub num_frames: usize,
-    /// Unique labels, one per point (after trimming, prefix stripping and disambiguation).
-    pub labels: Vec<String>,
-    /// Labels as stored (trimmed), one per point.
-    pub raw_labels: Vec<String>,
-    /// Kind of each point.
-    pub kinds: Vec<PointKind>,
-    /// Positions (m), frame-major: `positions_m[frame * num_points + point]`; zero where missing.
-    pub positions_m: Vec<[f32; 3]>,
-    /// Whether each sample is present, same layout.
-    pub valid: Vec<bool>,
-    /// `POINT:UNITS` as stored (or `mm (assumed)`).
-    pub units: String,
-    /// Processor that wrote the file.
-    pub processor: Processor,
-    /// `integer` or `float`.
-    pub storage: &'static str,
-    /// MANUFACTURER:COMPANY, when present.
-    pub manufacturer: Option<String>,
-    /// MANUFACTURER:SOFTWARE (with VERSION_LABEL/VERSION), when present.
-    pub software: Option<String>,
-    /// SUBJECTS:NAMES, when present.
-    pub subjects: Vec<String>,
-    /// The `EVENT` group's events (gait events marked in the capture software), sorted by time.
-    pub events: Vec<C3dEvent>,
-    /// What the read had to guess, skip or repair.
-    pub warnings: Warnings,
-}
-
-impl MarkerData {
-    /// Number of points per frame.
-    pub fn num_points(&self) -> usize {
-        self.labels.len()
-    }
-
-    /// Position of `point` at `frame`, `None` when missing or out of range.
-    pub fn position(&self, frame: usize, point: usize) -> Option<[f32; 3]> {
-        let n = self.num_points();
-        if point >= n || frame >= self.num_frames {
-            return None;
-        }
-        let i = frame * n + point;
-        self.valid[i].then(|| self.positions_m[i])
-    }
-
-    /// Time of `frame` on the C3D clock (s).
-    pub fn time_s(&self, frame: usize) -> f64 {
-        (self.first_frame as f64 - 1.0 + frame as f64) / self.rate_hz
-    }
-
-    /// Index of the point with this (unique) label.
-    pub fn index_of(&self, label: &str) -> Option<usize> {
-        self.labels.iter().position(|l| l == label)
-    }
-
-    /// Fraction of missing samples over all points and frames (0 when there are none).
-    pub fn missing_fraction(&self) -> f64 {
-        if self.valid.is_empty() {
-            return 0.0;
-        }
-        self.valid.iter().filter(|v| !**v).count() as f64 / self.valid.len() as f64
-    }
-
-    /// Fraction of missing samples of one point.
-    pub fn missing_fraction_of(&self, point: usize) -> f64 {
-        let n = self.num_points();
-        if self.num_frames == 0 || point >= n {
-            return 0.0;
-        }
-        let missing = (0..self.num_frames)
-            .filter(|f| !self.valid[f * n + point])
-            .count();
-        missing as f64 / self.num_frames as f64
     }
 }
 
@@ -483,186 +387,24 @@ pub fn parse_c3d(bytes: &[u8], path: &Path) -> Result<MarkerData, C3dError> {
         num_frames = available;
     }
 
-    // Labels.
-    if labels_raw.len() < num_points {
-        warnings.push(
-            &src,
-            format!("POINT:LABELS has {} labels for {num_points} points; the rest are named *N and treated as unlabelled", labels_raw.len()),
-        );
-    }
-    let model_groups = [
-        "ANGLES",
-        "FORCES",
-        "MOMENTS",
-        "POWERS",
-        "SCALARS",
-        "REACTIONS",
-    ];
-    let mut model_labels = std::collections::BTreeSet::new();
-    for g in model_groups {
-        if let Some(x) = get("POINT", g) {
-            for s in x.strings() {
-                if !s.is_empty() {
-                    model_labels.insert(strip_prefix(&s).to_string());
-                }
-            }
-        }
-    }
-    let mut raw_labels = Vec::with_capacity(num_points);
-    let mut labels = Vec::with_capacity(num_points);
-    let mut kinds = Vec::with_capacity(num_points);
-    let mut seen: BTreeMap<String, usize> = BTreeMap::new();
-    let mut dups: BTreeMap<String, usize> = BTreeMap::new();
-    for i in 0..num_points {
-        let raw = labels_raw.get(i).cloned().unwrap_or_default();
-        let stripped = strip_prefix(&raw).to_string();
-        let (base, kind) = if stripped.is_empty() {
-            (format!("*{i}"), PointKind::Unlabelled)
-        } else if stripped.starts_with('*') {
-            (stripped.clone(), PointKind::Unlabelled)
-        } else if model_labels.contains(&stripped) {
-            (stripped.clone(), PointKind::ModelOutput)
-        } else {
-            (stripped.clone(), PointKind::Marker)
-        };
-        let count = seen.entry(base.clone()).or_insert(0);
-        *count += 1;
-        let unique = if *count == 1 {
-            base.clone()
-        } else {
-            *dups.entry(base.clone()).or_insert(1) += 1;
-            format!("{base}#{count}")
-        };
-        raw_labels.push(raw);
-        labels.push(unique);
-        kinds.push(kind);
-    }
-    if !dups.is_empty() {
-        let list: Vec<String> = dups.iter().map(|(l, n)| format!("{l} x{n}")).collect();
-        warnings.push(
-            &src,
-            format!(
-                "duplicate labels renamed LABEL#2, LABEL#3, ...: {}",
-                list.join(", ")
-            ),
-        );
-    }
-
-    // Units.
-    let units_param = get("POINT", "UNITS")
-        .map(|x| x.strings().join(""))
-        .map(|s| s.trim().to_string());
-    let (units, to_m) = match units_param.as_deref() {
-        None | Some("") => {
-            warnings.push(&src, "no POINT:UNITS; millimetres assumed");
-            ("mm (assumed)".to_string(), 1e-3)
-        }
-        Some(u) => match u.to_ascii_lowercase().as_str() {
-            "mm" | "millimeters" | "millimetres" => (u.to_string(), 1e-3),
-            "cm" | "centimeters" | "centimetres" => (u.to_string(), 1e-2),
-            "m" | "meters" | "metres" => (u.to_string(), 1.0),
-            _ => {
-                return Err(r.err(
-                    "POINT:UNITS",
-                    format!("unknown units {u:?} (expected mm, cm or m)"),
-                ));
-            }
-        },
+    let (raw_labels, labels, kinds) =
+        points::labels(&params, &labels_raw, num_points, &src, &mut warnings);
+    let (units, to_m) = points::units(&params, &r, &src, &mut warnings)?;
+    let layout = points::SampleLayout {
+        start: dstart,
+        frame_bytes: bpf(num_points),
+        num_frames,
+        num_points,
+        is_float,
+        word_size,
+        scale,
+        to_m,
     };
-
-    // Samples.
-    let mut positions_m = vec![[0f32; 3]; num_frames * num_points];
-    let mut valid = vec![false; num_frames * num_points];
-    let frame_bytes = bpf(num_points);
-    let mut zero_with_residual = 0usize;
-    for f in 0..num_frames {
-        let base = dstart + f * frame_bytes;
-        for j in 0..num_points {
-            let at = base + j * 4 * word_size;
-            let (xyz, word) = if is_float {
-                let v =
-                    |k: usize| -> Result<f32, C3dError> { Ok(p.f32(r.get(at + 4 * k, "data")?)) };
-                ([v(0)?, v(1)?, v(2)?], v(3)?)
-            } else {
-                let v = |k: usize| -> Result<f32, C3dError> {
-                    Ok(p.i16(r.get(at + 2 * k, "data")?) as f32)
-                };
-                let s = scale as f32;
-                ([v(0)? * s, v(1)? * s, v(2)? * s], v(3)?)
-            };
-            // The residual word is a 16-bit integer (stored as a float in float files; some
-            // writers store 0xFFFF as 65535.0): negative means missing, its low byte is the residual.
-            let word: i16 = if word.is_nan() || word < 0.0 {
-                -1
-            } else if word <= 65535.0 {
-                word.round() as u16 as i16
-            } else {
-                0 // not a 16-bit word (seen: 1.7e38 from a Biogesta writer): positive, so valid
-            };
-            let residual_ok = word >= 0;
-            // Exactly (0, 0, 0) is a gap: Qualisys writes gaps so (residual 0), and some writers
-            // lose the negative residual of a gap but keep its zero coordinates.
-            let zero_gap = xyz == [0.0, 0.0, 0.0];
-            if zero_gap && residual_ok && word & 0xff != 0 {
-                zero_with_residual += 1;
-            }
-            let finite = xyz.iter().all(|c| c.is_finite());
-            let i = f * num_points + j;
-            if residual_ok && !zero_gap && finite {
-                let m = to_m as f32;
-                positions_m[i] = [xyz[0] * m, xyz[1] * m, xyz[2] * m];
-                valid[i] = true;
-            }
-        }
-    }
-    if zero_with_residual > 0 {
-        warnings.push(
-            &src,
-            format!("{zero_with_residual} samples at exactly (0, 0, 0) carry a non-negative residual; they are treated as gaps (a writer lost their gap flag)"),
-        );
-    }
-    if !valid.iter().any(|v| *v) {
-        return Err(r.err(
-            "data",
-            format!("every sample of all {num_points} points in {num_frames} frames is flagged missing (negative residual or 0,0,0): no usable marker data"),
-        ));
-    }
+    let (positions_m, valid) = points::samples(&r, p, &layout, &src, &mut warnings)?;
     if used == Some(0) && num_points > 0 {
         warnings.push(&src, format!("no POINT description in the parameters; {num_points} points were read from the header as unlabelled"));
     }
-
-    let string_param = |g: &str, n: &str| {
-        get(g, n)
-            .map(|x| x.strings().join(" ").trim().to_string())
-            .filter(|s| !s.is_empty())
-    };
-    let manufacturer = string_param("MANUFACTURER", "COMPANY");
-    let software = string_param("MANUFACTURER", "SOFTWARE").map(|s| {
-        let version = string_param("MANUFACTURER", "VERSION_LABEL").or_else(|| {
-            get("MANUFACTURER", "VERSION").map(|x| {
-                if x.ty == -1 {
-                    x.strings().join(" ")
-                } else {
-                    x.ints(p)
-                        .iter()
-                        .map(|v| v.to_string())
-                        .collect::<Vec<_>>()
-                        .join(".")
-                }
-            })
-        });
-        match version {
-            Some(v) if !v.trim().is_empty() => format!("{s} {}", v.trim()),
-            _ => s,
-        }
-    });
-    let subjects = get("SUBJECTS", "NAMES")
-        .map(|x| x.strings())
-        .unwrap_or_default()
-        .into_iter()
-        .filter(|s| !s.is_empty())
-        .collect();
-
+    let (manufacturer, software, subjects) = points::metadata(&params, p);
     let events = events::read_events(&params, p, &src, &mut warnings);
 
     Ok(MarkerData {
@@ -686,16 +428,9 @@ pub fn parse_c3d(bytes: &[u8], path: &Path) -> Result<MarkerData, C3dError> {
     })
 }
 
-fn strip_prefix(label: &str) -> &str {
-    let t = label.trim();
-    match t.rfind(':') {
-        Some(i) if i + 1 < t.len() => t[i + 1..].trim(),
-        _ => t,
-    }
-}
-
 #[cfg(test)]
 mod tests {
+    use super::points::strip_prefix;
     use super::*;
 
     #[test]
