@@ -135,7 +135,8 @@ pub struct Retargeted {
     pub leg_ratio: f32,
 }
 
-fn axis_change() -> Mat3 {
+/// BVH axes (Y up, facing +Z) to the body model's (Z up, facing −Y): `p_body = C p_bvh`.
+pub(crate) fn axis_change() -> Mat3 {
     Mat3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0)
 }
 

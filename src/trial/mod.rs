@@ -39,9 +39,8 @@ pub const OTHER_PRIORITY: f64 = 0.1;
 
 /// The rotation from a capture frame with `up` to glTF/BVH axes (Y up, the body facing +Z).
 pub fn to_y_up(up: crate::math::Vec3) -> Mat3 {
-    // Body frame Z up, facing −Y → Y up, facing +Z: (x, y, z) ↦ (x, z, −y).
-    let c = Mat3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0);
-    c * up_rotation(up).transpose()
+    // Body frame Z up, facing −Y → Y up, facing +Z: the inverse of the BVH import's axis change.
+    crate::motion::retarget::axis_change().transpose() * up_rotation(up).transpose()
 }
 
 /// Where the output frame times come from.
