@@ -9,7 +9,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 
-use complete4d::body::{BodyModel, MarkerTensors};
+use complete4d::body::{BodyModel, MarkerPoints, ShapeBasis};
 use complete4d::capture::align::{initial_alignments, up_rotation};
 use complete4d::capture::resample::{DataSelection, resample_segment};
 use complete4d::fit::FitOptions;
@@ -57,8 +57,9 @@ fn bench_objective(c: &mut Criterion) {
     let builder = ObjectiveBuilder {
         device: device.clone(),
         decoder,
-        markers: Some(MarkerTensors::new(&matched.set, &model, &device)),
-        marker_obs: Some(MarkerObs::new(&data, &matched, &device)),
+        markers: Some(MarkerPoints::new(&matched.set, &model)),
+        joints: ShapeBasis::joints(&model),
+        marker_obs: Some(MarkerObs::new(&data, &matched)),
         times_s: data.times_s.clone(),
         up: up_rotation(cap.calib.up),
         robust_m: opts.robust_m,
@@ -72,9 +73,9 @@ fn bench_objective(c: &mut Criterion) {
         prior_z: 1e-4,
         prior_beta: 1e-4,
     };
-    let mut stages = plan(&model, &data, &opts, true, true, &device);
+    let mut stages = plan(&model, &data, &opts, true, true);
     stages.extend(
-        plan(&model, &data, &opts, true, false, &device)
+        plan(&model, &data, &opts, true, false)
             .into_iter()
             .filter(|s| s.kind == StageKind::Init),
     );

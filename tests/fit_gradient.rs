@@ -5,11 +5,10 @@
 
 use std::sync::Arc;
 
-use burn::tensor::{Tensor, TensorData};
 use rand::{Rng, SeedableRng};
 
 use complete4d::body::markers::MarkerSet;
-use complete4d::body::{BodyModel, BodyTensors, MarkerTensors};
+use complete4d::body::{BodyModel, BodyPoints, MarkerPoints, ShapeBasis};
 use complete4d::fit::FreeChi;
 use complete4d::fit::chamfer::ScanSlot;
 use complete4d::fit::data::MarkerObs;
@@ -25,14 +24,14 @@ fn objective(layout: Layout, free: Option<FreeChi>) -> Objective {
     let decoder = complete4d::decoder::load::shipped(&device).unwrap().0;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     let subset: Vec<usize> = (0..model.num_vertices()).step_by(37).collect();
-    let body = BodyTensors::with_vertices(&model, Some(&subset), &device);
+    let body = BodyPoints::vertices(&model, Some(&subset));
     let set = MarkerSet::resolve(
         "qualisys16",
         std::path::Path::new("."),
         model.num_vertices(),
     )
     .unwrap();
-    let markers = MarkerTensors::new(&set, &model, &device);
+    let markers = MarkerPoints::new(&set, &model);
     let m = markers.len();
     // Scans on a few slots: points in a body-sized box around the origin.
     let scans: Vec<Option<ScanSlot>> = (0..NUM_SLOTS)
@@ -52,31 +51,25 @@ fn objective(layout: Layout, free: Option<FreeChi>) -> Objective {
             })
         })
         .collect();
-    let obs: Vec<f32> = (0..NUM_SLOTS * m * 3)
-        .map(|i| {
-            if i % 3 == 2 {
-                rng.random_range(0.1..1.6)
-            } else {
-                rng.random_range(-0.3..0.3)
-            }
+    let obs: Vec<[f32; 3]> = (0..NUM_SLOTS * m)
+        .map(|_| {
+            [
+                rng.random_range(-0.3..0.3),
+                rng.random_range(-0.3..0.3),
+                rng.random_range(0.1..1.6),
+            ]
         })
         .collect();
-    let mask: Vec<f32> = (0..NUM_SLOTS * m)
-        .map(|i| if i % 7 == 0 { 0.0 } else { 1.0 })
-        .collect();
-    let count = mask.iter().sum();
+    let mask: Vec<bool> = (0..NUM_SLOTS * m).map(|i| i % 7 != 0).collect();
     Objective {
         device: device.clone(),
         decoder,
         layout,
         body,
+        joints: ShapeBasis::joints(&model),
         markers: Some(markers),
         scans: Arc::new(scans),
-        marker_obs: Some(MarkerObs {
-            positions: Tensor::from_data(TensorData::new(obs, [NUM_SLOTS, m, 3]), &device),
-            mask: Tensor::from_data(TensorData::new(mask, [NUM_SLOTS, m, 1]), &device),
-            count,
-        }),
+        marker_obs: Some(MarkerObs::from_parts(obs, mask, m)),
         times_s: (0..NUM_SLOTS).map(|k| k as f32 * 1.1 / 99.0).collect(),
         up: Mat3::identity(),
         yaw0: 0.3,

@@ -1,18 +1,23 @@
 //! The body model: Anny-derived fitting and truth models, forward kinematics and skinning (plain
-//! Rust and differentiable burn), rotations, phenotypes, marker sets.
+//! Rust with analytic gradients for the fit, and differentiable burn for training), rotations, phenotypes, marker sets.
 
+pub mod fk_grad;
 pub mod job;
 pub mod lbs;
+pub mod marker_points;
 pub mod markers;
 pub mod model;
 pub mod phenotype;
 pub mod rotation;
+pub mod skin_grad;
 pub mod truth;
 
 pub use lbs::{BodyTensors, MarkerTensors};
+pub use marker_points::MarkerPoints;
 pub use markers::MarkerSet;
 pub use model::{BodyModel, JOINT_NAMES, NUM_BETAS, NUM_JOINTS, Pose};
 pub use phenotype::Phenotype;
+pub use skin_grad::{BodyPoints, ShapeBasis};
 pub use truth::TruthModel;
 
 /// Parses a shape of the fitting model: 8 comma-separated coefficients (β ~ N(0, I)), each finite

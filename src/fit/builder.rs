@@ -4,7 +4,8 @@
 
 use burn::tensor::Device;
 
-use crate::body::lbs::MarkerTensors;
+use crate::body::marker_points::MarkerPoints;
+use crate::body::skin_grad::ShapeBasis;
 use crate::capture::align::Alignment;
 use crate::decoder::model::Cvae;
 use crate::fit::data::MarkerObs;
@@ -21,7 +22,9 @@ pub struct ObjectiveBuilder {
     /// Decoder.
     pub decoder: Cvae,
     /// Marker model of the matched set.
-    pub markers: Option<MarkerTensors>,
+    pub markers: Option<MarkerPoints>,
+    /// The rest joints' shape basis.
+    pub joints: ShapeBasis,
     /// Observed markers.
     pub marker_obs: Option<MarkerObs>,
     /// Slot times (s).
@@ -61,6 +64,7 @@ impl ObjectiveBuilder {
             decoder: self.decoder.clone(),
             layout,
             body: stage.body.clone(),
+            joints: self.joints.clone(),
             markers: self.markers.clone(),
             scans: stage.scans.clone(),
             marker_obs: self.marker_obs.clone(),

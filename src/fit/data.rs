@@ -2,7 +2,6 @@
 //! labels, the observed markers as `[100, M, 3]` tensors with their validity mask (capture frame,
 //! m), and the scans per slot, subsampled (seeded) to a stage's point budget.
 
-use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand::seq::index::sample;
 
@@ -96,40 +95,60 @@ pub fn match_markers(
     }))
 }
 
-/// Observed markers on the slots: positions `[100, M, 3]` (capture frame, m), validity
-/// `[100, M, 1]` and the number of valid samples.
+/// Observed markers on the slots: positions `[100, M]` (capture frame, m), validity `[100, M]`
+/// and the number of valid samples.
 #[derive(Debug, Clone)]
 pub struct MarkerObs {
-    /// Positions (zero where missing).
-    pub positions: Tensor<3>,
-    /// 1 where observed, 0 where missing.
-    pub mask: Tensor<3>,
+    /// Positions (zero where missing), slot-major.
+    pub positions: Vec<[f32; 3]>,
+    /// True where observed.
+    pub mask: Vec<bool>,
+    /// Markers per slot (`M`).
+    pub markers: usize,
     /// Number of observed samples.
     pub count: f32,
 }
 
 impl MarkerObs {
     /// The observations of the matched markers.
-    pub fn new(data: &SlotData, matched: &MatchedMarkers, device: &Device) -> Self {
+    pub fn new(data: &SlotData, matched: &MatchedMarkers) -> Self {
         let m = matched.obs_index.len();
-        let mut obs = vec![0.0f32; NUM_SLOTS * m * 3];
-        let mut mask = vec![0.0f32; NUM_SLOTS * m];
-        let mut count = 0.0f32;
+        let mut positions = vec![[0.0f32; 3]; NUM_SLOTS * m];
+        let mut mask = vec![false; NUM_SLOTS * m];
         for (k, row) in data.markers.iter().enumerate().take(NUM_SLOTS) {
             let Some(row) = row else { continue };
             for (i, &j) in matched.obs_index.iter().enumerate() {
                 if let Some(p) = row.get(j).copied().flatten() {
-                    obs[(k * m + i) * 3..(k * m + i) * 3 + 3].copy_from_slice(&p);
-                    mask[k * m + i] = 1.0;
-                    count += 1.0;
+                    positions[k * m + i] = p;
+                    mask[k * m + i] = true;
                 }
             }
         }
+        Self::from_parts(positions, mask, m)
+    }
+
+    /// Observations from slot-major positions and validity of `markers` markers.
+    pub fn from_parts(positions: Vec<[f32; 3]>, mask: Vec<bool>, markers: usize) -> Self {
+        let count = mask.iter().filter(|x| **x).count() as f32;
         Self {
-            positions: Tensor::from_data(TensorData::new(obs, [NUM_SLOTS, m, 3]), device),
-            mask: Tensor::from_data(TensorData::new(mask, [NUM_SLOTS, m, 1]), device),
+            positions,
+            mask,
+            markers,
             count,
         }
+    }
+
+    /// The slots with at least one observed marker, in order.
+    pub fn slots(&self) -> Vec<usize> {
+        if self.markers == 0 {
+            return Vec::new();
+        }
+        self.mask
+            .chunks_exact(self.markers)
+            .enumerate()
+            .filter(|(_, row)| row.iter().any(|x| *x))
+            .map(|(k, _)| k)
+            .collect()
     }
 }
 

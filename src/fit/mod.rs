@@ -39,8 +39,9 @@ use std::time::Instant;
 
 use burn::tensor::{Tensor, TensorData};
 
-use crate::body::lbs::MarkerTensors;
+use crate::body::marker_points::MarkerPoints;
 use crate::body::model::BodyModel;
+use crate::body::skin_grad::ShapeBasis;
 use crate::capture::align::{initial_alignments, up_rotation};
 use crate::capture::resample::resample_segment;
 use crate::capture::{Capture, Segment};
@@ -143,14 +144,13 @@ pub fn fit_segment(
     }
     let up = up_rotation(cap.calib.up);
     let aligns = initial_alignments(&data, cap.calib.up);
-    let stages = stages::plan(model, &data, opts, have_dense, have_markers, &device);
+    let stages = stages::plan(model, &data, opts, have_dense, have_markers);
     let builder = ObjectiveBuilder {
         device: device.clone(),
         decoder: decoder.clone(),
-        markers: matched
-            .as_ref()
-            .map(|m| MarkerTensors::new(&m.set, model, &device)),
-        marker_obs: matched.as_ref().map(|m| MarkerObs::new(&data, m, &device)),
+        markers: matched.as_ref().map(|m| MarkerPoints::new(&m.set, model)),
+        joints: ShapeBasis::joints(model),
+        marker_obs: matched.as_ref().map(|m| MarkerObs::new(&data, m)),
         times_s: data.times_s.clone(),
         up,
         robust_m: opts.robust_m,

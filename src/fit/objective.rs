@@ -7,16 +7,26 @@
 //!
 //! The motion (decoded from z, or χ itself in the refinement) drives the body model; meshes and
 //! marker points move into the capture frame by the segment's alignment and the small rigid
-//! correction (δyaw about the vertical, δt). Each term lives in its own file (`loss_*.rs`) behind
-//! [`LossTerm`]; gradients come from burn autodiff through the decoder and the body model. Cost and
-//! gradient are computed together (argmin asks for them separately: [`crate::fit::problem`]
-//! caches them).
+//! correction (δyaw about the vertical, δt). Each term lives in its own file (`loss_*.rs`).
+//!
+//! Two halves, one backward pass each: the decoder side (z, β → χ → local rotations and root
+//! translation, the time term and the priors) runs in burn with autodiff; the body side (shape,
+//! forward kinematics, skinning, the capture transform, the dense and marker terms) runs in plain
+//! Rust with analytic gradients ([`crate::body::skin_grad`], [`crate::body::fk_grad`]), over only
+//! the points each term needs: the dense term skins the stage's vertices at the slots with a
+//! scan, the marker term the marker points at the slots with a marker. The body side's gradient
+//! with respect to the pose enters the burn graph as `Σ L ⊙ ∂L/∂L + Σ τ ⊙ ∂L/∂τ`, so that one
+//! burn backward pass carries it through the decoder. Cost and gradient are computed together
+//! (argmin asks for them separately: [`crate::fit::problem`] caches them).
 
 use std::sync::Arc;
 
 use burn::tensor::{Device, Tensor, TensorData};
 
-use crate::body::lbs::{BodyTensors, MarkerTensors, PosedSkeleton, Shaped};
+use crate::body::fk_grad::{M3, Rigid, kinematics, kinematics_backward, skinning_transforms};
+use crate::body::marker_points::MarkerPoints;
+use crate::body::model::{NUM_BETAS, NUM_JOINTS};
+use crate::body::skin_grad::{Affine, BodyPoints, ShapeBasis};
 use crate::decoder::model::Cvae;
 use crate::decoder::train::chi_to_pose;
 use crate::fit::FitError;
@@ -61,9 +71,11 @@ pub struct Objective {
     /// The parameter layout.
     pub layout: Layout,
     /// Body vertices used by the dense term (a subset of the mesh in coarse stages).
-    pub body: BodyTensors,
+    pub body: BodyPoints,
+    /// The rest joints' shape basis.
+    pub joints: ShapeBasis,
     /// Marker model, when markers are observed.
-    pub markers: Option<MarkerTensors>,
+    pub markers: Option<MarkerPoints>,
     /// Scans per slot (possibly subsampled), `None` for empty slots.
     pub scans: Arc<Vec<Option<ScanSlot>>>,
     /// Observed markers (capture frame).
@@ -109,6 +121,8 @@ pub struct EvalState {
     pub chamfer_s: f64,
     /// Seconds spent in the decoder, body model and backward passes.
     pub model_s: f64,
+    /// Of `model_s`, seconds in the burn half (decoder, time term, priors, and their backward).
+    pub decoder_s: f64,
     /// Evaluations whose cost was not finite (treated as infinite).
     pub non_finite: usize,
 }
@@ -128,7 +142,7 @@ impl EvalState {
     }
 }
 
-/// The forward pass shared by the terms.
+/// The decoder side of the forward pass (burn tensors, tracked), for the time term and priors.
 pub(crate) struct Forward {
     /// The motion block (z or χ), tracked.
     pub motion: Tensor<1>,
@@ -138,32 +152,15 @@ pub(crate) struct Forward {
     pub delta: Option<Tensor<1>>,
     /// χ `[1, 100, 124]`.
     pub chi: Tensor<3>,
-    /// The shaped body.
-    pub shaped: Shaped,
-    /// The posed skeleton.
-    pub skel: PosedSkeleton,
-    rot: Tensor<2>,
-    trans: Tensor<1>,
 }
 
-impl Forward {
-    /// Canonical-frame points `[F, N, 3]` moved into the capture frame.
-    pub fn to_capture(&self, x: Tensor<3>) -> Tensor<3> {
-        let [f, n, _] = x.dims();
-        x.reshape([f * n, 3])
-            .matmul(self.rot.clone().transpose())
-            .reshape([f, n, 3])
-            + self.trans.clone().reshape([1, 1, 3])
-    }
-}
-
-/// One term of the objective.
+/// A term on the decoder side.
 pub(crate) trait LossTerm {
     /// Writes the term's unweighted value into `terms` and returns its weighted loss, or `None`
     /// when the term is off.
     ///
     /// # Errors
-    /// A failed evaluation (a worker that stopped, unreadable tensor data).
+    /// Unreadable tensor data.
     fn add(
         &self,
         obj: &Objective,
@@ -171,6 +168,44 @@ pub(crate) trait LossTerm {
         st: &mut EvalState,
         terms: &mut Terms,
     ) -> Result<Option<Tensor<1>>, FitError>;
+}
+
+/// The body side of the forward pass: the shape and every slot's skinning transforms (capture
+/// frame).
+pub(crate) struct Posed {
+    /// β.
+    pub beta: [f32; NUM_BETAS],
+    /// Placement displacements per marker, when estimated.
+    pub delta: Option<Vec<[f32; 3]>>,
+    /// `[100, 22]` skinning transforms into the capture frame.
+    pub transforms: Vec<Affine>,
+}
+
+/// The body side's gradient, accumulated by the terms.
+pub(crate) struct BodyGrad {
+    /// With respect to the skinning transforms, `[100, 22]`.
+    pub transforms: Vec<Affine>,
+    /// With respect to β (through the rest shape).
+    pub beta: [f64; NUM_BETAS],
+    /// With respect to the placement displacements, `[M]`.
+    pub delta: Vec<[f32; 3]>,
+}
+
+/// A term on the body side.
+pub(crate) trait BodyTerm {
+    /// Writes the term's unweighted value into `terms`, adds the weighted term's gradient to
+    /// `grad` and returns the weighted value (0 when the term is off).
+    ///
+    /// # Errors
+    /// A nearest-neighbour worker that stopped.
+    fn add(
+        &self,
+        obj: &Objective,
+        posed: &Posed,
+        st: &mut EvalState,
+        terms: &mut Terms,
+        grad: &mut BodyGrad,
+    ) -> Result<f64, FitError>;
 }
 
 /// A vector as a tensor.
@@ -199,41 +234,58 @@ pub(crate) fn scalar(t: Tensor<1>) -> Result<f64, FitError> {
         .ok_or_else(|| FitError::Tensor("empty scalar".into()))
 }
 
+/// Rows of `n` values as arrays.
+fn rows<const N: usize>(v: &[f32]) -> Vec<[f32; N]> {
+    v.chunks_exact(N)
+        .map(|c| std::array::from_fn(|k| c[k]))
+        .collect()
+}
+
 impl Objective {
     /// Length of the parameter vector.
     pub fn num_params(&self) -> usize {
         self.layout.len()
     }
 
-    /// Rotation and translation of capture_from_canonical as tensors, from the correction.
-    fn rigid(&self, dyaw: Tensor<1>, dt: Tensor<1>) -> (Tensor<2>, Tensor<1>) {
-        let d = &self.device;
-        let yaw = dyaw.add_scalar(self.yaw0);
-        let (c, s) = (yaw.clone().cos(), yaw.sin());
-        let zero = Tensor::<1>::zeros([1], d);
-        let one = Tensor::<1>::ones([1], d);
-        let rz = Tensor::cat(
-            vec![
-                c.clone(),
-                s.clone().neg(),
-                zero.clone(),
-                s,
-                c,
-                zero.clone(),
-                zero.clone(),
-                zero,
-                one,
-            ],
-            0,
-        )
-        .reshape([3, 3]);
-        let up = Tensor::<2>::from_data(
-            TensorData::new(self.up.transpose().as_slice().to_vec(), [3, 3]),
-            d,
-        ); // row-major of `up`
-        let r = up.clone().matmul(rz);
-        let t = (t1(&self.t0.map(|x| x as f64), d) + dt).reshape([3, 1]);
-        (r, up.matmul(t).reshape([3]))
+    /// `up` row-major and the heading rotation `R_z(yaw0 + δyaw)` with its derivative.
+    fn heading(&self, dyaw: f64) -> (M3, M3, M3) {
+        let up: M3 = std::array::from_fn(|c| self.up[(c / 3, c % 3)]);
+        let yaw = self.yaw0 as f64 + dyaw;
+        let (s, c) = (yaw.sin() as f32, yaw.cos() as f32);
+        let rz = [c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0];
+        let drz = [-s, -c, 0.0, c, -s, 0.0, 0.0, 0.0, 0.0];
+        (up, rz, drz)
+    }
+
+    /// capture_from_canonical at the correction (δyaw, δt): `R = up R_z`, `T = up (t0 + δt)`.
+    fn rigid(&self, dyaw: f64, dt: [f64; 3]) -> Rigid {
+        let (up, rz, _) = self.heading(dyaw);
+        let t: [f32; 3] = std::array::from_fn(|a| self.t0[a] + dt[a] as f32);
+        Rigid {
+            rotation: std::array::from_fn(|c| {
+                let (r, k) = (c / 3, c % 3);
+                (0..3).map(|m| up[3 * r + m] * rz[3 * m + k]).sum()
+            }),
+            translation: std::array::from_fn(|r| (0..3).map(|m| up[3 * r + m] * t[m]).sum()),
+        }
+    }
+
+    /// The gradients of δyaw and δt from those of `R` and `T`.
+    fn rigid_backward(&self, dyaw: f64, d_rot: &M3, d_trans: &[f32; 3]) -> (f64, [f64; 3]) {
+        let (up, _, drz) = self.heading(dyaw);
+        let mut g_yaw = 0.0f64;
+        for r in 0..3 {
+            for k in 0..3 {
+                let d: f32 = (0..3).map(|m| up[3 * r + m] * drz[3 * m + k]).sum();
+                g_yaw += d_rot[3 * r + k] as f64 * d as f64;
+            }
+        }
+        let g_t = std::array::from_fn(|m| {
+            (0..3)
+                .map(|r| up[3 * r + m] as f64 * d_trans[r] as f64)
+                .sum()
+        });
+        (g_yaw, g_t)
     }
 
     /// Cost, gradient and terms at `p` (of [`Objective::layout`]).
@@ -256,57 +308,94 @@ impl Objective {
         let t_model = std::time::Instant::now();
         let d = &self.device;
         let v = self.layout.view(p);
+        // Decoder side, forward.
         let motion = t1(v.motion(), d).require_grad();
-        let beta = t1(v.beta(), d).require_grad();
-        let dyaw = t1(&[v.dyaw()], d).require_grad();
-        let dt = t1(&v.dt(), d).require_grad();
-        let delta = (!v.placement().is_empty()).then(|| t1(v.placement(), d).require_grad());
+        let beta_t = t1(v.beta(), d).require_grad();
+        let delta_t = (!v.placement().is_empty() && self.placement.is_some())
+            .then(|| t1(v.placement(), d).require_grad());
         let chi = match self.layout.motion {
             Motion::FreeChi => motion.clone().reshape([1, NUM_SLOTS, CHI_DIM]),
             Motion::Latent(n) => self.decoder.decode(
                 motion.clone().reshape([1, n]),
-                beta.clone().reshape([1, v.beta().len()]),
+                beta_t.clone().reshape([1, v.beta().len()]),
             ),
         };
         let (rot, tr) = chi_to_pose(chi.clone());
-        let shaped = self.body.shape(beta.clone());
-        let skel = BodyTensors::skeleton(shaped.joints.clone(), rot, tr);
-        let (r, t) = self.rigid(dyaw.clone(), dt.clone());
-        let f = Forward {
-            motion: motion.clone(),
-            beta: beta.clone(),
-            delta: delta.clone(),
-            chi,
-            shaped,
-            skel,
-            rot: r,
-            trans: t,
+        let local: Vec<M3> = rows(&values(rot.clone())?);
+        let translation: Vec<[f32; 3]> = rows(&values(tr.clone())?);
+        let mut decoder_s = t_model.elapsed().as_secs_f64();
+        // Body side, forward and backward.
+        let beta: [f32; NUM_BETAS] = std::array::from_fn(|k| v.beta()[k] as f32);
+        let rest_joints = self.joints.shape(&beta);
+        let kin = kinematics(&rest_joints, &local, &translation);
+        let rigid = self.rigid(v.dyaw(), v.dt());
+        let posed = Posed {
+            beta,
+            delta: (!v.placement().is_empty())
+                .then(|| rows(&v.placement().iter().map(|x| *x as f32).collect::<Vec<_>>())),
+            transforms: skinning_transforms(&kin, &rest_joints, &rigid),
+        };
+        let mut grad = BodyGrad {
+            transforms: vec![[0.0; 12]; NUM_SLOTS * NUM_JOINTS],
+            beta: [0.0; NUM_BETAS],
+            delta: vec![[0.0; 3]; v.placement().len() / 3],
         };
         let mut terms = Terms::default();
-        let mut total: Tensor<1> = Tensor::zeros([1], d);
-        let loss_terms: [&dyn LossTerm; 4] = [&Dense, &Markers, &Time, &Priors];
-        for term in loss_terms {
+        let body_terms: [&dyn BodyTerm; 2] = [&Dense, &Markers];
+        for term in body_terms {
+            term.add(self, &posed, st, &mut terms, &mut grad)?;
+        }
+        let kg = kinematics_backward(&kin, &rest_joints, &local, &rigid, &grad.transforms);
+        self.joints.backward(&kg.rest_joints, &mut grad.beta);
+        let (g_yaw, g_dt) = self.rigid_backward(v.dyaw(), &kg.rotation, &kg.rigid_translation);
+        // Decoder side: its own terms plus the body's pull on the pose, backward.
+        let t_dec = std::time::Instant::now();
+        let pull_rot = Tensor::<4>::from_data(TensorData::new(kg.local.concat(), rot.dims()), d);
+        let pull_tr =
+            Tensor::<2>::from_data(TensorData::new(kg.translation.concat(), tr.dims()), d);
+        let mut total = (rot * pull_rot).sum() + (tr * pull_tr).sum();
+        let f = Forward {
+            motion: motion.clone(),
+            beta: beta_t.clone(),
+            delta: delta_t.clone(),
+            chi,
+        };
+        let decoder_terms: [&dyn LossTerm; 2] = [&Time, &Priors];
+        for term in decoder_terms {
             if let Some(l) = term.add(self, &f, st, &mut terms)? {
                 total = total + l;
             }
         }
         let grads = total.backward();
         let mut g = Vec::with_capacity(p.len());
-        for (tensor, len) in [
-            (motion.grad(&grads), v.motion().len()),
-            (beta.grad(&grads), v.beta().len()),
-            (dyaw.grad(&grads), 1),
-            (dt.grad(&grads), 3),
-            (
-                delta.as_ref().and_then(|x| x.grad(&grads)),
-                v.placement().len(),
-            ),
-        ] {
-            match tensor {
+        let block = |g: &mut Vec<f64>, t: Option<Tensor<1>>, len: usize| -> Result<(), FitError> {
+            match t {
                 Some(x) => g.extend(values(x)?.into_iter().map(|v| v as f64)),
                 None => g.extend(std::iter::repeat_n(0.0, len)),
             }
+            Ok(())
+        };
+        block(&mut g, motion.grad(&grads), v.motion().len())?;
+        block(&mut g, beta_t.grad(&grads), v.beta().len())?;
+        let nb = v.motion().len();
+        for k in 0..NUM_BETAS {
+            g[nb + k] += grad.beta[k];
         }
+        g.push(g_yaw);
+        g.extend(g_dt);
+        let n_delta = v.placement().len();
+        block(
+            &mut g,
+            delta_t.as_ref().and_then(|x| x.grad(&grads)),
+            n_delta,
+        )?;
+        let off = g.len() - n_delta;
+        for (i, dl) in grad.delta.iter().enumerate() {
+            for a in 0..3 {
+                g[off + 3 * i + a] += dl[a] as f64;
+            }
+        }
+        decoder_s += t_dec.elapsed().as_secs_f64();
         terms.total = self.weights.dense * terms.dense
             + self.weights.mocap * terms.mocap
             + self.weights.time * terms.time
@@ -316,6 +405,7 @@ impl Objective {
             + self.placement.unwrap_or(0.0) * terms.placement;
         st.evals += 1;
         st.model_s += t_model.elapsed().as_secs_f64();
+        st.decoder_s += decoder_s;
         if !terms.total.is_finite() {
             // A trial step of the line search that left the valid range: an infinite cost makes
             // it step back. Counted, and reported by the stage driver.

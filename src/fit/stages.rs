@@ -11,10 +11,8 @@
 
 use std::sync::Arc;
 
-use burn::tensor::Device;
-
-use crate::body::lbs::BodyTensors;
 use crate::body::model::BodyModel;
+use crate::body::skin_grad::BodyPoints;
 use crate::capture::resample::SlotData;
 use crate::fit::FitOptions;
 use crate::fit::chamfer::ScanSlot;
@@ -57,7 +55,7 @@ pub struct Stage {
     /// Which stage.
     pub kind: StageKind,
     /// The vertices the dense term uses.
-    pub body: BodyTensors,
+    pub body: BodyPoints,
     /// Scans per slot at the stage's point budget (none in the markers stage).
     pub scans: Arc<Vec<Option<ScanSlot>>>,
     /// Rounds, iterations and robust scales.
@@ -76,7 +74,6 @@ pub fn plan(
     opts: &FitOptions,
     dense: bool,
     markers: bool,
-    device: &Device,
 ) -> Vec<Stage> {
     let n = model.num_vertices();
     let every = |k: usize| -> Vec<usize> { (0..n).step_by(k).collect() };
@@ -86,11 +83,7 @@ pub fn plan(
         let coarse = every(COARSE_STRIDE);
         stages.push(Stage {
             kind: StageKind::Markers,
-            body: BodyTensors::with_vertices(
-                model,
-                Some(&coarse[..MARKERS_VERTICES.min(coarse.len())]),
-                device,
-            ),
+            body: BodyPoints::vertices(model, Some(&coarse[..MARKERS_VERTICES.min(coarse.len())])),
             scans: Arc::new((0..NUM_SLOTS).map(|_| None).collect()),
             plan: RunPlan {
                 rounds: 1,
@@ -102,7 +95,7 @@ pub fn plan(
     if dense && !markers {
         stages.push(Stage {
             kind: StageKind::Init,
-            body: BodyTensors::with_vertices(model, Some(&every(INIT_STRIDE)), device),
+            body: BodyPoints::vertices(model, Some(&every(INIT_STRIDE))),
             scans: Arc::new(scan_slots(data, Some(opts.init_points), opts.seed)),
             plan: RunPlan {
                 rounds: opts.outer_init,
@@ -114,7 +107,7 @@ pub fn plan(
     if dense {
         stages.push(Stage {
             kind: StageKind::Coarse,
-            body: BodyTensors::with_vertices(model, Some(&every(COARSE_STRIDE)), device),
+            body: BodyPoints::vertices(model, Some(&every(COARSE_STRIDE))),
             scans: Arc::new(scan_slots(data, Some(opts.coarse_points), opts.seed)),
             plan: RunPlan {
                 rounds: opts.outer_coarse,
@@ -124,7 +117,7 @@ pub fn plan(
         });
         stages.push(Stage {
             kind: StageKind::Fine,
-            body: BodyTensors::with_vertices(model, Some(&every(1)), device),
+            body: BodyPoints::vertices(model, Some(&every(1))),
             scans: Arc::new(scan_slots(data, Some(opts.fine_points), opts.seed)),
             plan: RunPlan {
                 rounds: opts.outer_fine,
