@@ -49,8 +49,25 @@ pub struct CellResult {
     pub seconds: f64,
     /// Of which nearest neighbours and Chamfer (s).
     pub chamfer_s: f64,
-    /// Of which decoder, body model, backward (s).
-    pub model_s: f64,
+    /// Of which the decoder side in burn: decoder, time term, priors and their backward (s).
+    pub decoder_s: f64,
+    /// Of which the body side: shape, kinematics, skinning and their backward (s).
+    pub body_s: f64,
+    /// Wall time per stage (s; the starts of the first stage summed), in the fit's order.
+    pub stage_s: Vec<(String, f64)>,
+}
+
+/// Stage wall times summed by stage name (a first stage's starts together), in the fit's order.
+fn stage_times(stages: &[crate::fit::driver::StageLog]) -> Vec<(String, f64)> {
+    let mut out: Vec<(String, f64)> = Vec::new();
+    for s in stages {
+        let name = s.name.split(" (").next().unwrap_or(&s.name).to_string();
+        match out.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, t)) => *t += s.seconds,
+            None => out.push((name, s.seconds)),
+        }
+    }
+    out
 }
 
 /// The seed's grid.
@@ -225,7 +242,13 @@ pub fn run(
                 chamfer_mm,
                 seconds,
                 chamfer_s: fit.stages.iter().map(|s| s.chamfer_s).sum(),
-                model_s: fit.stages.iter().map(|s| s.model_s - s.chamfer_s).sum(),
+                decoder_s: fit.stages.iter().map(|s| s.decoder_s).sum(),
+                body_s: fit
+                    .stages
+                    .iter()
+                    .map(|s| s.model_s - s.chamfer_s - s.decoder_s)
+                    .sum(),
+                stage_s: stage_times(&fit.stages),
             });
             done += 1;
             progress(done, total);
@@ -285,23 +308,59 @@ pub fn table(results: &[CellResult]) -> String {
     }
     let _ = writeln!(
         s,
-        "\nfit wall time split (s, mean over segments)\n{:>6} {:>6} {:>8} {:>8} {:>14} {:>8} {:>12}",
-        "points", "frames", "markers", "total", "decoder+body", "Chamfer", "load+L-BFGS"
+        "\nfit wall time split (s, mean over segments)\n{:>6} {:>6} {:>8} {:>8} {:>8} {:>8} {:>8} {:>12}",
+        "points", "frames", "markers", "total", "decoder", "body", "Chamfer", "load+L-BFGS"
     );
     for (c, v) in &by {
         let total = mean(v, &|r| r.seconds);
-        let model = mean(v, &|r| r.model_s);
+        let decoder = mean(v, &|r| r.decoder_s);
+        let body = mean(v, &|r| r.body_s);
         let chamfer = mean(v, &|r| r.chamfer_s);
         let _ = writeln!(
             s,
-            "{:>6} {:>6} {:>8} {:>8.2} {:>14.2} {:>8.2} {:>12.2}",
+            "{:>6} {:>6} {:>8} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>12.2}",
             c.points,
             c.frames,
             if c.markers { "yes" } else { "no" },
             total,
-            model,
+            decoder,
+            body,
             chamfer,
-            total - model - chamfer
+            total - decoder - body - chamfer
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nfit wall time per stage (s, mean over segments; a first stage's starts summed)"
+    );
+    for (c, v) in &by {
+        let mut names: Vec<String> = Vec::new();
+        for r in v.iter() {
+            for (n, _) in &r.stage_s {
+                if !names.contains(n) {
+                    names.push(n.clone());
+                }
+            }
+        }
+        let parts: Vec<String> = names
+            .iter()
+            .map(|n| {
+                let t = mean(v, &|r| {
+                    r.stage_s
+                        .iter()
+                        .find(|(m, _)| m == n)
+                        .map_or(0.0, |(_, t)| *t)
+                });
+                format!("{n} {t:.2}")
+            })
+            .collect();
+        let _ = writeln!(
+            s,
+            "{:>6} {:>6} {:>8}  {}",
+            c.points,
+            c.frames,
+            if c.markers { "yes" } else { "no" },
+            parts.join(", ")
         );
     }
     s

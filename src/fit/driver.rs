@@ -79,8 +79,10 @@ pub struct StageLog {
     pub seconds: f64,
     /// Of which nearest neighbours and Chamfer (s).
     pub chamfer_s: f64,
-    /// Of which decoder, body model and backward (s).
+    /// Of which decoder, body model and backward (s), Chamfer included.
     pub model_s: f64,
+    /// Of `model_s`, the decoder side in burn (decoder, time term, priors, their backward) (s).
+    pub decoder_s: f64,
     /// Total cost per evaluation.
     pub history: Vec<f64>,
 }
@@ -125,6 +127,22 @@ pub fn run_stage(
     plan: RunPlan,
     name: &str,
 ) -> Result<(Vec<f64>, StageLog), FitError> {
+    run_rounds(obj, p0, plan, 0..plan.rounds.max(1), name)
+}
+
+/// Runs rounds `rounds` of a stage's plan from `p0` (the robust scale follows the whole plan's
+/// schedule, so that a run of the first rounds continued by one of the rest is the whole stage);
+/// returns the best point and the log.
+///
+/// # Errors
+/// As [`run_stage`].
+pub fn run_rounds(
+    obj: Arc<Objective>,
+    p0: Vec<f64>,
+    plan: RunPlan,
+    rounds_run: std::ops::Range<usize>,
+    name: &str,
+) -> Result<(Vec<f64>, StageLog), FitError> {
     let t0 = Instant::now();
     let state = Arc::new(Mutex::new(EvalState::default()));
     let mut p = p0;
@@ -133,7 +151,7 @@ pub fn run_stage(
     let mut failures = Vec::new();
     let rounds = plan.rounds.max(1);
     let (r0, r1) = plan.robust;
-    for round in 0..rounds {
+    for round in rounds_run {
         {
             let mut st = state.lock().unwrap_or_else(|e| e.into_inner());
             let f = if rounds > 1 {
@@ -212,6 +230,7 @@ pub fn run_stage(
         seconds: t0.elapsed().as_secs_f64(),
         chamfer_s: st.chamfer_s,
         model_s: st.model_s,
+        decoder_s: st.decoder_s,
         history: st.history.iter().map(|t| t.total).collect(),
     };
     Ok((p, log))

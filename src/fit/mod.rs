@@ -52,7 +52,7 @@ use crate::fit::data::{MarkerObs, match_markers};
 use crate::fit::driver::{StageLog, Stop, run_stage};
 use crate::fit::objective::values;
 use crate::fit::stages::StageKind;
-use crate::fit::starts::{rank_starts, start_codes, starts_to_run};
+use crate::fit::starts::{rank_starts, run_starts, start_codes, starts_to_run};
 use crate::fit::weights::{Weights, balanced};
 use crate::motion::chi::NUM_SLOTS;
 use crate::warnings::Warnings;
@@ -174,17 +174,16 @@ pub fn fit_segment(
     )?;
     let starts = rank_starts(&builder, first, &aligns, &codes, weights, plain)?;
     let mut logs: Vec<StageLog> = Vec::new();
-    let mut best: Option<(f64, usize, Vec<f64>)> = None;
-    for s in starts.into_iter().take(starts_to_run(aligns.len())) {
-        let obj = Arc::new(builder.objective(first, &aligns[s.alignment], weights, plain));
-        let name = format!("{} (start {})", first.kind.name(), logs.len() + 1);
-        let (p, log) = run_stage(obj, s.params, first.plan, &name)?;
-        let c = log.end.total;
-        logs.push(log);
-        if best.as_ref().is_none_or(|b| c < b.0) {
-            best = Some((c, s.alignment, p));
-        }
-    }
+    let best = run_starts(
+        &builder,
+        first,
+        &aligns,
+        starts,
+        starts_to_run(aligns.len()),
+        weights,
+        plain,
+        &mut logs,
+    )?;
     let (_, ai, mut p) = best.ok_or_else(no_start)?;
     let a = aligns[ai];
     let placing = builder.placement_ratio.is_some()

@@ -9,14 +9,14 @@
 //! marker points move into the capture frame by the segment's alignment and the small rigid
 //! correction (δyaw about the vertical, δt). Each term lives in its own file (`loss_*.rs`).
 //!
-//! Two halves, one backward pass each: the decoder side (z, β → χ → local rotations and root
-//! translation, the time term and the priors) runs in burn with autodiff; the body side (shape,
-//! forward kinematics, skinning, the capture transform, the dense and marker terms) runs in plain
-//! Rust with analytic gradients ([`crate::body::skin_grad`], [`crate::body::fk_grad`]), over only
+//! Two halves, one backward pass each: the decoder side (z, β → χ, the time term and the priors)
+//! runs in burn with autodiff; the body side (χ to rotations, shape, forward kinematics, skinning,
+//! the capture transform, the dense and marker terms) runs in plain Rust with analytic gradients
+//! ([`crate::motion::chi_pose`], [`crate::body::skin_grad`], [`crate::body::fk_grad`]), over only
 //! the points each term needs: the dense term skins the stage's vertices at the slots with a
 //! scan, the marker term the marker points at the slots with a marker. The body side's gradient
-//! with respect to the pose enters the burn graph as `Σ L ⊙ ∂L/∂L + Σ τ ⊙ ∂L/∂τ`, so that one
-//! burn backward pass carries it through the decoder. Cost and gradient are computed together
+//! with respect to χ enters the burn graph as `Σ χ ⊙ ∂L/∂χ`, so that one burn backward pass
+//! carries it through the decoder. Cost and gradient are computed together
 //! (argmin asks for them separately: [`crate::fit::problem`] caches them).
 
 use std::sync::Arc;
@@ -28,7 +28,6 @@ use crate::body::marker_points::MarkerPoints;
 use crate::body::model::{NUM_BETAS, NUM_JOINTS};
 use crate::body::skin_grad::{Affine, BodyPoints, ShapeBasis};
 use crate::decoder::model::Cvae;
-use crate::decoder::train::chi_to_pose;
 use crate::fit::FitError;
 use crate::fit::chamfer::{Pairs, ScanSlot};
 use crate::fit::data::MarkerObs;
@@ -40,6 +39,7 @@ use crate::fit::loss_time::Time;
 use crate::fit::weights::Weights;
 use crate::math::Mat3;
 use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
+use crate::motion::chi_pose::{pose_from_chi, pose_from_chi_backward};
 
 /// Values of the terms at a point (unweighted, except `total`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
@@ -320,9 +320,8 @@ impl Objective {
                 beta_t.clone().reshape([1, v.beta().len()]),
             ),
         };
-        let (rot, tr) = chi_to_pose(chi.clone());
-        let local: Vec<M3> = rows(&values(rot.clone())?);
-        let translation: Vec<[f32; 3]> = rows(&values(tr.clone())?);
+        let chi_v = values(chi.clone())?;
+        let (local, translation) = pose_from_chi(&chi_v);
         let mut decoder_s = t_model.elapsed().as_secs_f64();
         // Body side, forward and backward.
         let beta: [f32; NUM_BETAS] = std::array::from_fn(|k| v.beta()[k] as f32);
@@ -350,10 +349,14 @@ impl Objective {
         let (g_yaw, g_dt) = self.rigid_backward(v.dyaw(), &kg.rotation, &kg.rigid_translation);
         // Decoder side: its own terms plus the body's pull on the pose, backward.
         let t_dec = std::time::Instant::now();
-        let pull_rot = Tensor::<4>::from_data(TensorData::new(kg.local.concat(), rot.dims()), d);
-        let pull_tr =
-            Tensor::<2>::from_data(TensorData::new(kg.translation.concat(), tr.dims()), d);
-        let mut total = (rot * pull_rot).sum() + (tr * pull_tr).sum();
+        let pull = Tensor::<3>::from_data(
+            TensorData::new(
+                pose_from_chi_backward(&chi_v, &kg.local, &kg.translation),
+                chi.dims(),
+            ),
+            d,
+        );
+        let mut total = (chi.clone() * pull).sum();
         let f = Forward {
             motion: motion.clone(),
             beta: beta_t.clone(),

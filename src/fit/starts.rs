@@ -7,7 +7,7 @@
 //! swinging-arm gaits (53.2 mm keeping one best start per heading instead); 29.7 mm with the arm
 //! styles added; 20.2 mm with 6 starts (34 s per fit against 24 s).
 
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -19,11 +19,18 @@ use crate::decoder::model::Cvae;
 use crate::error::Error;
 use crate::fit::FitOptions;
 use crate::fit::builder::ObjectiveBuilder;
+use crate::fit::driver::{StageLog, run_rounds};
 use crate::fit::layout::Layout;
 use crate::fit::objective::EvalState;
 use crate::fit::stages::Stage;
 use crate::fit::weights::Weights;
 use crate::motion::gait::{ArmStyle, Direction, GaitKind, GaitParams};
+
+/// Rounds of the first stage that every start runs before they are compared; only the best
+/// continues with the rest of the stage's rounds.
+const SCREEN_ROUNDS: usize = 2;
+/// Starts that continue after the screening rounds.
+const KEEP_STARTS: usize = 1;
 
 /// Standard deviation of the prior samples tried as starts.
 const SAMPLE_STD: f64 = 0.7;
@@ -104,6 +111,68 @@ pub fn rank_starts(
     }
     starts.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     Ok(starts)
+}
+
+/// Runs the first stage from the best `count` ranked starts: each for the stage's first
+/// [`SCREEN_ROUNDS`] rounds, then the [`KEEP_STARTS`] best of them (lowest cost) for the rest of
+/// its rounds (a single start runs the whole stage). Returns the best result's cost, alignment
+/// index and parameters, or `None` without starts; the runs' logs are appended to `logs`.
+///
+/// # Errors
+/// An evaluation that fails.
+#[allow(clippy::too_many_arguments)]
+pub fn run_starts(
+    builder: &ObjectiveBuilder,
+    first: &Stage,
+    alignments: &[Alignment],
+    starts: Vec<Start>,
+    count: usize,
+    weights: Weights,
+    layout: Layout,
+    logs: &mut Vec<StageLog>,
+) -> Result<Option<(f64, usize, Vec<f64>)>, crate::fit::FitError> {
+    let run: Vec<Start> = starts.into_iter().take(count).collect();
+    let rounds = first.plan.rounds.max(1);
+    let screen = if run.len() > 1 {
+        SCREEN_ROUNDS.min(rounds)
+    } else {
+        rounds
+    };
+    let objective = |a: usize| Arc::new(builder.objective(first, &alignments[a], weights, layout));
+    let mut screened: Vec<(f64, usize, usize, Vec<f64>)> = Vec::new();
+    for (k, s) in run.into_iter().enumerate() {
+        let name = format!("{} (start {})", first.kind.name(), k + 1);
+        let (p, log) = run_rounds(
+            objective(s.alignment),
+            s.params,
+            first.plan,
+            0..screen,
+            &name,
+        )?;
+        screened.push((log.end.total, k, s.alignment, p));
+        logs.push(log);
+    }
+    // Best first; equal costs keep the ranking's order.
+    screened.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    if screen < rounds {
+        screened.truncate(KEEP_STARTS);
+    }
+    let mut best: Option<(f64, usize, Vec<f64>)> = None;
+    for (cost, k, alignment, p) in screened {
+        let (cost, p) = if screen < rounds {
+            let name = format!("{} (start {}, continued)", first.kind.name(), k + 1);
+            let (q, log) = run_rounds(objective(alignment), p, first.plan, screen..rounds, &name)?;
+            let c = log.end.total;
+            logs.push(log);
+            (c, q)
+        } else {
+            (cost, p)
+        };
+        if best.as_ref().is_none_or(|b| cost < b.0) {
+            best = Some((cost, alignment, p));
+        }
+    }
+    Ok(best)
 }
 
 /// χ of the typical gaits whose codes seed the fit (built once per process for the shipped

@@ -53,9 +53,11 @@ pub fn balanced(
     let saved = obj.weights;
     let layout = obj.layout;
     let n = layout.beta_range().end;
+    // One state for the three evaluations: they are at the same point, so the nearest-neighbour
+    // pairs of the first serve the others.
+    let mut st = EvalState::refreshing();
     let mut norm_of = |w: Weights| -> Result<f64, FitError> {
         obj.weights = w;
-        let mut st = EvalState::refreshing();
         let (_, g, _) = obj.evaluate(p, &mut st)?;
         Ok(g[..n].iter().map(|x| x * x).sum::<f64>().sqrt())
     };

@@ -2,6 +2,7 @@
 //! locomotion generator and the training dataset.
 
 pub mod chi;
+pub mod chi_pose;
 pub mod clip;
 pub mod dataset;
 mod dataset_stats;
