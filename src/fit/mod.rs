@@ -31,6 +31,7 @@ pub mod problem;
 pub mod refine;
 pub mod result;
 pub mod stages;
+pub mod start_library;
 pub mod starts;
 pub mod weights;
 
@@ -161,7 +162,7 @@ pub fn fit_segment(
     let no_start = || FitError::NoStart(seg.name.clone());
     let first = stages.first().ok_or_else(no_start)?;
     let plain = builder.layout(false);
-    let codes = start_codes(decoder, model, opts)?;
+    let codes = start_codes(decoder, opts)?;
     let p_zero = plain.start(&vec![0.0; plain.motion_len()]);
     let mut probe = builder.objective(first, &aligns[0], Weights::ZERO, plain);
     let weights = balanced(

@@ -7,12 +7,11 @@
 //! swinging-arm gaits (53.2 mm keeping one best start per heading instead); 29.7 mm with the arm
 //! styles added; 20.2 mm with 6 starts (34 s per fit against 24 s).
 
-use std::sync::{Arc, OnceLock};
+use std::sync::Arc;
 
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::body::model::BodyModel;
 use crate::capture::align::Alignment;
 use crate::decoder::latent::encode_mean;
 use crate::decoder::model::Cvae;
@@ -24,7 +23,6 @@ use crate::fit::layout::Layout;
 use crate::fit::objective::EvalState;
 use crate::fit::stages::Stage;
 use crate::fit::weights::Weights;
-use crate::motion::gait::{ArmStyle, Direction, GaitKind, GaitParams};
 
 /// Rounds of the first stage that every start runs before they are compared; only the best
 /// continues with the rest of the stage's rounds.
@@ -45,17 +43,13 @@ pub fn starts_to_run(alignments: usize) -> usize {
 /// The latent codes tried: zero, the gait library's (when the options ask) and prior samples.
 ///
 /// # Errors
-/// The shipped gait template does not load.
-pub fn start_codes(
-    decoder: &Cvae,
-    model: &BodyModel,
-    opts: &FitOptions,
-) -> Result<Vec<Vec<f64>>, Error> {
+/// The shipped start library does not load.
+pub fn start_codes(decoder: &Cvae, opts: &FitOptions) -> Result<Vec<Vec<f64>>, Error> {
     let latent = decoder.config.latent;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ 0x2A);
     let mut zs: Vec<Vec<f64>> = vec![vec![0.0; latent]];
     if opts.library_starts {
-        for chi in start_library(model)? {
+        for chi in crate::fit::start_library::shipped()? {
             let z = encode_mean(decoder, chi);
             zs.push(z.iter().map(|x| *x as f64).collect());
         }
@@ -173,44 +167,4 @@ pub fn run_starts(
         }
     }
     Ok(best)
-}
-
-/// χ of the typical gaits whose codes seed the fit (built once per process for the shipped
-/// body model).
-fn start_library(model: &BodyModel) -> Result<&'static [Vec<f32>], Error> {
-    static LIBRARY: OnceLock<Vec<Vec<f32>>> = OnceLock::new();
-    if let Some(l) = LIBRARY.get() {
-        return Ok(l);
-    }
-    let template = crate::motion::gait::shipped_template()?;
-    let gait = |kind, direction, speed_m_s, arms| GaitParams {
-        kind,
-        direction,
-        speed_m_s,
-        arms,
-        ..Default::default()
-    };
-    let swing = ArmStyle::Swing(1.0);
-    use Direction::{Backward, Forward, SideLeft, SideRight};
-    use GaitKind::{Run, Walk};
-    let library = [
-        gait(Walk, Forward, 0.8, swing),
-        gait(Walk, Forward, 1.4, swing),
-        gait(Walk, Forward, 2.0, swing),
-        gait(Walk, Backward, 0.9, swing),
-        gait(Walk, SideLeft, 0.6, swing),
-        gait(Walk, SideRight, 0.6, swing),
-        gait(Run, Forward, 2.6, swing),
-        gait(Run, Forward, 3.6, swing),
-        gait(Walk, Forward, 0.8, ArmStyle::HandrailLeft),
-        gait(Walk, Forward, 0.8, ArmStyle::HandrailRight),
-        gait(Walk, Forward, 1.2, ArmStyle::CarryHead),
-        gait(Walk, Forward, 1.2, ArmStyle::CarryFront),
-        gait(Walk, Backward, 0.8, ArmStyle::CarryHead),
-        gait(Walk, Backward, 0.8, ArmStyle::CarryFront),
-    ]
-    .iter()
-    .map(|p| crate::motion::dataset::generated_chi(&template, model, p))
-    .collect();
-    Ok(LIBRARY.get_or_init(|| library))
 }
