@@ -105,11 +105,12 @@ impl ShapeBasis {
     }
 }
 
-/// Sparse skin weights of a set of points: the (joint, weight) pairs of each point.
+/// Sparse skin weights of a set of points: the (joint, weight) pairs of each point, in rows of
+/// one width (the most pairs a point has; shorter rows are padded with zero weights).
 #[derive(Debug, Clone, Default)]
 pub struct SkinTable {
-    /// Point `i`'s pairs are `start[i]..start[i + 1]`.
-    start: Vec<u32>,
+    width: usize,
+    points: usize,
     joint: Vec<u8>,
     weight: Vec<f32>,
 }
@@ -117,18 +118,32 @@ pub struct SkinTable {
 impl SkinTable {
     /// The table of rows of dense `[P, 22]` weights (zeros dropped).
     pub fn from_dense(dense: &[f32]) -> Self {
+        let rows: Vec<&[f32]> = dense.chunks_exact(NUM_JOINTS).collect();
+        let width = rows
+            .iter()
+            .map(|r| r.iter().filter(|w| **w != 0.0).count())
+            .max()
+            .unwrap_or(0)
+            .max(1);
         let mut t = Self {
-            start: vec![0],
-            ..Default::default()
+            width,
+            points: rows.len(),
+            joint: Vec::with_capacity(rows.len() * width),
+            weight: Vec::with_capacity(rows.len() * width),
         };
-        for row in dense.chunks_exact(NUM_JOINTS) {
+        for row in rows {
+            let mut n = 0;
             for (j, &w) in row.iter().enumerate() {
                 if w != 0.0 {
                     t.joint.push(j as u8);
                     t.weight.push(w);
+                    n += 1;
                 }
             }
-            t.start.push(t.joint.len() as u32);
+            for _ in n..width {
+                t.joint.push(0);
+                t.weight.push(0.0);
+            }
         }
         t
     }
@@ -148,21 +163,28 @@ impl SkinTable {
 
     /// Number of points.
     pub fn len(&self) -> usize {
-        self.start.len() - 1
+        self.points
     }
 
     /// True when there are none.
     pub fn is_empty(&self) -> bool {
-        self.len() == 0
+        self.points == 0
+    }
+
+    /// The (joint, weight) pairs of point `i` (padding included).
+    #[inline]
+    fn row(&self, i: usize) -> (&[u8], &[f32]) {
+        let r = i * self.width..(i + 1) * self.width;
+        (&self.joint[r.clone()], &self.weight[r])
     }
 
     /// The blended transform `Σ_j w_ij A_j` of point `i` over one frame's transforms.
     #[inline]
     fn blend(&self, i: usize, a: &[Affine]) -> Affine {
         let mut t = [0.0f32; 12];
-        for k in self.start[i] as usize..self.start[i + 1] as usize {
-            let w = self.weight[k];
-            let aj = &a[self.joint[k] as usize];
+        let (joints, weights) = self.row(i);
+        for (&j, &w) in joints.iter().zip(weights) {
+            let aj = &a[j as usize];
             for c in 0..12 {
                 t[c] += w * aj[c];
             }
@@ -273,9 +295,9 @@ pub fn skin_backward(
                         let xb = if c % 4 == 3 { 1.0 } else { x[c % 4] };
                         g[c / 4] * xb
                     });
-                    for k in table.start[i] as usize..table.start[i + 1] as usize {
-                        let w = table.weight[k];
-                        let dj = &mut da[table.joint[k] as usize];
+                    let (joints, weights) = table.row(i);
+                    for (&j, &w) in joints.iter().zip(weights) {
+                        let dj = &mut da[j as usize];
                         for c in 0..12 {
                             dj[c] += w * gp[c];
                         }
