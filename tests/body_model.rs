@@ -5,9 +5,11 @@
 use std::path::Path;
 
 use burn::tensor::{Tensor, TensorData};
+use complete4d::body::fk_grad::{M3, Rigid, kinematics, skinning_transforms};
 use complete4d::body::lbs::BodyTensors;
 use complete4d::body::model::{NUM_BETAS, Pose};
-use complete4d::body::{BodyModel, MarkerSet, MarkerTensors, Phenotype, TruthModel};
+use complete4d::body::skin_grad::skin;
+use complete4d::body::{BodyModel, MarkerPoints, MarkerSet, Phenotype, ShapeBasis, TruthModel};
 use complete4d::io::tensors::TensorFile;
 use complete4d::math::Mat3;
 
@@ -187,27 +189,34 @@ fn burn_forward_matches_plain_rust() {
     let device = complete4d::backend::device();
     let bt = BodyTensors::new(&m, &device);
     let set = MarkerSet::resolve("plugin_gait", Path::new("."), m.num_vertices()).unwrap();
-    let mt = MarkerTensors::new(&set, &m, &device);
+    let mp = MarkerPoints::new(&set, &m);
+    let joints = ShapeBasis::joints(&m);
     for i in [0usize, 7] {
         let beta = m.beta_of_phenotype(&r.phenotype(i));
         let pose = r.pose(i);
         let (cpu, skel) = m.posed(&beta, &pose);
         let (rot, tr) = pose_tensors(&pose, 2, &device);
         let b = Tensor::<1>::from_data(TensorData::new(beta.to_vec(), [NUM_BETAS]), &device);
-        let (v, sk, _shaped) = bt.forward(rot, tr, b.clone());
+        let (v, _, _shaped) = bt.forward(rot, tr, b);
         let v = v.into_data().try_to_vec::<f32>().unwrap();
         assert_eq!(v.len(), 2 * m.num_vertices() * 3);
         let (_, worst) = errors_mm(&cpu, &v[m.num_vertices() * 3..]);
         assert!(worst < 0.01, "case {i}: burn vs cpu {worst} mm");
-        let markers = mt
-            .posed(b.clone(), &sk)
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
+        // The fit's marker points (plain Rust, analytic gradients) against the marker set's.
+        let rest_joints = joints.shape(&beta);
+        let local: Vec<M3> = pose
+            .rotations
+            .iter()
+            .map(|r| std::array::from_fn(|c| r[(c / 3, c % 3)]))
+            .collect();
+        let t = pose.translation;
+        let kin = kinematics(&rest_joints, &local, &[[t.x, t.y, t.z]]);
+        let a = skinning_transforms(&kin, &rest_joints, &Rigid::IDENTITY);
+        let markers: Vec<f32> = skin(&mp.rest(&beta, None), &mp.skin, &a, &[0]).concat();
         let (rest, _) = m.rest(&beta);
         let cpu_markers = set.posed_positions(&rest, &m.weights, &skel);
-        let (_, wm) = errors_mm(&cpu_markers, &markers[..set.markers.len() * 3]);
-        assert!(wm < 0.01, "markers burn vs cpu {wm} mm");
+        let (_, wm) = errors_mm(&cpu_markers, &markers);
+        assert!(wm < 0.01, "fit's marker points vs the marker set's {wm} mm");
     }
 }
 

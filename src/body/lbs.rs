@@ -1,10 +1,11 @@
 //! The differentiable body model in burn: shape blend, forward kinematics and linear blend
 //! skinning, batched over frames, with gradients with respect to β, the joint rotations and the
-//! root translation (through whatever produced them: 6D vectors, a decoder, …).
+//! root translation (through whatever produced them: 6D vectors, a decoder, …). Training and
+//! `eval recon` use it; the fit uses the plain-Rust model with analytic gradients
+//! ([`crate::body::skin_grad`]).
 
 use burn::tensor::{Device, Tensor, TensorData};
 
-use crate::body::markers::MarkerSet;
 use crate::body::model::{BodyModel, NUM_BETAS, NUM_JOINTS, PARENTS};
 
 /// A shape: rest vertices and joints.
@@ -321,92 +322,5 @@ impl BodyTensors {
         let skel = Self::skeleton(shaped.joints.clone(), rotations, translation);
         let verts = Self::skin(shaped.vertices.clone(), self.weights.clone(), &skel);
         (verts, skel, shaped)
-    }
-}
-
-/// A marker set as tensors: its triangles' vertices (as a small body-model subset, so their rest
-/// positions follow β), barycentric weights, offsets and skin weights.
-#[derive(Debug, Clone)]
-pub struct MarkerTensors {
-    corners: BodyTensors,
-    bary: Tensor<3>,
-    offset: Tensor<2>,
-    weights: Tensor<2>,
-    num_markers: usize,
-}
-
-impl MarkerTensors {
-    /// Uploads a marker set for a model (vertex indices refer to the full mesh).
-    pub fn new(set: &MarkerSet, model: &BodyModel, device: &Device) -> Self {
-        let m = set.markers.len();
-        let tri: Vec<usize> = set
-            .markers
-            .iter()
-            .flat_map(|k| k.vertices.map(|v| v as usize))
-            .collect();
-        let bary: Vec<f32> = set.markers.iter().flat_map(|k| k.weights).collect();
-        let off: Vec<f32> = set.markers.iter().map(|k| k.offset_m).collect();
-        let w = set
-            .skin_weights(&model.weights, model.num_vertices())
-            .to_dense(m);
-        Self {
-            corners: BodyTensors::with_vertices(model, Some(&tri), device),
-            bary: Tensor::from_data(TensorData::new(bary, [m, 3, 1]), device),
-            offset: tensor2(off, [m, 1], device),
-            weights: tensor2(w, [m, NUM_JOINTS], device),
-            num_markers: m,
-        }
-    }
-
-    /// Rest marker positions of a shape.
-    ///
-    /// # Shapes
-    /// `beta`: `[NUM_BETAS]` → `[M, 3]`.
-    pub fn rest(&self, beta: Tensor<1>) -> Tensor<2> {
-        let m = self.num_markers;
-        let corners = self.corners.shape(beta).vertices.reshape([m, 3, 3]);
-        let p = (corners.clone() * self.bary.clone())
-            .sum_dim(1)
-            .reshape([m, 3]);
-        let a = corners.clone().narrow(1, 0, 1).reshape([m, 3]);
-        let b = corners.clone().narrow(1, 1, 1).reshape([m, 3]);
-        let c = corners.narrow(1, 2, 1).reshape([m, 3]);
-        let n = crate::body::rotation::normalize_rows(crate::body::rotation::cross_rows(
-            b - a.clone(),
-            c - a,
-        ));
-        p + n * self.offset.clone()
-    }
-
-    /// Posed marker positions.
-    ///
-    /// # Shapes
-    /// `beta`: `[NUM_BETAS]`; returns `[F, M, 3]`.
-    pub fn posed(&self, beta: Tensor<1>, skel: &PosedSkeleton) -> Tensor<3> {
-        BodyTensors::skin(self.rest(beta), self.weights.clone(), skel)
-    }
-
-    /// Posed marker positions with per-marker displacements of their rest positions (a subject's
-    /// own marker placement: the displacement moves with the marker's skin weights).
-    ///
-    /// # Shapes
-    /// `beta`: `[NUM_BETAS]`, `delta`: `[M, 3]`; returns `[F, M, 3]`.
-    pub fn posed_displaced(
-        &self,
-        beta: Tensor<1>,
-        delta: Tensor<2>,
-        skel: &PosedSkeleton,
-    ) -> Tensor<3> {
-        BodyTensors::skin(self.rest(beta) + delta, self.weights.clone(), skel)
-    }
-
-    /// Number of markers.
-    pub fn len(&self) -> usize {
-        self.num_markers
-    }
-
-    /// True when there are none.
-    pub fn is_empty(&self) -> bool {
-        self.num_markers == 0
     }
 }

@@ -12,7 +12,7 @@ pub mod rotation;
 pub mod skin_grad;
 pub mod truth;
 
-pub use lbs::{BodyTensors, MarkerTensors};
+pub use lbs::BodyTensors;
 pub use marker_points::MarkerPoints;
 pub use markers::MarkerSet;
 pub use model::{BodyModel, JOINT_NAMES, NUM_BETAS, NUM_JOINTS, Pose};
