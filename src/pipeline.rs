@@ -13,6 +13,7 @@ use crate::error::{CaptureError, Error};
 use crate::fit::{FitOptions, SegmentFit, fit_segment};
 use crate::io::atomic::write_bytes_atomic;
 use crate::report::fit::write_segment;
+use crate::report::markers_fitted::fitted_markers;
 use crate::warnings::Warnings;
 
 /// What `complete4d fit` does.
@@ -146,7 +147,15 @@ fn run_fit_loaded(
         let mut w = Warnings::new();
         match fit_segment(cap, seg, &job.options, decoder, model, &mut w).and_then(|fit| {
             let rendered = fit.render(model);
-            let (dir, r) = write_segment(&job.out, &fit, &rendered, model, w.as_slice())?;
+            let fitted = fitted_markers(&fit, cap, model);
+            let (dir, r) = write_segment(
+                &job.out,
+                &fit,
+                &rendered,
+                model,
+                fitted.as_ref(),
+                w.as_slice(),
+            )?;
             if plan.is_some() {
                 fits.push(fit);
             }

@@ -193,3 +193,58 @@ fn a_bad_fit_option_names_its_flag() {
             .stderr(predicates::str::contains(needle));
     }
 }
+
+#[test]
+fn markers_fitted_c3d_fills_the_markers_at_the_input_frames() {
+    let out = tempfile::tempdir().unwrap();
+    let input = fixture("sample_capture/markers.c3d");
+    bin()
+        .args(["-q", "fit"])
+        .arg(&input)
+        .args(["--segment", "0.2:1.3", "-o"])
+        .arg(out.path())
+        .assert()
+        .success();
+    let written = out.path().join("seg_01/markers_fitted.c3d");
+    let data = complete4d::io::c3d::read_c3d(&input).unwrap();
+    let fitted = complete4d::io::c3d::read_c3d(&written).unwrap();
+    // The input's frames inside the segment, at its rate and frame numbers.
+    let inside: Vec<usize> = (0..data.num_frames)
+        .filter(|&f| (0.2 - 1e-9..=1.3 + 1e-9).contains(&data.time_s(f)))
+        .collect();
+    assert_eq!(fitted.num_frames, inside.len());
+    assert_eq!(fitted.first_frame, data.first_frame + inside[0] as u32);
+    assert_eq!(fitted.rate_hz, data.rate_hz);
+    // Every marker of the set the fit used (all 16 labels of the file), no gaps.
+    let mut want = data.labels.clone();
+    want.sort();
+    let mut got = fitted.labels.clone();
+    got.sort();
+    assert_eq!(got, want);
+    assert!(
+        fitted.valid.iter().all(|v| *v),
+        "a gap in markers_fitted.c3d"
+    );
+    // Near the observed markers where the input has them.
+    let mut d: Vec<f32> = Vec::new();
+    for (k, &f) in inside.iter().enumerate() {
+        for (j, label) in fitted.labels.iter().enumerate() {
+            let i = data.index_of(label).unwrap();
+            if let (Some(p), Some(q)) = (data.position(f, i), fitted.position(k, j)) {
+                d.push((0..3).map(|a| (p[a] - q[a]).powi(2)).sum::<f32>().sqrt());
+            }
+        }
+    }
+    d.sort_by(f32::total_cmp);
+    let median_mm = 1000.0 * d[d.len() / 2];
+    assert!(
+        median_mm < 20.0,
+        "median distance to the input {median_mm} mm"
+    );
+    // c3dio reads the same labels, rate, first frame and frame count.
+    let other = c3dio::C3d::load_path(written).unwrap();
+    assert_eq!(other.points.labels, fitted.labels);
+    assert_eq!(other.points.rows(), fitted.num_frames);
+    assert_eq!(other.points.frame_rate, data.rate_hz as f32);
+    assert_eq!(other.points.first_frame as u32, fitted.first_frame);
+}

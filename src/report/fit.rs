@@ -6,7 +6,10 @@
 //!   `slot_times_s` [100] (capture clock);
 //! - `report.json`: losses per term and stage, iterations and stopping reasons, per-marker
 //!   residuals (mm), scan-to-mesh distances per slot (mm), wall time per stage;
-//! - `fit.png`: cost per evaluation of every stage and the per-slot residuals.
+//! - `fit.png`: cost per evaluation of every stage and the per-slot residuals;
+//! - `markers_fitted.c3d` (captures with markers): the fitted body's virtual markers at the input
+//!   C3D's frames over the segment, every label of the fit's marker set, no gaps
+//!   ([`crate::report::markers_fitted`]).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -18,10 +21,12 @@ use crate::error::{Error, WriteError};
 use crate::fit::chamfer::scan_to_model_distances;
 use crate::fit::{Rendered, SegmentFit};
 use crate::io::atomic::{Replace, write_bytes_atomic, write_dir_atomic};
+use crate::io::c3d_write::{C3dMarkers, encode_c3d};
 use crate::io::params::write_npz;
 use crate::io::ply::write_mesh;
 use crate::math::{median, quantile};
 use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
+use crate::report::markers_fitted::FittedMarkers;
 use crate::report::plot::{Panel, Series, line_charts};
 use crate::warnings::Warning;
 
@@ -118,6 +123,32 @@ pub fn residuals(
     (markers, mean, scans)
 }
 
+/// Writes `markers_fitted.c3d` (no gaps).
+///
+/// # Errors
+/// A first frame past the C3D header's 16-bit field, or a failed write.
+fn write_fitted_markers(path: &Path, fm: &FittedMarkers) -> Result<(), Error> {
+    let first_frame = u16::try_from(fm.first_frame.max(1)).map_err(|_| {
+        Error::encode(
+            "markers_fitted.c3d",
+            format!("first frame {} does not fit the C3D header", fm.first_frame),
+        )
+    })?;
+    let valid = vec![true; fm.positions_m.len()];
+    let bytes = encode_c3d(&C3dMarkers {
+        labels: &fm.labels,
+        positions_m: &fm.positions_m,
+        valid: &valid,
+        rate_hz: fm.rate_hz as f32,
+        first_frame,
+        company: "complete4d",
+        software: concat!("complete4d ", env!("CARGO_PKG_VERSION")),
+    })
+    .map_err(|e| Error::encode("markers_fitted.c3d", e))?;
+    write_bytes_atomic(path, &bytes)?;
+    Ok(())
+}
+
 /// Writes a segment's outputs; returns the folder and the residuals written to its report
 /// (per-marker means, the overall marker mean, per-slot scan distances).
 ///
@@ -128,6 +159,7 @@ pub fn write_segment(
     fit: &SegmentFit,
     rendered: &Rendered,
     model: &BodyModel,
+    fitted: Option<&FittedMarkers>,
     warnings: &[Warning],
 ) -> Result<(PathBuf, Residuals), Error> {
     let name = &fit.segment.name;
@@ -196,6 +228,9 @@ pub fn write_segment(
             };
             let text = crate::error::to_json_pretty(&report, "report.json")?;
             write_bytes_atomic(&tmp.join("report.json"), text.as_bytes())?;
+            if let Some(fm) = fitted {
+                write_fitted_markers(&tmp.join("markers_fitted.c3d"), fm)?;
+            }
             // Picture: cost per evaluation and per-slot residuals.
             let colors = [(220, 40, 40), (30, 110, 220), (20, 160, 60), (200, 120, 0)];
             let cost = Panel {

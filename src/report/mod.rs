@@ -5,6 +5,7 @@ pub mod fit;
 pub mod gait;
 pub mod inspect;
 mod inspect_text;
+pub mod markers_fitted;
 pub mod plot;
 pub mod preview;
 

@@ -1,0 +1,83 @@
+//! `markers_fitted.c3d`: the fitted body's virtual markers for every label of the fit's marker
+//! set, at the input C3D's own frames over the segment, in the C3D's own (mocap) frame and
+//! clock, with no gaps — gap filling. Labels are the file's own spellings; the header's first
+//! frame is the file's frame number of the segment's first frame.
+
+use crate::body::model::{BodyModel, forward_kinematics, skin};
+use crate::capture::Capture;
+use crate::fit::SegmentFit;
+use crate::math::Vec3;
+use crate::motion::chi::{NUM_SLOTS, decode};
+
+/// Virtual markers of one segment on the C3D's frames.
+#[derive(Debug, Clone)]
+pub struct FittedMarkers {
+    /// Labels (the input file's spelling where the set's label maps to one).
+    pub labels: Vec<String>,
+    /// Positions in the mocap frame (m), frame-major.
+    pub positions_m: Vec<[f32; 3]>,
+    /// Frame rate of the input C3D (Hz).
+    pub rate_hz: f64,
+    /// The input file's frame number of the first frame written.
+    pub first_frame: u32,
+    /// Frames written.
+    pub frames: usize,
+}
+
+/// The virtual markers of `fit` at the frames of the capture's C3D inside the segment, or
+/// `None` when the capture has no markers, the fit no marker set, or no C3D frame falls in the
+/// segment.
+pub fn fitted_markers(fit: &SegmentFit, cap: &Capture, model: &BodyModel) -> Option<FittedMarkers> {
+    let tracks = cap.markers.as_ref()?;
+    let set = fit.marker_set.as_ref()?;
+    let seg = &fit.segment;
+    let eps = 1e-9;
+    let inside: Vec<usize> = (0..tracks.data.num_frames)
+        .filter(|&f| {
+            let t = tracks.time_s(f);
+            t >= seg.start_s - eps && t <= seg.end_s + eps
+        })
+        .collect();
+    let (&first, &last) = (inside.first()?, inside.last()?);
+    let duration = fit.times_s.last().copied().unwrap_or(0.0).max(1e-3) as f64;
+    let mut motion = decode(&fit.chi).to_motion(fit.beta);
+    motion.rate_hz = (NUM_SLOTS - 1) as f64 / duration;
+    let (rest, joints) = model.rest(&fit.beta);
+    let mut at_rest = set.rest_positions(&rest);
+    for (p, d) in at_rest.iter_mut().zip(&fit.marker_offsets) {
+        for a in 0..3 {
+            p[a] += d[a];
+        }
+    }
+    let weights = set.skin_weights(&model.weights, rest.len());
+    let (r, t) = fit.rigid();
+    let mocap_from_capture = cap.calib.capture_from_mocap.inverse();
+    let mut positions_m = Vec::with_capacity((last - first + 1) * set.markers.len());
+    for f in first..=last {
+        let pose = motion.pose_at(tracks.time_s(f) - seg.start_s);
+        for p in skin(&at_rest, &weights, &forward_kinematics(&joints, &pose)) {
+            let c = r * Vec3::from(p) + t;
+            let m = mocap_from_capture.transform_point(&c.into());
+            positions_m.push([m.x, m.y, m.z]);
+        }
+    }
+    let labels = set
+        .markers
+        .iter()
+        .map(|m| {
+            tracks
+                .labels
+                .iter()
+                .position(|l| *l == m.label)
+                .and_then(|i| tracks.data.labels.get(i).cloned())
+                .unwrap_or_else(|| m.label.clone())
+        })
+        .collect();
+    Some(FittedMarkers {
+        labels,
+        positions_m,
+        rate_hz: tracks.data.rate_hz,
+        first_frame: tracks.data.first_frame + first as u32,
+        frames: last - first + 1,
+    })
+}
