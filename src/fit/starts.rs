@@ -25,10 +25,15 @@ use crate::fit::stages::Stage;
 use crate::fit::weights::Weights;
 
 /// Rounds of the first stage that every start runs before they are compared; only the best
-/// continues with the rest of the stage's rounds.
+/// [`KEEP_STARTS`] continue with the rest of the stage's rounds. Measured on 16 dense-only test
+/// captures (10,000 points, 100 frames; mean per-vertex error, mean wall time): six complete
+/// starts 38.8 mm, 18.4 s; 2 rounds keeping 1: 54.2 mm, 9.0 s; 2 keeping 2: 41.9 mm, 11.5 s;
+/// 4 keeping 2: 41.8 mm, 12.6 s; 6 keeping 1: 42.0 mm, 10.8 s. The medians are equal (20.8 mm);
+/// with 2 kept, one capture of the 16 (34.9 → 82.4 mm) is worse than with six complete starts
+/// — its best start is behind after 6 rounds too.
 const SCREEN_ROUNDS: usize = 2;
 /// Starts that continue after the screening rounds.
-const KEEP_STARTS: usize = 1;
+const KEEP_STARTS: usize = 2;
 
 /// Standard deviation of the prior samples tried as starts.
 const SAMPLE_STD: f64 = 0.7;
