@@ -141,8 +141,8 @@ mod tests {
         let device = crate::backend::device();
         let t = Tensor::<3>::from_data(TensorData::new(chi.clone(), [1, 3, CHI_DIM]), &device);
         let (rot, trt) = crate::decoder::train::chi_to_pose(t);
-        let want_r = rot.into_data().to_vec::<f32>().unwrap();
-        let want_t = trt.into_data().to_vec::<f32>().unwrap();
+        let want_r = rot.into_data().try_to_vec::<f32>().unwrap();
+        let want_t = trt.into_data().try_to_vec::<f32>().unwrap();
         for (a, b) in local.concat().iter().zip(&want_r) {
             assert!((a - b).abs() < 1e-5, "{a} vs {b}");
         }
