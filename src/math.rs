@@ -58,3 +58,25 @@ mod tests {
         assert_eq!(median(&[1.0, f64::NAN]), None);
     }
 }
+
+/// `a − b` of plain 3-arrays.
+#[inline]
+pub fn sub3(a: &[f32; 3], b: &[f32; 3]) -> [f32; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// `a · b` of plain 3-arrays.
+#[inline]
+pub fn dot3(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// `a × b` of plain 3-arrays.
+#[inline]
+pub fn cross3(a: &[f32; 3], b: &[f32; 3]) -> [f32; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}

@@ -57,7 +57,8 @@ fn strip_times(v: &mut serde_json::Value) {
             m.retain(|k, _| {
                 !(k.contains("seconds")
                     || k.ends_with("_s") && k.contains("chamfer")
-                    || k == "model_s")
+                    || k == "model_s"
+                    || k == "decoder_s")
             });
             m.values_mut().for_each(strip_times);
         }

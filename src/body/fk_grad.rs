@@ -13,6 +13,7 @@
 
 use crate::body::model::{NUM_JOINTS, PARENTS};
 use crate::body::skin_grad::Affine;
+use crate::math::sub3 as sub;
 
 /// A row-major 3×3 matrix.
 pub type M3 = [f32; 9];
@@ -52,11 +53,6 @@ fn mv(a: &M3, v: &[f32; 3]) -> [f32; 3] {
 #[inline]
 fn t_mv(a: &M3, v: &[f32; 3]) -> [f32; 3] {
     std::array::from_fn(|r| a[r] * v[0] + a[3 + r] * v[1] + a[6 + r] * v[2])
-}
-
-#[inline]
-fn sub(a: &[f32; 3], b: &[f32; 3]) -> [f32; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
 #[inline]

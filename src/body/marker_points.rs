@@ -6,6 +6,7 @@
 use crate::body::markers::MarkerSet;
 use crate::body::model::{BodyModel, NUM_BETAS};
 use crate::body::skin_grad::{ShapeBasis, SkinTable};
+use crate::math::{cross3 as cross, sub3 as sub};
 
 /// The markers' rest geometry and skin.
 #[derive(Debug, Clone)]
@@ -16,20 +17,6 @@ pub struct MarkerPoints {
     offset: Vec<f32>,
     /// The markers' skin weights.
     pub skin: SkinTable,
-}
-
-#[inline]
-fn sub(a: &[f32; 3], b: &[f32; 3]) -> [f32; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-#[inline]
-fn cross(a: &[f32; 3], b: &[f32; 3]) -> [f32; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
 }
 
 impl MarkerPoints {

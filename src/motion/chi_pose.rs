@@ -6,25 +6,12 @@
 
 use crate::body::fk_grad::M3;
 use crate::body::model::NUM_JOINTS;
+use crate::math::{cross3 as cross, dot3 as dot};
 use crate::motion::chi::{CHI_DIM, CHI_JOINTS, TRANSLATION_SCALE_M};
 
 /// The small constant under the norms' square roots (as the tensor version).
 const EPS: f32 = 1e-12;
 const IDENTITY: M3 = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
-
-#[inline]
-fn dot(a: &[f32; 3], b: &[f32; 3]) -> f32 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-#[inline]
-fn cross(a: &[f32; 3], b: &[f32; 3]) -> [f32; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
 
 /// The Gram–Schmidt intermediates of one 6D vector.
 struct Frame {
