@@ -107,6 +107,8 @@ pub struct MarkerObs {
     pub markers: usize,
     /// Number of observed samples.
     pub count: f32,
+    /// The slots with at least one observed marker, in order.
+    pub slots: Vec<usize>,
 }
 
 impl MarkerObs {
@@ -130,25 +132,22 @@ impl MarkerObs {
     /// Observations from slot-major positions and validity of `markers` markers.
     pub fn from_parts(positions: Vec<[f32; 3]>, mask: Vec<bool>, markers: usize) -> Self {
         let count = mask.iter().filter(|x| **x).count() as f32;
+        let slots = if markers == 0 {
+            Vec::new()
+        } else {
+            mask.chunks_exact(markers)
+                .enumerate()
+                .filter(|(_, row)| row.iter().any(|x| *x))
+                .map(|(k, _)| k)
+                .collect()
+        };
         Self {
             positions,
             mask,
             markers,
             count,
+            slots,
         }
-    }
-
-    /// The slots with at least one observed marker, in order.
-    pub fn slots(&self) -> Vec<usize> {
-        if self.markers == 0 {
-            return Vec::new();
-        }
-        self.mask
-            .chunks_exact(self.markers)
-            .enumerate()
-            .filter(|(_, row)| row.iter().any(|x| *x))
-            .map(|(k, _)| k)
-            .collect()
     }
 }
 

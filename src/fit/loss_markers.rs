@@ -26,9 +26,9 @@ impl BodyTerm for Markers {
             return Ok(0.0);
         }
         let m = mp.len();
-        let frames = obs.slots();
+        let frames = &obs.slots;
         let rest = mp.rest(&posed.beta, posed.delta.as_deref());
-        let pts = skin(&rest, &mp.skin, &posed.transforms, &frames);
+        let pts = skin(&rest, &mp.skin, &posed.transforms, frames);
         let count = obs.count.max(1.0) as f64;
         let scale = (2.0 * obj.weights.mocap / count) as f32;
         let mut value = 0.0f64;
@@ -50,7 +50,7 @@ impl BodyTerm for Markers {
             &rest,
             &mp.skin,
             &posed.transforms,
-            &frames,
+            frames,
             &g,
             &mut grad.transforms,
         );

@@ -4,7 +4,7 @@
 use serde::Serialize;
 
 use crate::body::markers::MarkerSet;
-use crate::body::model::{BodyModel, forward_kinematics, skin};
+use crate::body::model::{BodyModel, SkinWeights, forward_kinematics, skin};
 use crate::capture::Segment;
 use crate::capture::align::Alignment;
 use crate::capture::resample::SlotData;
@@ -92,6 +92,34 @@ impl SegmentFit {
             .collect()
     }
 
+    /// The decoded motion on the segment's clock (time 0 at the segment start, slot k at
+    /// `times_s[k]`), for sampling between slots.
+    pub fn motion_on_clock(&self) -> crate::motion::clip::Motion {
+        let duration = self.times_s.last().copied().unwrap_or(0.0).max(1e-3) as f64;
+        let mut m = decode(&self.chi).to_motion(self.beta);
+        m.rate_hz = (NUM_SLOTS - 1) as f64 / duration;
+        m
+    }
+
+    /// The rest positions of `set`'s markers under this fit's shape, each moved by its entry of
+    /// `offsets` (m, rest frame; missing entries are zero), their skin weights and the rest
+    /// joints.
+    pub fn marker_rig(
+        &self,
+        model: &BodyModel,
+        set: &MarkerSet,
+        offsets: &[[f32; 3]],
+    ) -> (Vec<[f32; 3]>, SkinWeights, Vec<[f32; 3]>) {
+        let (rest, j) = model.rest(&self.beta);
+        let mut at_rest = set.rest_positions(&rest);
+        for (p, d) in at_rest.iter_mut().zip(offsets) {
+            for a in 0..3 {
+                p[a] += d[a];
+            }
+        }
+        (at_rest, set.skin_weights(&model.weights, rest.len()), j)
+    }
+
     /// The model's points of `set` per slot in the capture frame, each moved by its entry of
     /// `offsets` (m, rest frame; missing entries are zero).
     pub fn marker_points(
@@ -101,14 +129,7 @@ impl SegmentFit {
         offsets: &[[f32; 3]],
     ) -> Vec<Vec<[f32; 3]>> {
         let m = decode(&self.chi).to_motion(self.beta);
-        let (rest, j) = model.rest(&self.beta);
-        let mut at_rest = set.rest_positions(&rest);
-        for (p, d) in at_rest.iter_mut().zip(offsets) {
-            for a in 0..3 {
-                p[a] += d[a];
-            }
-        }
-        let w = set.skin_weights(&model.weights, rest.len());
+        let (at_rest, w, j) = self.marker_rig(model, set, offsets);
         (0..NUM_SLOTS)
             .map(|k| self.to_capture(&skin(&at_rest, &w, &forward_kinematics(&j, &m.pose(k)))))
             .collect()

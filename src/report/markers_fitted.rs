@@ -7,7 +7,6 @@ use crate::body::model::{BodyModel, forward_kinematics, skin};
 use crate::capture::Capture;
 use crate::fit::SegmentFit;
 use crate::math::Vec3;
-use crate::motion::chi::{NUM_SLOTS, decode};
 
 /// Virtual markers of one segment on the C3D's frames.
 #[derive(Debug, Clone)]
@@ -39,17 +38,8 @@ pub fn fitted_markers(fit: &SegmentFit, cap: &Capture, model: &BodyModel) -> Opt
         })
         .collect();
     let (&first, &last) = (inside.first()?, inside.last()?);
-    let duration = fit.times_s.last().copied().unwrap_or(0.0).max(1e-3) as f64;
-    let mut motion = decode(&fit.chi).to_motion(fit.beta);
-    motion.rate_hz = (NUM_SLOTS - 1) as f64 / duration;
-    let (rest, joints) = model.rest(&fit.beta);
-    let mut at_rest = set.rest_positions(&rest);
-    for (p, d) in at_rest.iter_mut().zip(&fit.marker_offsets) {
-        for a in 0..3 {
-            p[a] += d[a];
-        }
-    }
-    let weights = set.skin_weights(&model.weights, rest.len());
+    let motion = fit.motion_on_clock();
+    let (at_rest, weights, joints) = fit.marker_rig(model, set, &fit.marker_offsets);
     let (r, t) = fit.rigid();
     let mocap_from_capture = cap.calib.capture_from_mocap.inverse();
     let mut positions_m = Vec::with_capacity((last - first + 1) * set.markers.len());

@@ -15,7 +15,6 @@
 use crate::body::model::{BodyModel, NUM_BETAS, NUM_JOINTS, Pose, forward_kinematics};
 use crate::fit::SegmentFit;
 use crate::math::Vec3;
-use crate::motion::chi::{NUM_SLOTS, decode};
 use crate::motion::clip::{Motion, slerp};
 
 /// The distance to a segment's end (s) over which its weight falls to zero.
@@ -99,16 +98,11 @@ pub fn stitch(fits: &[(&SegmentFit, f64)], model: &BodyModel, times: &[(i64, f64
     let common_root = Vec3::from(model.rest(&beta).1[0]);
     let sampled: Vec<Sampled> = fits
         .iter()
-        .map(|&(fit, priority)| {
-            let duration = fit.times_s.last().copied().unwrap_or(0.0).max(1e-3) as f64;
-            let mut motion = decode(&fit.chi).to_motion(fit.beta);
-            motion.rate_hz = (NUM_SLOTS - 1) as f64 / duration;
-            Sampled {
-                fit,
-                priority: priority.clamp(1e-3, 1.0),
-                motion,
-                root_rest: Vec3::from(model.rest(&fit.beta).1[0]),
-            }
+        .map(|&(fit, priority)| Sampled {
+            fit,
+            priority: priority.clamp(1e-3, 1.0),
+            motion: fit.motion_on_clock(),
+            root_rest: Vec3::from(model.rest(&fit.beta).1[0]),
         })
         .collect();
     let mut frames = Vec::new();
