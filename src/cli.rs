@@ -116,6 +116,19 @@ pub enum EvalCmd {
         #[command(flatten)]
         tuning: TuningArgs,
     },
+    /// How BVH files import: convention, units, clock, speed and stance-foot travel before and
+    /// after retargeting, one row per file.
+    Bvh {
+        /// BVH files.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// How to import them (applies to every file).
+        #[command(flatten)]
+        bvh: BvhArgs,
+        /// Also write the table as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Gait events detected from the markers against the C3D files' own EVENT groups.
     Events {
         /// C3D files with an EVENT group.
@@ -321,6 +334,9 @@ pub struct SynthArgs {
     /// FILE.bvh, DATASET:INDEX, or gen:kind=walk|run,dir=forward|backward|side_left|side_right,speed=…,curvature=…,arms=…,lean=…,subject=…
     #[arg(long, default_value = "gen:speed=1.3")]
     pub motion: String,
+    /// How to import a BVH motion.
+    #[command(flatten)]
+    pub bvh: BvhArgs,
     /// Truth-model phenotype (gender=…,age=…,…); default: a random adult drawn from the seed.
     #[arg(long, conflicts_with = "beta")]
     pub phenotype: Option<String>,
@@ -440,12 +456,31 @@ pub struct BodyArgs {
 /// `inspect` arguments.
 #[derive(Debug, Args)]
 pub struct InspectArgs {
-    /// A capture folder (with calib.toml), a scan folder, a .c3d or a .ply file.
+    /// A capture folder (with calib.toml), a scan folder, a .c3d, .bvh or .ply file.
     pub path: PathBuf,
+    /// How to import a BVH file.
+    #[command(flatten)]
+    pub bvh: BvhArgs,
     /// Print a machine-readable JSON report on stdout.
     #[arg(long)]
     pub json: bool,
     /// Scanner rate for a bare scan folder (Hz); a capture folder's calib.toml says its own.
     #[arg(long, default_value_t = 50.0)]
     pub rate: f64,
+}
+
+/// How to import BVH files.
+#[derive(Debug, Clone, clap::Args, Default)]
+pub struct BvhArgs {
+    /// BVH units: metres per file unit (e.g. 0.01 for cm, 0.0254 for inches); default: from the
+    /// skeleton's height.
+    #[arg(long, value_name = "M_PER_UNIT")]
+    pub bvh_units: Option<f32>,
+    /// BVH frame rate (Hz) overriding the file's Frame Time.
+    #[arg(long, value_name = "HZ")]
+    pub bvh_rate: Option<f64>,
+    /// Joint map for BVH skeletons the names do not map: a TOML `[joints]` table of body-model
+    /// joint (pelvis, left_hip, …, right_wrist) = file joint name.
+    #[arg(long, value_name = "FILE.toml")]
+    pub joint_map: Option<PathBuf>,
 }

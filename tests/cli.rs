@@ -9,6 +9,7 @@ mod batch;
 mod binary;
 mod body_cli;
 mod body_model;
+mod bvh_import;
 mod c3d_files;
 mod capture_folder;
 mod decoder;

@@ -6,7 +6,7 @@ use complete4d::motion::clip::SolePoints;
 use complete4d::motion::gait::{
     Direction, GaitKind, GaitParams, GaitTemplate, generate, realized_speed, skate_mm_per_cycle,
 };
-use complete4d::motion::retarget::{BvhUnits, retarget};
+use complete4d::motion::retarget::{BvhImport, retarget};
 use complete4d::motion::segment::{SegmentOptions, find_cycles};
 
 use crate::common::{bin, fixture};
@@ -36,7 +36,7 @@ fn every_shared_bvh_reads_with_its_inspection_numbers() {
 fn retargeted_02_01_walks_at_its_speed_with_feet_on_the_floor() {
     let model = BodyModel::shipped().unwrap();
     let p = fixture("bvh/02_01.bvh");
-    let r = retarget(&read_bvh(&p).unwrap(), &p, &model, BvhUnits::Auto).unwrap();
+    let r = retarget(&read_bvh(&p).unwrap(), &p, &model, &BvhImport::default()).unwrap();
     assert_eq!(r.family, "MotionBuilder");
     assert!((r.unit_m - 0.056_444).abs() < 1e-6, "CMU units detected");
     let speed = realized_speed(&r.motion, &model);
@@ -79,9 +79,9 @@ fn retargeted_02_01_walks_at_its_speed_with_feet_on_the_floor() {
     // The 3dsMax family and the metre-scaled copy retarget to the same motion.
     let a = fixture("bvh/131_01.bvh");
     let b = fixture("bvh/scaled_131_01.bvh");
-    let ra = retarget(&read_bvh(&a).unwrap(), &a, &model, BvhUnits::Auto).unwrap();
-    let rb = retarget(&read_bvh(&b).unwrap(), &b, &model, BvhUnits::Auto).unwrap();
-    assert_eq!((ra.family, rb.unit_m), ("3dsMax", 1.0));
+    let ra = retarget(&read_bvh(&a).unwrap(), &a, &model, &BvhImport::default()).unwrap();
+    let rb = retarget(&read_bvh(&b).unwrap(), &b, &model, &BvhImport::default()).unwrap();
+    assert_eq!((ra.family.as_str(), rb.unit_m), ("3dsMax", 1.0));
     let d = (ra.motion.rotations[500][4] - rb.motion.rotations[500][4])
         .abs()
         .max();
@@ -92,7 +92,7 @@ fn retargeted_02_01_walks_at_its_speed_with_feet_on_the_floor() {
 fn segmentation_finds_the_cycles_of_02_01() {
     let model = BodyModel::shipped().unwrap();
     let p = fixture("bvh/02_01.bvh");
-    let r = retarget(&read_bvh(&p).unwrap(), &p, &model, BvhUnits::Auto).unwrap();
+    let r = retarget(&read_bvh(&p).unwrap(), &p, &model, &BvhImport::default()).unwrap();
     let cycles = find_cycles(&r.motion, &model, &SegmentOptions::default());
     // 2.86 s of walking at about 1.1 s per cycle: two whole cycles.
     assert_eq!(cycles.len(), 2, "{cycles:?}");

@@ -11,7 +11,7 @@ use crate::cli;
 use crate::progress::Bar;
 
 pub fn inspect(a: cli::InspectArgs) -> anyhow::Result<()> {
-    let report = complete4d::report::inspect(&a.path, a.rate)?;
+    let report = complete4d::report::inspect(&a.path, a.rate, &super::bvh_import(&a.bvh)?)?;
     let mut out = std::io::stdout().lock();
     if a.json {
         serde_json::to_writer_pretty(&mut out, &report)?;
@@ -57,7 +57,8 @@ pub fn synth(a: cli::SynthArgs) -> anyhow::Result<()> {
     use complete4d::synth::{MotionSource, RigToml, SynthBody, SynthJob};
     let motion = MotionSource::parse(&a.motion)
         .map_err(UsageError)
-        .context("--motion")?;
+        .context("--motion")?
+        .with_bvh_import(super::bvh_import(&a.bvh)?);
     let body = match (&a.phenotype, &a.beta) {
         (Some(p), _) => SynthBody::Phenotype(
             complete4d::body::Phenotype::parse(p)

@@ -70,6 +70,24 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             drop(bar);
             print!("{}", table(&rows));
         }
+        EvalCmd::Bvh { files, bvh, json } => {
+            use complete4d::report::inspect_bvh::inspect_bvh;
+            let opts = super::bvh_import(&bvh)?;
+            let rows: Vec<_> = files
+                .iter()
+                .map(|f| (f.clone(), inspect_bvh(f, &opts).map_err(|e| e.to_string())))
+                .collect();
+            print!("{}", complete4d::eval::bvh::table(&rows));
+            let ok: Vec<_> = rows
+                .iter()
+                .filter_map(|r| r.1.as_ref().ok().map(|x| &x.0))
+                .collect();
+            write_json(json, &ok, "BVH imports")?;
+            let failed = rows.iter().filter(|r| r.1.is_err()).count();
+            if failed > 0 {
+                anyhow::bail!("{failed} of {} BVH files did not import", rows.len());
+            }
+        }
         EvalCmd::Events { files, json } => {
             use complete4d::eval::events::{compare, table};
             let rows: Vec<_> = files

@@ -39,6 +39,42 @@ pub(crate) fn parse_beta(b: &str) -> anyhow::Result<[f32; 8]> {
     complete4d::body::parse_beta(b).context("--beta")
 }
 
+/// BVH import settings from the `--bvh-*` flags.
+pub(crate) fn bvh_import(
+    a: &cli::BvhArgs,
+) -> anyhow::Result<complete4d::motion::retarget::BvhImport> {
+    use complete4d::motion::retarget::{BvhImport, BvhUnits};
+    let units = match a.bvh_units {
+        None => BvhUnits::Auto,
+        Some(u) if u.is_finite() && u > 0.0 => BvhUnits::Scale(u),
+        Some(u) => {
+            return Err(UsageError(format!(
+                "--bvh-units {u}: must be a positive number of metres per unit"
+            ))
+            .into());
+        }
+    };
+    let rate_hz = match a.bvh_rate {
+        Some(r) if !(r.is_finite() && r > 0.0) => {
+            return Err(
+                UsageError(format!("--bvh-rate {r}: must be a positive rate in Hz")).into(),
+            );
+        }
+        r => r,
+    };
+    let joints = match &a.joint_map {
+        Some(p) => {
+            complete4d::motion::bvh_map::read_joint_map(p).map_err(complete4d::Error::from)?
+        }
+        None => Default::default(),
+    };
+    Ok(BvhImport {
+        units,
+        rate_hz,
+        joints,
+    })
+}
+
 /// Fit options from the tuning flags (defaults: the fit's).
 pub(crate) fn tuned(t: &cli::TuningArgs, mut o: FitOptions) -> anyhow::Result<FitOptions> {
     if let Some(v) = t.prior_z {

@@ -2,6 +2,7 @@
 //! motions against their ground truth (the seed's Table 1 grid), and markers-only completion of
 //! real gait trials with held-out markers.
 
+pub mod bvh;
 pub mod completion;
 pub mod events;
 pub mod real;

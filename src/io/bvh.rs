@@ -81,7 +81,9 @@ impl Bvh {
     }
 
     /// Local rotation and translation of a joint at a frame (file units; rotation from the
-    /// channels in file order, `R = R_c1 R_c2 R_c3`).
+    /// channels in file order, `R = R_c1 R_c2 R_c3`). A position channel gives that coordinate of
+    /// the translation and replaces the OFFSET's (exporters that give every joint six channels
+    /// write the bone's own offset there; roots mostly have a zero OFFSET).
     pub fn local(&self, frame: usize, joint: usize) -> (Mat3, Vec3) {
         let j = &self.joints[joint];
         let row = &self.values[frame * self.num_channels..(frame + 1) * self.num_channels];
@@ -91,15 +93,15 @@ impl Bvh {
             let v = row[j.first_channel + k];
             let axis = match c {
                 Channel::Xposition => {
-                    t.x += v;
+                    t.x = v;
                     continue;
                 }
                 Channel::Yposition => {
-                    t.y += v;
+                    t.y = v;
                     continue;
                 }
                 Channel::Zposition => {
-                    t.z += v;
+                    t.z = v;
                     continue;
                 }
                 Channel::Xrotation => Vec3::x_axis(),
@@ -253,9 +255,9 @@ pub fn parse_bvh(text: &str, path: &Path) -> Result<Bvh, BvhError> {
                         "a second ROOT: only one skeleton per file is supported".into(),
                     ));
                 }
-                let name = w
-                    .get(1)
-                    .map(|s| s.to_string())
+                // Names may hold spaces (`Bip01 L Thigh`).
+                let name = (w.len() > 1)
+                    .then(|| w[1..].join(" "))
                     .ok_or_else(|| err(l, format!("{} needs a name", w[0])))?;
                 pending = Some((name, false));
             }

@@ -1,6 +1,9 @@
 //! Motion: the χ representation, BVH retargeting, gait-cycle segmentation, the parametric
 //! locomotion generator and the training dataset.
 
+pub mod bvh_check;
+pub mod bvh_frame;
+pub mod bvh_map;
 pub mod chi;
 pub mod chi_pose;
 pub mod clip;

@@ -8,7 +8,7 @@ use crate::error::Error;
 use crate::io::bvh::{parse_bvh, read_bvh};
 use crate::motion::clip::Motion;
 use crate::motion::gait::GaitTemplate;
-use crate::motion::retarget::{BvhUnits, retarget};
+use crate::motion::retarget::{BvhImport, retarget};
 use crate::motion::segment::{Cycle, SegmentOptions, find_cycles};
 
 /// A BVH clip: a file, or one embedded in the binary.
@@ -76,7 +76,7 @@ pub fn real_cycles(
     let mut out = Vec::new();
     for clip in clips {
         let bvh = clip.read()?;
-        let r = retarget(&bvh, clip.path(), model, BvhUnits::Auto)?;
+        let r = retarget(&bvh, clip.path(), model, &BvhImport::default())?;
         let name = clip.name();
         for c in find_cycles(&r.motion, model, &SegmentOptions::default()) {
             out.push((name.clone(), r.motion.clone(), c));

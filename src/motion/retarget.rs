@@ -1,14 +1,19 @@
 //! BVH → body-model motion.
 //!
-//! 1. Units: from the rest skeleton's height (metres, centimetres or CMU units of 0.05644 m), or
-//!    given. Axes: BVH is Y up with the character facing +Z and its left at +X; the body model is
-//!    Z up, facing −Y, left at +X: `p_body = C p_bvh` with `C = [[1,0,0],[0,0,−1],[0,1,0]]`.
+//! 0. Joints: matched by name with aliases for the common conventions, trunk from the hierarchy,
+//!    missing spine, collar and toe joints made up (`crate::motion::bvh_map`).
+//! 1. Reference pose, axes, units (`crate::motion::bvh_frame`): the rest pose, or the first upright
+//!    frame when the rest pose is not an upright body; up and left from that pose (BVH is usually
+//!    Y up with the character facing +Z and its left at +X; the body model is Z up, facing −Y,
+//!    left at +X: then `p_body = C p_bvh` with `C = [[1,0,0],[0,0,−1],[0,1,0]]`); units from the
+//!    height (m, cm, mm, inches, CMU units of 0.05644 m), or given.
 //! 2. Shape: β is fitted so that the model's bone lengths match the source skeleton's (least
 //!    squares, Gauss–Newton on the 8 coefficients with a small prior).
 //! 3. Rest-pose alignment: each joint gets an offset rotation `Q_j` taking the model's rest bone
-//!    direction (A-pose) to the source's rest bone direction (T-pose); the pelvis and spine use two
-//!    directions (the bone and the hip-to-hip axis) so their twist is defined too. The model's world
-//!    rotation is `G_j(t) = C B_b(t) Cᵀ Q_j`, with `B_b` the source joint's global rotation.
+//!    direction (A-pose) to the source's bone direction in the reference pose (T-pose, A-pose or
+//!    a frame); the pelvis and spine use two directions (the bone and the hip-to-hip axis) so their
+//!    twist is defined too. The model's world rotation is `G_j(t) = C B_b(t) B_b(r)ᵀ Cᵀ Q_j`, with
+//!    `B_b` the source joint's global rotation and `r` the reference pose.
 //! 4. Root: the source hip position scaled by the ratio of leg lengths, then shifted so that the
 //!    feet's lowest sole points rest on the floor z = 0 in stance (10th percentile per clip).
 
@@ -19,70 +24,36 @@ use crate::body::rotation::rotation_between;
 use crate::error::BvhError;
 use crate::io::bvh::Bvh;
 use crate::math::{Mat3, Vec3, na};
+use crate::motion::bvh_check::doubts;
+pub use crate::motion::bvh_frame::{BvhUnits, CMU_UNIT_M};
+use crate::motion::bvh_frame::{reference, unit_of};
+use crate::motion::bvh_map::{JointMap, JointOverrides, map_joints};
 use crate::motion::clip::{Motion, SolePoints};
 
-/// One unit of the CMU BVH releases, in metres.
-pub const CMU_UNIT_M: f32 = 0.056_444;
-
-/// The MotionBuilder names of our joints (the family BVH output uses).
-pub const MOTIONBUILDER_NAMES: [&str; NUM_JOINTS] = FAMILIES[0].1;
-
-/// Our joint → source joint names, one list per known naming family.
-const FAMILIES: [(&str, [&str; NUM_JOINTS]); 2] = [
-    (
-        "MotionBuilder",
-        [
-            "Hips",
-            "LeftUpLeg",
-            "RightUpLeg",
-            "LowerBack",
-            "LeftLeg",
-            "RightLeg",
-            "Spine",
-            "LeftFoot",
-            "RightFoot",
-            "Spine1",
-            "LeftToeBase",
-            "RightToeBase",
-            "Neck",
-            "LeftShoulder",
-            "RightShoulder",
-            "Head",
-            "LeftArm",
-            "RightArm",
-            "LeftForeArm",
-            "RightForeArm",
-            "LeftHand",
-            "RightHand",
-        ],
-    ),
-    (
-        "3dsMax",
-        [
-            "Hips",
-            "LeftHip",
-            "RightHip",
-            "lowerback",
-            "LeftKnee",
-            "RightKnee",
-            "Chest",
-            "LeftAnkle",
-            "RightAnkle",
-            "Chest2",
-            "LeftToe",
-            "RightToe",
-            "lowerneck",
-            "LeftCollar",
-            "RightCollar",
-            "Head",
-            "LeftShoulder",
-            "RightShoulder",
-            "LeftElbow",
-            "RightElbow",
-            "LeftWrist",
-            "RightWrist",
-        ],
-    ),
+/// The MotionBuilder names of our joints (the names BVH output uses).
+pub const MOTIONBUILDER_NAMES: [&str; NUM_JOINTS] = [
+    "Hips",
+    "LeftUpLeg",
+    "RightUpLeg",
+    "LowerBack",
+    "LeftLeg",
+    "RightLeg",
+    "Spine",
+    "LeftFoot",
+    "RightFoot",
+    "Spine1",
+    "LeftToeBase",
+    "RightToeBase",
+    "Neck",
+    "LeftShoulder",
+    "RightShoulder",
+    "Head",
+    "LeftArm",
+    "RightArm",
+    "LeftForeArm",
+    "RightForeArm",
+    "LeftHand",
+    "RightHand",
 ];
 
 /// The child joint whose direction defines each joint's bone (None: use the parent's offset).
@@ -111,13 +82,15 @@ const BONE_CHILD: [Option<usize>; NUM_JOINTS] = [
     None,
 ];
 
-/// Source units.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum BvhUnits {
-    /// Decide from the skeleton height.
-    Auto,
-    /// Metres per file unit.
-    Scale(f32),
+/// How to read a BVH file's skeleton and clock.
+#[derive(Debug, Clone, Default)]
+pub struct BvhImport {
+    /// Units (default: from the height).
+    pub units: BvhUnits,
+    /// Frame rate overriding the file's Frame Time (Hz).
+    pub rate_hz: Option<f64>,
+    /// Joint-map overrides (body-model joint → file joint).
+    pub joints: JointOverrides,
 }
 
 /// A retargeted clip.
@@ -125,8 +98,20 @@ pub enum BvhUnits {
 pub struct Retargeted {
     /// The motion, at the source rate, floor at z = 0.
     pub motion: Motion,
-    /// The naming family recognised.
-    pub family: &'static str,
+    /// The naming convention recognised (a label).
+    pub family: String,
+    /// Which file joint drives each body-model joint.
+    pub map: JointMap,
+    /// The frame whose pose is the reference (`None`: the rest pose of the OFFSETs).
+    pub reference_frame: Option<usize>,
+    /// The file's up axis (`+Y`, `+Z`, …).
+    pub up: String,
+    /// The rate declared by the Frame Time (Hz).
+    pub declared_rate_hz: f64,
+    /// File axes to the body model's (`p_body = C p_file`).
+    pub axes: Mat3,
+    /// What the import doubts (a Frame Time that contradicts the motion).
+    pub warnings: Vec<String>,
     /// Metres per file unit used.
     pub unit_m: f32,
     /// Source skeleton height (m).
@@ -198,74 +183,42 @@ fn fit_beta(model: &BodyModel, target: &[(usize, usize, f32)]) -> [f32; NUM_BETA
 /// Retargets a BVH clip onto the body model.
 ///
 /// # Errors
-/// [`BvhError`] when the joint names belong to no known family or the units cannot be told.
+/// [`BvhError`] when the joints cannot be mapped, no pose is upright or the units cannot be told.
 pub fn retarget(
     bvh: &Bvh,
     path: &Path,
     model: &BodyModel,
-    units: BvhUnits,
+    opts: &BvhImport,
 ) -> Result<Retargeted, BvhError> {
-    let (family, names) = FAMILIES
-        .iter()
-        .find(|(_, names)| names.iter().all(|n| bvh.index_of(n).is_some()))
-        .ok_or_else(|| {
-            let have: Vec<&str> = bvh.joints.iter().map(|j| j.name.as_str()).collect();
-            BvhError::format(path, "HIERARCHY", format!("joint names match no known family (MotionBuilder or 3dsMax CMU names); found {}", have.join(" ")))
-        })?;
-    let src: [usize; NUM_JOINTS] = std::array::from_fn(|j| bvh.index_of(names[j]).unwrap_or(0));
-    let c = axis_change();
-    let (rest_raw, ends) = bvh.rest_positions();
-    let all_y: Vec<f32> = rest_raw
-        .iter()
-        .map(|p| p.y)
-        .chain(ends.iter().flatten().map(|p| p.y))
-        .collect();
-    let height = all_y.iter().fold(f32::MIN, |a, b| a.max(*b))
-        - all_y.iter().fold(f32::MAX, |a, b| a.min(*b));
-    let unit_m = match units {
-        BvhUnits::Scale(s) => s,
-        BvhUnits::Auto => {
-            if (1.0..2.6).contains(&height) {
-                1.0
-            } else if (100.0..260.0).contains(&height) {
-                0.01
-            } else if (18.0..46.0).contains(&height) {
-                CMU_UNIT_M
-            } else {
-                return Err(BvhError::format(
-                    path,
-                    "HIERARCHY",
-                    format!(
-                        "skeleton is {height:.2} units tall: cannot tell metres, centimetres or CMU units; give the unit"
-                    ),
-                ));
-            }
-        }
-    };
-    let rest_src: Vec<Vec3> = rest_raw.iter().map(|p| c * p * unit_m).collect();
+    if bvh.num_frames() == 0 {
+        return Err(BvhError::format(path, "MOTION", "no frames"));
+    }
+    let map = map_joints(bvh, path, &opts.joints)?;
+    let reference = reference(bvh, &map, path)?;
+    let c = reference.axes;
+    let height = reference.height;
+    let unit_m = unit_of(height, opts.units, path)?;
+    let rest_src: Vec<Vec3> = reference.joints.iter().map(|p| c * p * unit_m).collect();
+    let made_up = |j: usize| map.is_made_up(j);
     // Shape from bone lengths.
     let bones: Vec<(usize, usize, f32)> = (0..NUM_JOINTS)
         .filter_map(|j| {
             BONE_CHILD[j]
                 .filter(|_| ![0, 3, 6, 9, 12].contains(&j))
-                .map(|ch| (j, ch, (rest_src[src[ch]] - rest_src[src[j]]).norm()))
+                .map(|ch| (j, ch, (rest_src[ch] - rest_src[j]).norm()))
         })
-        .chain(std::iter::once((
-            1,
-            2,
-            (rest_src[src[1]] - rest_src[src[2]]).norm(),
-        )))
+        .chain(std::iter::once((1, 2, (rest_src[1] - rest_src[2]).norm())))
         .chain(std::iter::once((
             0,
             15,
-            (rest_src[src[15]] - rest_src[src[0]]).norm(),
+            (rest_src[15] - rest_src[0]).norm(),
         )))
-        .filter(|b| b.2 > 0.02)
+        .filter(|b| b.2 > 0.02 && !made_up(b.0) && !made_up(b.1))
         .collect();
     let beta = fit_beta(model, &bones);
     let (_, rest_j) = model.rest(&beta);
     let rj = |j: usize| Vec3::from(rest_j[j]);
-    let rs = |j: usize| rest_src[src[j]];
+    let rs = |j: usize| rest_src[j];
     // Offset rotations.
     // The bone of a joint ends at the first joint down its chain that is at least 1 cm away in the
     // source (CMU files stack several joints at one place).
@@ -291,6 +244,13 @@ pub fn retarget(
             _ => PARENTS[j].map_or(Mat3::identity(), |p| q[p]),
         };
     }
+    // A reference frame's own rotations are undone: `Q_j ← C B_j(r)ᵀ Cᵀ Q_j`.
+    if reference.frame.is_some() {
+        let b0 = map.rotations(&reference.rotations);
+        for j in 0..NUM_JOINTS {
+            q[j] = c * b0[j].transpose() * c.transpose() * q[j];
+        }
+    }
     // Leg ratio: hip to ankle, model / source.
     let leg = |f: &dyn Fn(usize) -> Vec3| {
         ((f(1) - f(4)).norm() + (f(4) - f(7)).norm() + (f(2) - f(5)).norm() + (f(5) - f(8)).norm())
@@ -302,8 +262,8 @@ pub fn retarget(
     let mut translation = Vec::with_capacity(bvh.num_frames());
     for f in 0..bvh.num_frames() {
         let (grot, gpos) = bvh.global(f);
-        let world: [Mat3; NUM_JOINTS] =
-            std::array::from_fn(|j| c * grot[src[j]] * c.transpose() * q[j]);
+        let b = map.rotations(&grot);
+        let world: [Mat3; NUM_JOINTS] = std::array::from_fn(|j| c * b[j] * c.transpose() * q[j]);
         let local: [Mat3; NUM_JOINTS] = std::array::from_fn(|j| match PARENTS[j] {
             None => world[j],
             Some(p) => world[p].transpose() * world[j],
@@ -311,11 +271,11 @@ pub fn retarget(
         // Orthonormalise (float drift).
         let local = local.map(|r| na::Rotation3::from_matrix(&r).into_inner());
         rotations.push(local);
-        let hips = c * gpos[src[0]] * unit_m;
+        let hips = c * map.positions(bvh, &grot, &gpos)[0] * unit_m;
         translation.push(hips * leg_ratio - j0);
     }
     let mut motion = Motion {
-        rate_hz: bvh.rate_hz(),
+        rate_hz: opts.rate_hz.unwrap_or(bvh.rate_hz()),
         beta,
         rotations,
         translation,
@@ -332,9 +292,16 @@ pub fn retarget(
     for t in motion.translation.iter_mut() {
         t.z -= floor;
     }
+    let warnings = doubts(&motion, model, bvh.frame_time_s, opts.rate_hz.is_some());
     Ok(Retargeted {
         motion,
-        family,
+        axes: c,
+        warnings,
+        family: map.convention.clone(),
+        reference_frame: reference.frame,
+        up: reference.up.clone(),
+        declared_rate_hz: bvh.rate_hz(),
+        map,
         unit_m,
         source_height_m: height * unit_m,
         leg_ratio,

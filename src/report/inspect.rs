@@ -1,4 +1,4 @@
-//! `inspect`: what a capture folder, a scan folder, a C3D or a PLY file holds, as a human summary
+//! `inspect`: what a capture folder, a scan folder, a C3D, BVH or PLY file holds, as a human summary
 //! or a stable JSON report (keys in a fixed order, maps sorted).
 
 use std::collections::BTreeMap;
@@ -192,6 +192,14 @@ pub enum Inspection {
         /// Warnings.
         warnings: Vec<Warning>,
     },
+    /// A BVH file.
+    Bvh {
+        /// Its summary.
+        #[serde(flatten)]
+        summary: crate::report::inspect_bvh::BvhSummary,
+        /// Warnings.
+        warnings: Vec<Warning>,
+    },
     /// A PLY file.
     Ply {
         /// Its summary.
@@ -260,11 +268,16 @@ pub fn summarize_scans(s: &ScanSequence) -> ScanSummary {
     }
 }
 
-/// Inspects a capture folder, a `scans` folder, a `.c3d` or a `.ply` file.
+/// Inspects a capture folder, a `scans` folder, a `.c3d`, `.bvh` or `.ply` file (`bvh`: how to
+/// import a BVH file).
 ///
 /// # Errors
 /// Any read error of the inspected files.
-pub fn inspect(path: &Path, scan_rate_hz: f64) -> Result<Inspection, Error> {
+pub fn inspect(
+    path: &Path,
+    scan_rate_hz: f64,
+    bvh: &crate::motion::retarget::BvhImport,
+) -> Result<Inspection, Error> {
     if path.is_dir() {
         if path.join("calib.toml").is_file() {
             return inspect_capture(path);
@@ -306,6 +319,17 @@ pub fn inspect(path: &Path, scan_rate_hz: f64) -> Result<Inspection, Error> {
             Ok(Inspection::Markers {
                 summary,
                 plan,
+                warnings: warnings.as_slice().to_vec(),
+            })
+        }
+        "bvh" => {
+            let (summary, notes) = crate::report::inspect_bvh::inspect_bvh(path, bvh)?;
+            let mut warnings = Warnings::new();
+            for n in notes {
+                warnings.push(path.display().to_string(), n);
+            }
+            Ok(Inspection::Bvh {
+                summary,
                 warnings: warnings.as_slice().to_vec(),
             })
         }
@@ -358,7 +382,7 @@ pub fn inspect(path: &Path, scan_rate_hz: f64) -> Result<Inspection, Error> {
         _ => Err(CaptureError::format(
             path,
             "",
-            "not a capture folder, scan folder, .c3d or .ply file",
+            "not a capture folder, scan folder, .c3d, .bvh or .ply file",
         )
         .into()),
     }

@@ -142,6 +142,10 @@ impl Inspection {
                 }
                 fmt_warnings(&mut out, warnings);
             }
+            Inspection::Bvh { summary, warnings } => {
+                out.push_str(&summary.to_text());
+                fmt_warnings(&mut out, warnings);
+            }
             Inspection::Scans { summary, warnings } => {
                 fmt_scans(&mut out, summary);
                 fmt_warnings(&mut out, warnings);

@@ -4,6 +4,7 @@ pub mod capture_plot;
 pub mod fit;
 pub mod gait;
 pub mod inspect;
+pub mod inspect_bvh;
 mod inspect_text;
 pub mod markers_fitted;
 pub mod plot;

@@ -9,13 +9,13 @@ use crate::motion::chi::decode;
 use crate::motion::clip::Motion;
 use crate::motion::dataset::Dataset;
 use crate::motion::gait::{ArmStyle, Direction, GaitKind, GaitParams, generate, shipped_template};
-use crate::motion::retarget::{BvhUnits, retarget};
+use crate::motion::retarget::{BvhImport, retarget};
 
 /// Where the motion comes from.
 #[derive(Debug, Clone)]
 pub enum MotionSource {
-    /// A BVH clip (retargeted; its first `duration_s` seconds).
-    Bvh(PathBuf),
+    /// A BVH clip (retargeted as the import settings say; its first `duration_s` seconds).
+    Bvh(PathBuf, BvhImport),
     /// A dataset segment.
     Segment(PathBuf, usize),
     /// The locomotion generator, with an optional pause.
@@ -177,7 +177,7 @@ impl MotionSource {
             return Ok(MotionSource::Generator(p, pause));
         }
         if text.to_ascii_lowercase().ends_with(".bvh") {
-            return Ok(MotionSource::Bvh(PathBuf::from(text)));
+            return Ok(MotionSource::Bvh(PathBuf::from(text), BvhImport::default()));
         }
         if let Some((file, idx)) = text.rsplit_once(':')
             && let Ok(i) = idx.parse::<usize>()
@@ -187,6 +187,16 @@ impl MotionSource {
         Err(format!(
             "motion {text:?}: expected FILE.bvh, DATASET:INDEX or gen:key=value,…"
         ))
+    }
+}
+
+impl MotionSource {
+    /// The same source with BVH import settings (no effect on other sources).
+    pub fn with_bvh_import(self, import: BvhImport) -> Self {
+        match self {
+            MotionSource::Bvh(p, _) => MotionSource::Bvh(p, import),
+            other => other,
+        }
     }
 }
 
@@ -219,9 +229,12 @@ pub fn source_motion(
                 None => (m, cycles),
             })
         }
-        MotionSource::Bvh(p) => {
+        MotionSource::Bvh(p, import) => {
             let bvh = crate::io::bvh::read_bvh(p)?;
-            let mut r = retarget(&bvh, p, model, BvhUnits::Auto)?;
+            let mut r = retarget(&bvh, p, model, import)?;
+            for w in &r.warnings {
+                tracing::warn!("{}: {w}", p.display());
+            }
             r.motion.beta = beta;
             let cycles = crate::motion::segment::find_cycles(&r.motion, model, &Default::default())
                 .iter()

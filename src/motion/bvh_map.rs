@@ -1,0 +1,654 @@
+//! Which joint of a BVH skeleton drives each of the body model's 22 joints.
+//!
+//! Names are matched, not fixed per family: a name loses its namespace (`mixamorig:`, `Take1|`)
+//! and a known rig prefix (`Character1_`, `CC_Base_`, `Bip01 `, `mixamorig`), is cut into words
+//! (separators and camel case: `LeftUpLeg` → left, up, leg; `lThigh` → l, thigh; `UpperLeg_L` →
+//! upper, leg, l; `lfemur` → l, femur), and its side word (`l`, `left`, `r`, `right`, first or last)
+//! is set apart. What is left (`upleg`, `thigh`, `femur`, …) is looked up in one alias list per
+//! limb joint. The trunk is found from the hierarchy instead of names: the pelvis is the joint
+//! where the two legs meet, the spine and neck are the joints on the way from there to the head
+//! (the neck is the first whose name says neck); a pelvis-named joint above that meeting joint is
+//! the pelvis instead (rigs that hang the legs off the first spine joint). Missing joints are made up where a body always
+//! has them: a spine of one or two joints is split (a point between two joints that turns part of
+//! the way from one to the other), a missing collar sits halfway between the chest and the upper
+//! arm and turns with the chest, a missing toe is the foot's End Site (or the middle of the foot's
+//! children) and turns with the foot. A joint-map (`--joint-map FILE.toml`, `[joints]
+//! left_hip = "Bip01_L_Thigh"`, keys from [`JOINT_NAMES`]) overrides any of it.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::body::model::{JOINT_NAMES, NUM_JOINTS};
+use crate::error::BvhError;
+use crate::io::bvh::Bvh;
+use crate::math::{Mat3, Vec3};
+use crate::motion::clip::slerp;
+
+/// Where one body-model joint comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum JointSource {
+    /// A joint of the file.
+    Joint {
+        /// Index in the file's hierarchy.
+        index: usize,
+    },
+    /// A point `t` of the way from joint `a` to joint `b`, turning `rot_t` of the way from `a`'s
+    /// rotation to `b`'s.
+    Between {
+        /// From.
+        a: usize,
+        /// To.
+        b: usize,
+        /// Position along the way (0: at `a`).
+        t: f32,
+        /// Rotation along the way (0: `a`'s).
+        rot_t: f32,
+    },
+    /// The end of a joint's bone (its End Site, else the middle of its children), turning with it.
+    Tip {
+        /// The joint.
+        of: usize,
+    },
+}
+
+/// The mapping of a skeleton.
+#[derive(Debug, Clone, Serialize)]
+pub struct JointMap {
+    /// Source of each body-model joint.
+    pub sources: [JointSource; NUM_JOINTS],
+    /// The naming convention recognised (a label for reports).
+    pub convention: String,
+    /// Prefix or namespace removed from the names, when one was.
+    pub stripped: Option<String>,
+}
+
+/// Alias words of the limb joints, most specific first, as (body-model joint of the left side,
+/// words). The right side is the next joint index.
+const LIMB_ALIASES: [(usize, &[&str]); 7] = [
+    (1, &["upleg", "upperleg", "thigh", "femur", "uleg", "hip"]),
+    (
+        4,
+        &[
+            "leg", "knee", "shin", "calf", "lowerleg", "loleg", "tibia", "lleg",
+        ],
+    ),
+    (7, &["foot", "ankle"]),
+    (10, &["toebase", "toe", "toes", "ball", "toe0"]),
+    (18, &["forearm", "elbow", "lowerarm", "loarm", "radius"]),
+    (20, &["wrist", "hand"]),
+    (16, &["arm", "upperarm", "uparm", "shldr", "humerus"]),
+];
+
+/// Collar words; `shoulder` is the collar when another joint of that side is the upper arm and the
+/// upper arm otherwise.
+const COLLAR_ALIASES: [&str; 3] = ["collar", "clavicle", "clav"];
+
+/// Words that may follow a glued side letter (`lhipjoint`, `rbuttock`) though they are no joint of
+/// ours.
+const OTHER_PARTS: [&str; 10] = [
+    "hipjoint",
+    "buttock",
+    "thumb",
+    "fingers",
+    "fingerbase",
+    "handindex1",
+    "eye",
+    "shoulder",
+    "hand",
+    "toe",
+];
+
+/// Known rig prefixes (lower case), removed from the front of names.
+const RIG_PREFIXES: [&str; 6] = [
+    "mixamorig",
+    "cc_base_",
+    "bip001 ",
+    "bip01 ",
+    "bip01_",
+    "bip001_",
+];
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Side {
+    Left,
+    Right,
+}
+
+/// A name, normalised.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Parsed {
+    side: Option<Side>,
+    part: String,
+}
+
+/// Cuts a name into lower-case words at separators and camel-case boundaries.
+fn words(name: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for chunk in name.split(|c: char| !c.is_ascii_alphanumeric()) {
+        let chars: Vec<char> = chunk.chars().collect();
+        let mut cur = String::new();
+        for (i, &c) in chars.iter().enumerate() {
+            let prev = i.checked_sub(1).map(|k| chars[k]);
+            let next = chars.get(i + 1).copied();
+            let boundary = match prev {
+                Some(p) if c.is_ascii_uppercase() => {
+                    p.is_ascii_lowercase()
+                        || (p.is_ascii_uppercase() && next.is_some_and(|n| n.is_ascii_lowercase()))
+                }
+                _ => false,
+            };
+            if boundary && !cur.is_empty() {
+                out.push(std::mem::take(&mut cur));
+            }
+            cur.push(c.to_ascii_lowercase());
+        }
+        if !cur.is_empty() {
+            out.push(cur);
+        }
+    }
+    out
+}
+
+fn known_part(p: &str) -> bool {
+    LIMB_ALIASES.iter().any(|(_, a)| a.contains(&p))
+        || COLLAR_ALIASES.contains(&p)
+        || OTHER_PARTS.contains(&p)
+}
+
+/// Side and part of a name (after prefix removal).
+fn parse(name: &str) -> Parsed {
+    let mut w = words(name);
+    let side_of = |s: &str| match s {
+        "l" | "left" => Some(Side::Left),
+        "r" | "right" => Some(Side::Right),
+        _ => None,
+    };
+    let mut side = None;
+    if w.len() > 1 {
+        if let Some(s) = side_of(&w[0]) {
+            side = Some(s);
+            w.remove(0);
+        } else if let Some(s) = side_of(&w[w.len() - 1]) {
+            side = Some(s);
+            w.pop();
+        }
+    }
+    if side.is_none() && !w.is_empty() {
+        // A side glued to the front of the first word: `leftupleg`, `lfemur`.
+        let first = w[0].clone();
+        for (pre, s) in [
+            ("left", Side::Left),
+            ("right", Side::Right),
+            ("l", Side::Left),
+            ("r", Side::Right),
+        ] {
+            if let Some(rest) = first.strip_prefix(pre) {
+                let whole: String = std::iter::once(rest.to_string())
+                    .chain(w[1..].iter().cloned())
+                    .collect();
+                if !rest.is_empty() && (pre.len() > 1 || known_part(&whole)) {
+                    side = Some(s);
+                    w[0] = rest.to_string();
+                    break;
+                }
+            }
+        }
+    }
+    Parsed {
+        side,
+        part: w.concat(),
+    }
+}
+
+/// Removes a namespace (`ns:`, `a|b|`) and a known rig prefix (also `Character1_`-style: a word
+/// followed by digits and `_` shared by most joints). Returns the names and what was removed.
+fn strip_names(names: &[String]) -> (Vec<String>, Option<String>) {
+    let mut removed: Option<String> = None;
+    let out = names
+        .iter()
+        .map(|n| {
+            let cut = n.rfind([':', '|']).map_or(0, |i| i + 1);
+            let (ns, mut rest) = n.split_at(cut);
+            if !ns.is_empty() {
+                removed.get_or_insert_with(|| ns.to_string());
+            }
+            let lower = rest.to_ascii_lowercase();
+            if let Some(p) = RIG_PREFIXES
+                .iter()
+                .find(|p| lower.starts_with(**p) && lower.len() > p.len())
+            {
+                removed.get_or_insert_with(|| rest[..p.len()].to_string());
+                rest = &rest[p.len()..];
+            } else if let Some(i) = character_prefix(rest) {
+                removed.get_or_insert_with(|| rest[..i].to_string());
+                rest = &rest[i..];
+            }
+            rest.trim_start_matches(['_', ' ', '-']).to_string()
+        })
+        .collect();
+    (out, removed)
+}
+
+/// `Character1_Hips` → Some(11): a prefix `<letters><digits>_`.
+fn character_prefix(name: &str) -> Option<usize> {
+    let us = name.find('_')?;
+    let head = &name[..us];
+    let digits = head.trim_start_matches(|c: char| c.is_ascii_alphabetic());
+    let letters = &head[..head.len() - digits.len()];
+    (letters.len() >= 4
+        && !digits.is_empty()
+        && digits.chars().all(|c| c.is_ascii_digit())
+        && letters.eq_ignore_ascii_case("character"))
+    .then_some(us + 1)
+}
+
+/// A label for the naming convention (reports only).
+fn convention_of(parsed_names: &[String], stripped: Option<&str>) -> String {
+    let has = |n: &str| parsed_names.iter().any(|x| x == n);
+    let prefix = stripped.unwrap_or("").to_ascii_lowercase();
+    if prefix.starts_with("mixamorig") {
+        "Mixamo".into()
+    } else if prefix.starts_with("cc_base") {
+        "iClone CC_Base".into()
+    } else if prefix.starts_with("character") {
+        "MotionBuilder HumanIK".into()
+    } else if has("LeftUpLeg") {
+        "MotionBuilder".into()
+    } else if has("LeftHip") && has("LeftCollar") {
+        "3dsMax".into()
+    } else if has("lfemur") {
+        "CMU ASF".into()
+    } else if has("lThigh") || has("lShldr") {
+        "Daz/Poser".into()
+    } else if has("RightHip") || has("Abdomen") {
+        "Daz/Poser (capitalised)".into()
+    } else if has("UpperLeg_L") {
+        "Bandai-Namco".into()
+    } else if has("lhip") || has("lknee") {
+        "lower-case CMU".into()
+    } else {
+        "generic".into()
+    }
+}
+
+/// Joint-map overrides: body-model joint name → source joint name.
+pub type JointOverrides = BTreeMap<String, String>;
+
+/// Reads a joint-map TOML (`[joints]` table of body-model joint → file joint name).
+///
+/// # Errors
+/// An unreadable file, bad TOML, or a key that is no body-model joint.
+pub fn read_joint_map(path: &Path) -> Result<JointOverrides, BvhError> {
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct File {
+        joints: BTreeMap<String, String>,
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| BvhError::io(path, e))?;
+    let f: File = toml::from_str(&text).map_err(|e| BvhError::format(path, "", e.to_string()))?;
+    for k in f.joints.keys() {
+        if !JOINT_NAMES.contains(&k.as_str()) {
+            return Err(BvhError::format(
+                path,
+                format!("joints.{k}"),
+                format!(
+                    "no such body-model joint; the joints are {}",
+                    JOINT_NAMES.join(", ")
+                ),
+            ));
+        }
+    }
+    Ok(f.joints)
+}
+
+/// Maps a skeleton's joints to the body model's.
+///
+/// # Errors
+/// A [`BvhError`] naming the body-model joints that could not be found, the names tried and the
+/// file's joints; an override naming a joint the file lacks.
+pub fn map_joints(
+    bvh: &Bvh,
+    path: &Path,
+    overrides: &JointOverrides,
+) -> Result<JointMap, BvhError> {
+    let raw: Vec<String> = bvh.joints.iter().map(|j| j.name.clone()).collect();
+    let (names, stripped) = strip_names(&raw);
+    let parsed: Vec<Parsed> = names.iter().map(|n| parse(n)).collect();
+    let n = bvh.joints.len();
+    let depth: Vec<usize> = (0..n)
+        .map(|i| std::iter::successors(bvh.joints[i].parent, |&p| bvh.joints[p].parent).count())
+        .collect();
+    let ancestors = |i: usize| -> Vec<usize> {
+        std::iter::successors(Some(i), |&p| bvh.joints[p].parent).collect()
+    };
+    let is_below = |child: usize, anc: usize| ancestors(child).contains(&anc);
+    let mut found: [Option<usize>; NUM_JOINTS] = [None; NUM_JOINTS];
+    for (k, v) in overrides {
+        let j = JOINT_NAMES.iter().position(|x| x == k).unwrap_or(0);
+        let idx = bvh.index_of(v).ok_or_else(|| {
+            BvhError::format(
+                path,
+                "HIERARCHY",
+                format!("joint map: {k} = \"{v}\" but the file has no joint {v}"),
+            )
+        })?;
+        found[j] = Some(idx);
+    }
+    // The first joint (shallowest, then file order) of a side whose part is one of `words`,
+    // below `under` when given.
+    let find = |side: Side, words: &[&str], under: Option<usize>| -> Option<usize> {
+        words.iter().find_map(|w| {
+            (0..n)
+                .filter(|&i| parsed[i].side == Some(side) && parsed[i].part == *w)
+                .filter(|&i| under.is_none_or(|u| is_below(i, u) && i != u))
+                .min_by_key(|&i| (depth[i], i))
+        })
+    };
+    for (side, off) in [(Side::Left, 0usize), (Side::Right, 1)] {
+        let hip = found[1 + off].or_else(|| find(side, LIMB_ALIASES[0].1, None));
+        found[1 + off] = hip;
+        let knee =
+            found[4 + off].or_else(|| hip.and_then(|h| find(side, LIMB_ALIASES[1].1, Some(h))));
+        found[4 + off] = knee;
+        let ankle =
+            found[7 + off].or_else(|| knee.and_then(|k| find(side, LIMB_ALIASES[2].1, Some(k))));
+        found[7 + off] = ankle;
+        found[10 + off] =
+            found[10 + off].or_else(|| ankle.and_then(|a| find(side, LIMB_ALIASES[3].1, Some(a))));
+        // Arms: `shoulder` is the upper arm unless another word names it.
+        let arm_words: &[&str] = LIMB_ALIASES[6].1;
+        let arm = found[16 + off]
+            .or_else(|| find(side, arm_words, None).or_else(|| find(side, &["shoulder"], None)));
+        found[16 + off] = arm;
+        found[13 + off] = found[13 + off].or_else(|| {
+            let shoulder_is_arm = arm.is_some_and(|a| parsed[a].part == "shoulder");
+            let words: Vec<&str> = COLLAR_ALIASES
+                .iter()
+                .copied()
+                .chain((!shoulder_is_arm).then_some("shoulder"))
+                .collect();
+            find(side, &words, None).filter(|&c| arm.is_none_or(|a| is_below(a, c) && a != c))
+        });
+        let elbow =
+            found[18 + off].or_else(|| arm.and_then(|a| find(side, LIMB_ALIASES[4].1, Some(a))));
+        found[18 + off] = elbow;
+        found[20 + off] =
+            found[20 + off].or_else(|| elbow.and_then(|e| find(side, LIMB_ALIASES[5].1, Some(e))));
+    }
+    found[15] = found[15].or_else(|| {
+        (0..n)
+            .filter(|&i| parsed[i].side.is_none() && parsed[i].part == "head")
+            .min_by_key(|&i| (depth[i], i))
+    });
+    // The pelvis: where the legs meet.
+    if found[0].is_none() {
+        if let (Some(l), Some(r)) = (found[1], found[2]) {
+            let al = ancestors(l);
+            let meet = ancestors(r).into_iter().skip(1).find(|a| al.contains(a));
+            // Rigs that hang the legs off the first spine joint (3ds Max Biped) have the pelvis
+            // above it.
+            let pelvis_word = |i: &usize| {
+                parsed[*i].side.is_none()
+                    && ["pelvis", "hips", "hip"].contains(&parsed[*i].part.as_str())
+            };
+            found[0] = meet.map(|m| {
+                if pelvis_word(&m) {
+                    m
+                } else {
+                    ancestors(m).into_iter().find(pelvis_word).unwrap_or(m)
+                }
+            });
+        }
+    }
+    // What cannot be made up must be there.
+    const NEEDED: [usize; 14] = [0, 1, 2, 4, 5, 7, 8, 15, 16, 17, 18, 19, 20, 21];
+    let missing: Vec<&str> = NEEDED
+        .iter()
+        .filter(|&&j| found[j].is_none())
+        .map(|&j| JOINT_NAMES[j])
+        .collect();
+    if !missing.is_empty() {
+        let tried = missing
+            .iter()
+            .map(|m| format!("{m} ({})", aliases_of(m)))
+            .collect::<Vec<_>>()
+            .join("; ");
+        return Err(BvhError::format(
+            path,
+            "HIERARCHY",
+            format!(
+                "cannot map the body joints {} (names tried, with a side word l/left/r/right: {tried}); the file's joints: {}; give a --joint-map",
+                missing.join(", "),
+                raw.join(" ")
+            ),
+        ));
+    }
+    let j = |k: usize| found[k].unwrap_or(0);
+    let pelvis = j(0);
+    let head = j(15);
+    // The trunk: from below where the pelvis and the head's chain meet, up to the head.
+    let head_chain = ancestors(head);
+    let meet = ancestors(pelvis)
+        .into_iter()
+        .find(|a| head_chain.contains(a))
+        .unwrap_or(pelvis);
+    let mut chain: Vec<usize> = head_chain
+        .iter()
+        .copied()
+        .take_while(|&a| a != meet)
+        .skip(1)
+        .collect();
+    chain.reverse();
+    let neck_at = found[12]
+        .and_then(|nk| chain.iter().position(|&c| c == nk))
+        .or_else(|| chain.iter().position(|&c| parsed[c].part.contains("neck")));
+    let spine: Vec<usize> = chain[..neck_at.unwrap_or(chain.len())].to_vec();
+    let joint = |index: usize| JointSource::Joint { index };
+    let between = |a: usize, b: usize, t: f32, rot_t: f32| JointSource::Between { a, b, t, rot_t };
+    let mut sources = [joint(0); NUM_JOINTS];
+    for k in [0, 1, 2, 4, 5, 7, 8, 15, 16, 17, 18, 19, 20, 21] {
+        sources[k] = joint(j(k));
+    }
+    let neck = match neck_at {
+        Some(i) => joint(chain[i]),
+        None => between(*spine.last().unwrap_or(&pelvis), head, 0.5, 0.0),
+    };
+    sources[12] = neck;
+    let overridden = |k: usize| overrides.contains_key(JOINT_NAMES[k]);
+    let top = match neck {
+        JointSource::Joint { index } => index,
+        _ => head,
+    };
+    let spine_sources: [JointSource; 3] = match spine.len() {
+        0 => [
+            between(pelvis, top, 0.25, 0.25),
+            between(pelvis, top, 0.5, 0.5),
+            between(pelvis, top, 0.75, 0.75),
+        ],
+        1 => [
+            between(pelvis, spine[0], 0.5, 0.5),
+            joint(spine[0]),
+            between(spine[0], top, 0.5, 0.5),
+        ],
+        2 => [
+            joint(spine[0]),
+            between(spine[0], spine[1], 0.5, 0.5),
+            joint(spine[1]),
+        ],
+        k => [joint(spine[0]), joint(spine[k / 2]), joint(spine[k - 1])],
+    };
+    for (slot, s) in [3usize, 6, 9].into_iter().zip(spine_sources) {
+        sources[slot] = match found[slot] {
+            Some(i) if overridden(slot) => joint(i),
+            _ => s,
+        };
+    }
+    for off in 0..2 {
+        let arm = j(16 + off);
+        sources[13 + off] = match found[13 + off] {
+            Some(c) => joint(c),
+            None => {
+                let parent = bvh.joints[arm].parent.unwrap_or(arm);
+                between(parent, arm, 0.5, 0.0)
+            }
+        };
+        sources[10 + off] = match found[10 + off] {
+            Some(t) => joint(t),
+            None => JointSource::Tip { of: j(7 + off) },
+        };
+    }
+    // Limb chains must hang off each other.
+    for (child, parent) in [
+        (4, 1),
+        (7, 4),
+        (5, 2),
+        (8, 5),
+        (18, 16),
+        (20, 18),
+        (19, 17),
+        (21, 19),
+    ] {
+        if !is_below(j(child), j(parent)) || j(child) == j(parent) {
+            return Err(BvhError::format(
+                path,
+                "HIERARCHY",
+                format!(
+                    "{} ({}) is not below {} ({}) in the hierarchy; give a --joint-map",
+                    JOINT_NAMES[child],
+                    raw[j(child)],
+                    JOINT_NAMES[parent],
+                    raw[j(parent)]
+                ),
+            ));
+        }
+    }
+    Ok(JointMap {
+        sources,
+        convention: convention_of(&raw, stripped.as_deref()),
+        stripped,
+    })
+}
+
+/// The names tried for a body-model joint (for error messages).
+fn aliases_of(joint: &str) -> String {
+    let j = JOINT_NAMES.iter().position(|x| *x == joint).unwrap_or(0);
+    let base = if joint.starts_with("right_") {
+        j - 1
+    } else {
+        j
+    };
+    match base {
+        0 => "where the two hips meet".into(),
+        15 => "head".into(),
+        _ => LIMB_ALIASES
+            .iter()
+            .find(|(k, _)| *k == base)
+            .map(|(_, w)| w.join("/"))
+            .unwrap_or_default(),
+    }
+}
+
+impl JointMap {
+    /// The file joint names behind each body-model joint, as text (`Joint`, `a..b@t`, `tip(a)`).
+    pub fn describe(&self, bvh: &Bvh) -> [String; NUM_JOINTS] {
+        let name = |i: usize| bvh.joints[i].name.clone();
+        self.sources.map(|s| match s {
+            JointSource::Joint { index } => name(index),
+            JointSource::Between { a, b, t, .. } => format!("{}..{}@{t:.2}", name(a), name(b)),
+            JointSource::Tip { of } => format!("tip({})", name(of)),
+        })
+    }
+
+    /// Whether a body-model joint is made up (not a joint of the file).
+    pub fn is_made_up(&self, j: usize) -> bool {
+        !matches!(self.sources[j], JointSource::Joint { .. })
+    }
+
+    /// Positions of the body-model joints from the file's joint positions and rotations (any
+    /// frame; file units and axes).
+    pub fn positions(&self, bvh: &Bvh, rot: &[Mat3], pos: &[Vec3]) -> [Vec3; NUM_JOINTS] {
+        self.sources.map(|s| match s {
+            JointSource::Joint { index } => pos[index],
+            JointSource::Between { a, b, t, .. } => pos[a] + (pos[b] - pos[a]) * t,
+            JointSource::Tip { of } => tip(bvh, of, rot, pos),
+        })
+    }
+
+    /// Global rotations of the body-model joints from the file's.
+    pub fn rotations(&self, rot: &[Mat3]) -> [Mat3; NUM_JOINTS] {
+        self.sources.map(|s| match s {
+            JointSource::Joint { index } | JointSource::Tip { of: index } => rot[index],
+            JointSource::Between { a, b, rot_t, .. } => {
+                if rot_t == 0.0 {
+                    rot[a]
+                } else {
+                    slerp(&rot[a], &rot[b], rot_t)
+                }
+            }
+        })
+    }
+}
+
+/// The end of a joint's bone: its End Site, else the mean of its children, else the joint.
+fn tip(bvh: &Bvh, of: usize, rot: &[Mat3], pos: &[Vec3]) -> Vec3 {
+    if let Some(e) = bvh.joints[of].end_site {
+        return pos[of] + rot[of] * e;
+    }
+    let kids: Vec<Vec3> = (0..bvh.joints.len())
+        .filter(|&i| bvh.joints[i].parent == Some(of))
+        .map(|i| pos[i])
+        .collect();
+    if kids.is_empty() {
+        pos[of]
+    } else {
+        kids.iter().sum::<Vec3>() / kids.len() as f32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_split_into_side_and_part() {
+        let p = |n: &str| {
+            let q = parse(n);
+            (q.side, q.part)
+        };
+        use Side::*;
+        assert_eq!(p("LeftUpLeg"), (Some(Left), "upleg".into()));
+        assert_eq!(p("lThigh"), (Some(Left), "thigh".into()));
+        assert_eq!(p("UpperLeg_R"), (Some(Right), "upperleg".into()));
+        assert_eq!(p("lfemur"), (Some(Left), "femur".into()));
+        assert_eq!(p("lefttoebase"), (Some(Left), "toebase".into()));
+        assert_eq!(p("LHipJoint"), (Some(Left), "hipjoint".into()));
+        assert_eq!(p("rbuttock"), (Some(Right), "buttock".into()));
+        assert_eq!(p("L_Upperarm"), (Some(Left), "upperarm".into()));
+        assert_eq!(p("lowerback"), (None, "lowerback".into()));
+        assert_eq!(p("lowerneck"), (None, "lowerneck".into()));
+        assert_eq!(p("RightHip"), (Some(Right), "hip".into()));
+        assert_eq!(p("Hips"), (None, "hips".into()));
+        assert_eq!(p("LeftHandIndex1"), (Some(Left), "handindex1".into()));
+        assert_eq!(p("toe1-1.r"), (Some(Right), "toe11".into()));
+    }
+
+    #[test]
+    fn prefixes_and_namespaces_are_removed() {
+        let names: Vec<String> = [
+            "mixamorig:Hips",
+            "Character1_LeftUpLeg",
+            "CC_Base_L_Thigh",
+            "Bip01 L Thigh",
+            "Spine",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        let (out, removed) = strip_names(&names);
+        assert_eq!(out, ["Hips", "LeftUpLeg", "L_Thigh", "L Thigh", "Spine"]);
+        assert_eq!(removed.as_deref(), Some("mixamorig:"));
+    }
+}
