@@ -153,6 +153,12 @@ pub enum EvalCmd {
         /// Do not use the markers.
         #[arg(long)]
         no_markers: bool,
+        /// Keep only K uniformly spaced frames of each segment (low frame rate).
+        #[arg(long)]
+        frames: Option<usize>,
+        /// How to import a BVH motion.
+        #[command(flatten)]
+        bvh: BvhArgs,
         /// Decoder folder; default: the shipped decoder.
         #[arg(long)]
         decoder: Option<PathBuf>,
@@ -250,16 +256,28 @@ pub struct TuningArgs {
     /// relative to the marker term (e.g. 0.05; larger keeps markers nearer the set's placement).
     #[arg(long)]
     pub placement: Option<f64>,
-    /// After the prior fit, refine χ per slot for this many L-BFGS iterations (0: off).
+    /// After the prior fit, refine the motion for at most this many L-BFGS iterations (0: off;
+    /// default 600 markers only, 200 with scans).
     #[arg(long)]
     pub refine: Option<u64>,
+    /// The refinement's iteration cap when scans are fitted (default 200).
+    #[arg(long)]
+    pub refine_dense: Option<u64>,
+    /// Refinement freedom: a residual in this many DCT cosines over the 100 slots (0: χ free per
+    /// slot).
+    #[arg(long)]
+    pub refine_basis: Option<usize>,
+    /// Refinement stop: relative cost decrease per 25 iterations below which it stops.
+    #[arg(long)]
+    pub refine_tol: Option<f64>,
     /// Refinement: weight of the temporal smoothness (mean squared second difference of χ).
     #[arg(long)]
     pub refine_smooth: Option<f64>,
     /// Refinement: weight of the pull towards the prior fit's χ.
     #[arg(long)]
     pub refine_anchor: Option<f64>,
-    /// Refinement runs only when at least this many of the 100 slots carry data (default 10).
+    /// Refinement runs only when at least this many of the 100 slots carry data (default 1; use
+    /// 10 or more with `--refine-basis 0`).
     #[arg(long)]
     pub refine_min_slots: Option<usize>,
 }

@@ -44,11 +44,10 @@ struct Conv {
 
 fn skeleton(c: &Conv) -> Vec<J> {
     let mut j: Vec<J> = Vec::new();
-    let mut add =
-        |j: &mut Vec<J>, n: String, p: Option<usize>, o: [f32; 3], e: Option<[f32; 3]>| {
-            j.push((n, p, o, e));
-            j.len() - 1
-        };
+    let add = |j: &mut Vec<J>, n: String, p: Option<usize>, o: [f32; 3], e: Option<[f32; 3]>| {
+        j.push((n, p, o, e));
+        j.len() - 1
+    };
     let root = add(&mut j, c.root.to_string(), None, [0.0, 0.0, 0.0], None);
     let mut leg_parent = match c.leg_holder {
         Some(h) => add(&mut j, h.to_string(), Some(root), [0.0, 0.0, 0.0], None),

@@ -16,5 +16,6 @@ mod decoder;
 mod fit;
 mod fit_gradient;
 mod motion;
+mod refine;
 mod synth;
 mod trial;

@@ -162,7 +162,7 @@ fn refinement_objective_gradient_matches_finite_differences() {
     let probe = objective(base, None);
     let layout = base
         .with_placement(probe.markers.as_ref().unwrap().len())
-        .refining();
+        .refining(0);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
     let anchor: Vec<f32> = (0..NUM_SLOTS * CHI_DIM)
         .map(|_| rng.random_range(-0.1..0.1))

@@ -103,6 +103,8 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             duration,
             points,
             no_markers,
+            frames,
+            bvh,
             decoder,
             work,
             seed,
@@ -112,8 +114,10 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             use complete4d::eval::trial::{TrialEvalJob, run, table};
             let motion = complete4d::synth::MotionSource::parse(&motion)
                 .map_err(super::UsageError)
-                .context("--motion")?;
-            let (options, dec) = seeded(&tuning, seed, decoder.as_deref())?;
+                .context("--motion")?
+                .with_bvh_import(super::bvh_import(&bvh)?);
+            let (mut options, dec) = seeded(&tuning, seed, decoder.as_deref())?;
+            options.selection.frames = frames;
             let model = complete4d::body::model::BodyModel::shipped()?;
             let job = TrialEvalJob {
                 motion,

@@ -89,6 +89,15 @@ pub(crate) fn tuned(t: &cli::TuningArgs, mut o: FitOptions) -> anyhow::Result<Fi
     if let Some(v) = t.refine {
         o = o.with_refine_iters(v);
     }
+    if let Some(v) = t.refine_dense {
+        o = o.with_refine_iters_dense(v);
+    }
+    if let Some(v) = t.refine_basis {
+        o = o.with_refine_basis(v);
+    }
+    if let Some(v) = t.refine_tol {
+        o = o.with_refine_tol(v).context("--refine-tol")?;
+    }
     if let Some(v) = t.refine_smooth {
         o = o.with_refine_smooth(v).context("--refine-smooth")?;
     }

@@ -1,7 +1,7 @@
 //! The parameter vector of one L-BFGS run, typed. Every run optimises
 //!
 //! ```text
-//! [ motion (latent z, or the free χ of the refinement) | β (8) | δyaw, δt (4) | placement (3 M) ]
+//! [ motion (latent z, or the refinement's free χ or χ residual) | β (8) | δyaw, δt (4) | placement (3 M) ]
 //! ```
 //!
 //! where the latent size comes from the decoder's configuration, χ is `100 × 124` and the marker
@@ -23,6 +23,9 @@ pub enum Motion {
     Latent(usize),
     /// χ itself, `NUM_SLOTS × CHI_DIM` values (the per-slot refinement).
     FreeChi,
+    /// A residual added to the prior fit's χ, in the first `K` DCT cosines over the slots:
+    /// `K × CHI_DIM` coefficients (the basis refinement).
+    Residual(usize),
 }
 
 /// The layout of one parameter vector.
@@ -51,10 +54,15 @@ impl Layout {
         }
     }
 
-    /// The refinement layout (χ free) with the same placement block.
-    pub fn refining(self) -> Self {
+    /// The refinement layout (χ free, or a residual in `basis` cosines when not 0) with the same
+    /// placement block.
+    pub fn refining(self, basis: usize) -> Self {
         Self {
-            motion: Motion::FreeChi,
+            motion: if basis == 0 {
+                Motion::FreeChi
+            } else {
+                Motion::Residual(basis)
+            },
             ..self
         }
     }
@@ -64,6 +72,7 @@ impl Layout {
         match self.motion {
             Motion::Latent(n) => n,
             Motion::FreeChi => NUM_SLOTS * CHI_DIM,
+            Motion::Residual(k) => k * CHI_DIM,
         }
     }
 
@@ -206,7 +215,8 @@ mod tests {
         assert_eq!(v.dyaw(), 40.0);
         assert_eq!(v.dt(), [41.0, 42.0, 43.0]);
         assert_eq!(v.placement_f32().len(), 5);
-        let r = l.refining();
+        assert_eq!(l.refining(12).motion_len(), 12 * CHI_DIM);
+        let r = l.refining(0);
         let chi = vec![0.5; NUM_SLOTS * CHI_DIM];
         let q = r.assemble(&chi, &v);
         let w = r.view(&q);

@@ -10,8 +10,8 @@ use crate::fit::layout::Motion;
 use crate::fit::objective::{EvalState, Forward, LossTerm, Objective, Terms, scalar};
 use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
 
-/// Per-slot refinement: χ itself is the unknown (no decoder), held near the prior fit's χ₀ and
-/// smooth in time.
+/// Refinement: χ itself (or a residual added to χ₀ in a cosine basis) is the unknown (no
+/// decoder), held near the prior fit's χ₀ and smooth in time.
 #[derive(Debug, Clone)]
 pub struct FreeChi {
     /// χ₀ `[100 × 124]`: the prior fit's motion.
@@ -42,7 +42,7 @@ impl LossTerm for Priors {
                 terms.z2 = scalar(z2.clone())?;
                 total = total + z2.mul_scalar(obj.weights.prior_z as f32);
             }
-            (Motion::FreeChi, Some(free)) => {
+            (Motion::FreeChi | Motion::Residual(_), Some(free)) => {
                 let c = f.chi.clone().reshape([NUM_SLOTS, CHI_DIM]);
                 let acc = c.clone().narrow(0, 2, NUM_SLOTS - 2)
                     - c.clone().narrow(0, 1, NUM_SLOTS - 2).mul_scalar(2.0)
@@ -57,7 +57,7 @@ impl LossTerm for Priors {
                 terms.smooth = scalar(l.clone())?;
                 total = total + l;
             }
-            (Motion::FreeChi, None) => return Err(FitError::MissingAnchor),
+            (Motion::FreeChi | Motion::Residual(_), None) => return Err(FitError::MissingAnchor),
         }
         if let (Some(dl), Some(w)) = (&f.delta, obj.placement) {
             let m = obj.layout.placed_markers.max(1);

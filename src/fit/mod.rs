@@ -229,17 +229,27 @@ pub fn fit_segment(
             opts.refine_min_slots
         );
     }
-    if opts.refine_iters > 0 && filled_slots >= opts.refine_min_slots {
-        // With scans at the coarse stage's resolution (12,400 unknowns make each evaluation
-        // heavier).
-        let stage = stages
-            .iter()
-            .find(|s| s.kind == StageKind::Coarse)
-            .or(stages.last())
-            .unwrap_or(first);
-        let (q, log) = refine::refine(&builder, stage, &a, layout, &p, &chi, opts)?;
-        let r = layout.refining().view(&q);
-        chi = r.motion().iter().map(|x| *x as f32).collect();
+    // With scans at the coarse stage's resolution.
+    let refine_stage = stages
+        .iter()
+        .find(|s| s.kind == StageKind::Coarse)
+        .or(stages.last())
+        .unwrap_or(first);
+    let refine_cap = if refine_stage.kind.dense() {
+        opts.refine_iters_dense
+    } else {
+        opts.refine_iters
+    };
+    if opts.refine_iters > 0 && refine_cap > 0 && filled_slots >= opts.refine_min_slots {
+        let stage = refine_stage;
+        let ropts = FitOptions {
+            refine_basis: refine::basis_for(opts.refine_basis, filled_slots),
+            ..opts.clone()
+        };
+        let (q, refined, free_layout, log) =
+            refine::refine(&builder, stage, &a, layout, &p, &chi, &ropts)?;
+        let r = free_layout.view(&q);
+        chi = refined;
         beta = r.beta_f32();
         (dyaw, dt) = (r.dyaw(), r.dt());
         marker_offsets = r.placement_f32();

@@ -49,20 +49,32 @@ pub struct FitOptions {
     /// first markers stage: weight of its Gaussian prior relative to the marker term, per m² of
     /// mean squared displacement (`None`: use the marker set as placed).
     pub placement: Option<f64>,
-    /// Per-slot refinement after the prior fit: L-BFGS iterations (0: off).
+    /// Refinement after the prior fit: the most L-BFGS iterations (0: off); it stops earlier
+    /// when a block of iterations lowers the cost by less than `refine_tol` of it.
     pub refine_iters: u64,
+    /// The same cap when scans are fitted (each iteration costs several times more).
+    pub refine_iters_dense: u64,
+    /// Refinement freedom: a residual χ in the first K cosines of the orthonormal DCT-II over the
+    /// 100 slots (K × 124 unknowns; 0: χ itself per slot, 12,400 unknowns).
+    pub refine_basis: usize,
+    /// Refinement stop: relative cost decrease over a block of [`REFINE_BLOCK`] iterations.
+    pub refine_tol: f64,
     /// Refinement: weight of the mean squared second difference of χ.
     pub refine_smooth: f64,
     /// Refinement: weight of the mean squared distance to the prior fit's χ.
     pub refine_anchor: f64,
     /// Start from the codes of typical gaits (walks forward and backward, runs, side steps) too.
     pub library_starts: bool,
-    /// Refinement runs only when at least this many slots carry data: with fewer, the free χ
-    /// follows a handful of observations and the empty slots in between drift.
+    /// Refinement runs only when at least this many slots carry data (with the free χ per slot,
+    /// `refine_basis` 0, use 10 or more: with fewer, it follows a handful of observations and the
+    /// empty slots in between drift; the cosine basis shrinks with the filled slots instead).
     pub refine_min_slots: usize,
     /// Seed.
     pub seed: u64,
 }
+
+/// Refinement iterations between two checks of the stop rule (and, with scans, pair refreshes).
+pub const REFINE_BLOCK: u64 = 25;
 
 impl Default for FitOptions {
     fn default() -> Self {
@@ -89,10 +101,13 @@ impl Default for FitOptions {
             prior_z: 2e-4,
             prior_beta: 2e-4,
             placement: None,
-            refine_iters: 150,
+            refine_iters: 600,
+            refine_iters_dense: 200,
+            refine_basis: 24,
+            refine_tol: 1e-3,
             refine_smooth: 10.0,
             refine_anchor: 0.1,
-            refine_min_slots: 10,
+            refine_min_slots: 1,
             library_starts: true,
             seed: 1,
         }
@@ -183,9 +198,16 @@ impl FitOptions {
         Ok(self)
     }
 
-    /// Refinement iterations (0: off).
+    /// Refinement iterations, with and without scans (0: off).
     pub fn with_refine_iters(mut self, iters: u64) -> Self {
         self.refine_iters = iters;
+        self.refine_iters_dense = iters;
+        self
+    }
+
+    /// Refinement iterations when scans are fitted.
+    pub fn with_refine_iters_dense(mut self, iters: u64) -> Self {
+        self.refine_iters_dense = iters;
         self
     }
 
@@ -204,6 +226,21 @@ impl FitOptions {
     /// A negative or non-finite weight.
     pub fn with_refine_anchor(mut self, w: f64) -> Result<Self, FitError> {
         self.refine_anchor = non_negative("refine_anchor", w)?;
+        Ok(self)
+    }
+
+    /// Refinement basis size (0: free χ per slot).
+    pub fn with_refine_basis(mut self, k: usize) -> Self {
+        self.refine_basis = k.min(crate::motion::chi::NUM_SLOTS);
+        self
+    }
+
+    /// Refinement stop on the relative cost decrease per block.
+    ///
+    /// # Errors
+    /// A negative or non-finite value.
+    pub fn with_refine_tol(mut self, t: f64) -> Result<Self, FitError> {
+        self.refine_tol = non_negative("refine_tol", t)?;
         Ok(self)
     }
 

@@ -1,26 +1,31 @@
-//! Per-slot refinement (`FitOptions::refine_iters`): after the prior fit, χ itself (100 × 124
-//! values) is the unknown, starting from and held near the prior fit's χ (anchor) and smooth in
-//! time (mean squared second difference), under the same data terms at the coarse stage's
-//! resolution. The motion prior gives the sequence; the refinement follows the data the decoder
+//! Refinement (`FitOptions::refine_iters`): after the prior fit, the motion is freed from the
+//! decoder — either a residual added to the prior fit's χ in the first K cosines over the slots
+//! (`refine_basis` K, K × 124 unknowns, smooth by construction) or χ itself per slot (100 × 124
+//! values) — held near the prior fit's χ (anchor) and smooth in time (mean squared second
+//! difference), under the same data terms at the coarse stage's resolution, until the cost stops
+//! falling (relative decrease per block below `refine_tol`). The motion prior gives the sequence; the refinement follows the data the decoder
 //! cannot express. It is skipped when fewer than `refine_min_slots` slots carry data: from 5
 //! frames it made the error worse.
 
 use std::sync::Arc;
 
 use crate::capture::align::Alignment;
+use crate::decoder::model::dct_basis;
 use crate::fit::builder::ObjectiveBuilder;
 use crate::fit::driver::{RunPlan, StageLog, run_stage};
-use crate::fit::layout::Layout;
+use crate::fit::layout::{Layout, Motion};
 use crate::fit::loss_priors::FreeChi;
+use crate::fit::options::REFINE_BLOCK;
 use crate::fit::stages::Stage;
 use crate::fit::weights::{Weights, balanced};
 use crate::fit::{FitError, FitOptions};
+use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
 
-/// Rounds of the refinement with scans (pairs refreshed between them); one without.
-const DENSE_ROUNDS: usize = 3;
-
-/// Refines from the latent-layout point `p` (of `layout`) whose decoded motion is `chi`; returns
-/// the refinement-layout point and the log.
+/// Refines from the latent-layout point `p` (of `layout`) whose decoded motion is `chi`: blocks of
+/// [`REFINE_BLOCK`] L-BFGS iterations (pairs refreshed before each with scans) until a block
+/// lowers the cost by less than `refine_tol` of it or `refine_iters` (`refine_iters_dense` with
+/// scans) are spent. Returns the
+/// refinement-layout point, its χ and the log (the blocks' logs joined).
 ///
 /// # Errors
 /// An evaluation or run that fails.
@@ -32,7 +37,7 @@ pub fn refine(
     p: &[f64],
     chi: &[f32],
     opts: &FitOptions,
-) -> Result<(Vec<f64>, StageLog), FitError> {
+) -> Result<(Vec<f64>, Vec<f32>, Layout, StageLog), FitError> {
     let mut probe = builder.objective(stage, a, Weights::ZERO, layout);
     let mut w = balanced(
         &mut probe,
@@ -43,20 +48,100 @@ pub fn refine(
         opts.prior_beta,
     )?;
     w.prior_z = 0.0;
-    let free_layout = layout.refining();
+    let free_layout = layout.refining(opts.refine_basis);
     let mut obj = builder.objective(stage, a, w, free_layout);
     obj.free = Some(FreeChi {
         anchor: chi.to_vec(),
         smooth: opts.refine_smooth,
         anchor_w: opts.refine_anchor,
     });
-    let motion: Vec<f64> = chi.iter().map(|x| *x as f64).collect();
-    let q = free_layout.assemble(&motion, &layout.view(p));
-    let rounds = if stage.kind.dense() { DENSE_ROUNDS } else { 1 };
-    let plan = RunPlan {
-        rounds,
-        iters: opts.refine_iters.div_ceil(rounds as u64),
-        robust: (opts.robust_m, opts.robust_m),
+    let obj = Arc::new(obj);
+    let motion: Vec<f64> = match free_layout.motion {
+        Motion::Residual(k) => vec![0.0; k * CHI_DIM],
+        _ => chi.iter().map(|x| *x as f64).collect(),
     };
-    run_stage(Arc::new(obj), q, plan, "refine")
+    let mut q = free_layout.assemble(&motion, &layout.view(p));
+    let mut log: Option<StageLog> = None;
+    let cap = if stage.kind.dense() {
+        opts.refine_iters_dense
+    } else {
+        opts.refine_iters
+    };
+    let mut spent = 0;
+    while spent < cap {
+        let iters = REFINE_BLOCK.min(cap - spent);
+        let plan = RunPlan {
+            rounds: 1,
+            iters,
+            robust: (opts.robust_m, opts.robust_m),
+        };
+        let (next, block) = run_stage(obj.clone(), q, plan, "refine")?;
+        q = next;
+        spent += iters;
+        let (before, after) = (block.start.total, block.end.total);
+        let done = block.iterations < iters
+            || !(before.is_finite() && after.is_finite())
+            || before - after < opts.refine_tol * before.abs();
+        log = Some(match log {
+            None => block,
+            Some(l) => join(l, block),
+        });
+        if done {
+            break;
+        }
+    }
+    let log = log.ok_or_else(|| FitError::Optimiser("refinement without iterations".into()))?;
+    let chi = refined_chi(&free_layout, &q, chi);
+    Ok((q, chi, free_layout, log))
+}
+
+/// The cosines a refinement uses with `filled` slots carrying data: at most `k`, and at most 0.8 of
+/// the filled slots (from 5 frames 4 cosines, from 20 frames 16), so that sparse observations are
+/// not interpolated by high frequencies; 0 stays 0 (χ free per slot).
+pub fn basis_for(k: usize, filled: usize) -> usize {
+    if k == 0 {
+        0
+    } else {
+        k.min((filled * 4).div_ceil(5)).max(1)
+    }
+}
+
+/// The χ a refinement-layout point stands for.
+pub fn refined_chi(free_layout: &Layout, q: &[f64], anchor: &[f32]) -> Vec<f32> {
+    let m = free_layout.view(q);
+    match free_layout.motion {
+        Motion::Residual(k) => {
+            let b = dct_basis(k);
+            let c = m.motion();
+            let mut out = anchor.to_vec();
+            for t in 0..NUM_SLOTS {
+                for i in 0..k {
+                    let bt = b[i * NUM_SLOTS + t] as f64;
+                    for d in 0..CHI_DIM {
+                        out[t * CHI_DIM + d] += (bt * c[i * CHI_DIM + d]) as f32;
+                    }
+                }
+            }
+            out
+        }
+        _ => m.motion().iter().map(|x| *x as f32).collect(),
+    }
+}
+
+/// Two consecutive runs' logs as one.
+fn join(mut a: StageLog, b: StageLog) -> StageLog {
+    a.iterations += b.iterations;
+    a.evaluations += b.evaluations;
+    a.stop = b.stop;
+    a.failures.extend(b.failures);
+    a.non_finite_evaluations += b.non_finite_evaluations;
+    if b.end.total < a.end.total {
+        a.end = b.end;
+    }
+    a.seconds += b.seconds;
+    a.chamfer_s += b.chamfer_s;
+    a.model_s += b.model_s;
+    a.decoder_s += b.decoder_s;
+    a.history.extend(b.history);
+    a
 }

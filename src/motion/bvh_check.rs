@@ -92,8 +92,8 @@ pub fn plausible_rate(period_frames: f64) -> f64 {
 }
 
 /// Doubts about a retargeted clip's clock and scale: a clearly periodic gait whose stride period no
-/// locomotion has at the declared rate while no gait cycle is found there (`rate_given`: the rate was overridden, so it
-/// is not doubted), or a root that moves implausibly few or many leg lengths per stride (the
+/// locomotion has at the declared rate while no gait cycle is found there (`rate_given`: the
+/// rate was overridden, so it is not doubted), or a root that moves implausibly few or many leg lengths per stride (the
 /// root translation and the OFFSETs in different units).
 pub fn doubts(
     motion: &Motion,
@@ -194,7 +194,7 @@ impl ClipCheck {
         let cycles = find_cycles(m, model, &SegmentOptions::default()).len();
         // Source joints in body axes, metres.
         let (c, u) = (r.axes, r.unit_m);
-        let src: Vec<[Vec3; 22]> = (0..bvh.num_frames())
+        let src: Vec<[Vec3; 22]> = (r.first_frame..bvh.num_frames())
             .map(|f| {
                 let (rot, pos) = bvh.global(f);
                 r.map.positions(bvh, &rot, &pos).map(|p| c * p * u)

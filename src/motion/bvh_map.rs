@@ -8,8 +8,8 @@
 //! limb joint. The trunk is found from the hierarchy instead of names: the pelvis is the joint
 //! where the two legs meet, the spine and neck are the joints on the way from there to the head
 //! (the neck is the first whose name says neck); a pelvis-named joint above that meeting joint is
-//! the pelvis instead (rigs that hang the legs off the first spine joint). Missing joints are made up where a body always
-//! has them: a spine of one or two joints is split (a point between two joints that turns part of
+//! the pelvis instead (rigs that hang the legs off the first spine joint). Missing joints are made
+//! up where a body always has them: a spine of one or two joints is split (a point between two joints that turns part of
 //! the way from one to the other), a missing collar sits halfway between the chest and the upper
 //! arm and turns with the chest, a missing toe is the foot's End Site (or the middle of the foot's
 //! children) and turns with the foot. A joint-map (`--joint-map FILE.toml`, `[joints]

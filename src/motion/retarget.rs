@@ -112,6 +112,10 @@ pub struct Retargeted {
     pub axes: Mat3,
     /// What the import doubts (a Frame Time that contradicts the motion).
     pub warnings: Vec<String>,
+    /// The file's first frame in the motion (1 when a leading T-pose frame was left out).
+    pub first_frame: usize,
+    /// What the import did that a user should know (a frame left out).
+    pub notes: Vec<String>,
     /// Metres per file unit used.
     pub unit_m: f32,
     /// Source skeleton height (m).
@@ -258,9 +262,17 @@ pub fn retarget(
     };
     let leg_ratio = leg(&rj) / leg(&rs).max(1e-6);
     let j0 = rj(0);
+    let first_frame = usize::from(leading_rest_frame(bvh));
+    let mut notes = Vec::new();
+    if first_frame == 1 {
+        notes.push(
+            "frame 1 is a pose put before the motion (a joint turns by over 20° into frame 2, ten times the usual frame-to-frame turn) and was left out"
+                .to_string(),
+        );
+    }
     let mut rotations = Vec::with_capacity(bvh.num_frames());
     let mut translation = Vec::with_capacity(bvh.num_frames());
-    for f in 0..bvh.num_frames() {
+    for f in first_frame..bvh.num_frames() {
         let (grot, gpos) = bvh.global(f);
         let b = map.rotations(&grot);
         let world: [Mat3; NUM_JOINTS] = std::array::from_fn(|j| c * b[j] * c.transpose() * q[j]);
@@ -297,6 +309,8 @@ pub fn retarget(
         motion,
         axes: c,
         warnings,
+        first_frame,
+        notes,
         family: map.convention.clone(),
         reference_frame: reference.frame,
         up: reference.up.clone(),
@@ -306,6 +320,31 @@ pub fn retarget(
         source_height_m: height * unit_m,
         leg_ratio,
     })
+}
+
+/// Whether the first frame is a pose put before the motion (the cgspeed CMU releases start with a
+/// T-pose): some joint turns by more than 20° from frame 0 to frame 1, ten times the median of the
+/// largest turn between the next 20 pairs of frames.
+fn leading_rest_frame(bvh: &Bvh) -> bool {
+    let n = bvh.num_frames();
+    if n < 4 {
+        return false;
+    }
+    let rots: Vec<Vec<Mat3>> = (0..n.min(22)).map(|f| bvh.global(f).0).collect();
+    let turn = |f: usize| {
+        rots[f]
+            .iter()
+            .zip(&rots[f + 1])
+            .map(|(a, b)| {
+                let c = ((a.transpose() * b).trace() - 1.0) / 2.0;
+                c.clamp(-1.0, 1.0).acos().to_degrees()
+            })
+            .fold(0.0f32, f32::max)
+    };
+    let first = turn(0);
+    let rest: Vec<f64> = (1..rots.len() - 1).map(|f| turn(f) as f64).collect();
+    let typical = crate::math::median(&rest).unwrap_or(0.0) as f32;
+    first > 20.0 && first > 10.0 * typical
 }
 
 /// Foot pitch calibration: the source skeleton's toe joint sits higher or lower on the foot than

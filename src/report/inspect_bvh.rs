@@ -88,7 +88,7 @@ pub fn inspect_bvh(path: &Path, opts: &BvhImport) -> Result<(BvhSummary, Vec<Str
             mapping,
             check,
         },
-        r.warnings,
+        r.notes.into_iter().chain(r.warnings).collect(),
     ))
 }
 
