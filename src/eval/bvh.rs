@@ -76,7 +76,7 @@ pub fn table(rows: &[BvhRow]) -> String {
     }
     let _ = writeln!(
         out,
-        "{} files: {} imported, {} failed, {} with doubts (below)",
+        "{} files: {} imported, {} failed, {} with notes or doubts (below)",
         rows.len(),
         rows.len() - failed,
         failed,

@@ -4,6 +4,7 @@
 pub mod bvh_check;
 pub mod bvh_frame;
 pub mod bvh_map;
+mod bvh_names;
 pub mod chi;
 pub mod chi_pose;
 pub mod clip;
