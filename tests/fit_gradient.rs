@@ -167,14 +167,8 @@ fn refinement_objective_gradient_matches_finite_differences() {
     let anchor: Vec<f32> = (0..NUM_SLOTS * CHI_DIM)
         .map(|_| rng.random_range(-0.1..0.1))
         .collect();
-    let obj = objective(
-        layout,
-        Some(FreeChi {
-            anchor: anchor.clone(),
-            smooth: 10.0,
-            anchor_w: 0.1,
-        }),
-    );
+    let device = complete4d::backend::autodiff_device();
+    let obj = objective(layout, Some(FreeChi::new(&anchor, 0, 10.0, 0.1, &device)));
     let mut p0: Vec<f64> = (0..layout.len())
         .map(|_| rng.random_range(-0.02..0.02))
         .collect();
@@ -195,6 +189,39 @@ fn refinement_objective_gradient_matches_finite_differences() {
             ("beta", layout.beta_range(), 1e-2),
             ("rigid", layout.rigid_range(), 1e-3),
             ("placement", layout.placement_range(), 1e-3),
+        ],
+    );
+}
+
+#[test]
+fn residual_refinement_objective_gradient_matches_finite_differences() {
+    let base = Layout::latent(64);
+    let probe = objective(base, None);
+    let k = 6;
+    let layout = base
+        .with_placement(probe.markers.as_ref().unwrap().len())
+        .refining(k);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    // χ₀: the decoded mean motion, so that the residual starts from a plausible body.
+    let device = complete4d::backend::autodiff_device();
+    let decoder = complete4d::decoder::load::shipped(&device).unwrap().0;
+    let z = burn::tensor::Tensor::<2>::zeros([1, 64], &device);
+    let b = burn::tensor::Tensor::<2>::zeros([1, 8], &device);
+    let anchor: Vec<f32> = decoder.decode(z, b).into_data().to_vec().unwrap();
+    let obj = objective(layout, Some(FreeChi::new(&anchor, k, 10.0, 0.1, &device)));
+    let p0: Vec<f64> = (0..layout.len())
+        .map(|_| rng.random_range(-0.01..0.01))
+        .collect();
+    let mut st = EvalState::refreshing();
+    let (_, _, terms) = obj.evaluate(&p0, &mut st).unwrap();
+    assert!(terms.smooth > 0.0, "{terms:?}");
+    check(
+        &obj,
+        &p0,
+        &[
+            ("coefficients", layout.motion_range(), 1e-3),
+            ("beta", layout.beta_range(), 1e-2),
+            ("rigid", layout.rigid_range(), 1e-3),
         ],
     );
 }

@@ -96,7 +96,12 @@ pub struct RunPlan {
     pub iters: u64,
     /// Robust scale (m) of the first and the last round.
     pub robust: (f32, f32),
+    /// An iteration that lowers the cost by less than this ends a round (absolute).
+    pub tol_cost: f64,
 }
+
+/// The cost tolerance of the fit's stages (they run their iteration budget).
+pub const TOL_COST: f64 = 1e-10;
 
 /// Logs every iteration at trace level.
 struct TraceObserver {
@@ -170,7 +175,7 @@ pub fn run_rounds(
         };
         let solver = LBFGS::new(MoreThuenteLineSearch::new(), LBFGS_MEMORY)
             .with_tolerance_grad(1e-7)
-            .and_then(|s| s.with_tolerance_cost(1e-10))
+            .and_then(|s| s.with_tolerance_cost(plan.tol_cost))
             .map_err(|e| FitError::Optimiser(e.to_string()))?;
         let result = Executor::new(problem, solver)
             .configure(|s| s.param(p.clone()).max_iters(plan.iters))

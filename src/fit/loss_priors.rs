@@ -3,7 +3,7 @@
 //! distance to the prior fit's χ₀ (anchor); and the placement prior, the mean squared length of
 //! the marker displacements (m²), when the placement is estimated.
 
-use burn::tensor::{Tensor, TensorData};
+use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::fit::FitError;
 use crate::fit::layout::Motion;
@@ -15,11 +15,36 @@ use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
 #[derive(Debug, Clone)]
 pub struct FreeChi {
     /// χ₀ `[100 × 124]`: the prior fit's motion.
-    pub anchor: Vec<f32>,
+    pub anchor: Tensor<2>,
+    /// The residual basis `[100 × K]` (the first K DCT cosines as columns), with a residual
+    /// layout.
+    pub basis: Option<Tensor<2>>,
     /// Weight of the mean squared second difference of χ over the slots.
     pub smooth: f64,
     /// Weight of the mean squared distance to χ₀.
     pub anchor_w: f64,
+}
+
+impl FreeChi {
+    /// The regularisers around χ₀ (`NUM_SLOTS × CHI_DIM` values), with a basis of `k` cosines
+    /// when `k > 0`.
+    pub fn new(anchor: &[f32], k: usize, smooth: f64, anchor_w: f64, device: &Device) -> Self {
+        Self {
+            anchor: Tensor::<2>::from_data(
+                TensorData::new(anchor.to_vec(), [NUM_SLOTS, CHI_DIM]),
+                device,
+            ),
+            basis: (k > 0).then(|| {
+                Tensor::<2>::from_data(
+                    TensorData::new(crate::decoder::model::dct_basis(k), [k, NUM_SLOTS]),
+                    device,
+                )
+                .transpose()
+            }),
+            smooth,
+            anchor_w,
+        }
+    }
 }
 
 /// The prior terms.
@@ -47,11 +72,7 @@ impl LossTerm for Priors {
                 let acc = c.clone().narrow(0, 2, NUM_SLOTS - 2)
                     - c.clone().narrow(0, 1, NUM_SLOTS - 2).mul_scalar(2.0)
                     + c.clone().narrow(0, 0, NUM_SLOTS - 2);
-                let anchor = Tensor::<2>::from_data(
-                    TensorData::new(free.anchor.clone(), [NUM_SLOTS, CHI_DIM]),
-                    &obj.device,
-                );
-                let dev = c - anchor;
+                let dev = c - free.anchor.clone();
                 let l = (acc.clone() * acc).mean().mul_scalar(free.smooth as f32)
                     + (dev.clone() * dev).mean().mul_scalar(free.anchor_w as f32);
                 terms.smooth = scalar(l.clone())?;

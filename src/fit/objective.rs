@@ -317,16 +317,8 @@ impl Objective {
             Motion::FreeChi => motion.clone().reshape([1, NUM_SLOTS, CHI_DIM]),
             Motion::Residual(k) => {
                 let free = self.free.as_ref().ok_or(FitError::MissingAnchor)?;
-                let anchor = Tensor::<2>::from_data(
-                    TensorData::new(free.anchor.clone(), [NUM_SLOTS, CHI_DIM]),
-                    d,
-                );
-                let basis = Tensor::<2>::from_data(
-                    TensorData::new(crate::decoder::model::dct_basis(k), [k, NUM_SLOTS]),
-                    d,
-                )
-                .transpose();
-                (anchor + basis.matmul(motion.clone().reshape([k, CHI_DIM])))
+                let basis = free.basis.clone().ok_or(FitError::MissingAnchor)?;
+                (free.anchor.clone() + basis.matmul(motion.clone().reshape([k, CHI_DIM])))
                     .reshape([1, NUM_SLOTS, CHI_DIM])
             }
             Motion::Latent(n) => self.decoder.decode(

@@ -15,16 +15,18 @@ use crate::fit::builder::ObjectiveBuilder;
 use crate::fit::driver::{RunPlan, StageLog, run_stage};
 use crate::fit::layout::{Layout, Motion};
 use crate::fit::loss_priors::FreeChi;
+use crate::fit::objective::EvalState;
 use crate::fit::options::REFINE_BLOCK;
 use crate::fit::stages::Stage;
 use crate::fit::weights::{Weights, balanced};
 use crate::fit::{FitError, FitOptions};
 use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
 
-/// Refines from the latent-layout point `p` (of `layout`) whose decoded motion is `chi`: blocks of
-/// [`REFINE_BLOCK`] L-BFGS iterations (pairs refreshed before each with scans) until a block
-/// lowers the cost by less than `refine_tol` of it or `refine_iters` (`refine_iters_dense` with
-/// scans) are spent. Returns the
+/// Refines from the latent-layout point `p` (of `layout`) whose decoded motion is `chi`: L-BFGS
+/// until an iteration lowers the cost by less than `refine_tol` / [`REFINE_BLOCK`] of the starting
+/// cost, or `refine_iters` are spent; with scans in blocks of [`REFINE_BLOCK`] iterations (pairs
+/// refreshed before each) until a block lowers the cost by less than `refine_tol` of it, at most
+/// `refine_iters_dense`. Returns the
 /// refinement-layout point, its χ and the log (the blocks' logs joined).
 ///
 /// # Errors
@@ -50,41 +52,55 @@ pub fn refine(
     w.prior_z = 0.0;
     let free_layout = layout.refining(opts.refine_basis);
     let mut obj = builder.objective(stage, a, w, free_layout);
-    obj.free = Some(FreeChi {
-        anchor: chi.to_vec(),
-        smooth: opts.refine_smooth,
-        anchor_w: opts.refine_anchor,
-    });
+    obj.free = Some(FreeChi::new(
+        chi,
+        opts.refine_basis,
+        opts.refine_smooth,
+        opts.refine_anchor,
+        &obj.device,
+    ));
     let obj = Arc::new(obj);
     let motion: Vec<f64> = match free_layout.motion {
         Motion::Residual(k) => vec![0.0; k * CHI_DIM],
         _ => chi.iter().map(|x| *x as f64).collect(),
     };
     let mut q = free_layout.assemble(&motion, &layout.view(p));
-    let mut log: Option<StageLog> = None;
-    let cap = if stage.kind.dense() {
+    let dense = stage.kind.dense();
+    let cap = if dense {
         opts.refine_iters_dense
     } else {
         opts.refine_iters
     };
+    // The stop rule per iteration too: less than `refine_tol` of the starting cost per block,
+    // spread over the block's iterations (one run without scans keeps the L-BFGS memory; with
+    // scans each block refreshes the pairs).
+    let (c0, _, _) = obj.evaluate(&q, &mut EvalState::refreshing())?;
+    let tol_cost = if c0.is_finite() {
+        opts.refine_tol * c0.abs() / REFINE_BLOCK as f64
+    } else {
+        0.0
+    };
+    let block = if dense { REFINE_BLOCK } else { cap };
+    let mut log: Option<StageLog> = None;
     let mut spent = 0;
     while spent < cap {
-        let iters = REFINE_BLOCK.min(cap - spent);
+        let iters = block.min(cap - spent);
         let plan = RunPlan {
             rounds: 1,
             iters,
             robust: (opts.robust_m, opts.robust_m),
+            tol_cost,
         };
-        let (next, block) = run_stage(obj.clone(), q, plan, "refine")?;
+        let (next, run) = run_stage(obj.clone(), q, plan, "refine")?;
         q = next;
         spent += iters;
-        let (before, after) = (block.start.total, block.end.total);
-        let done = block.iterations < iters
+        let (before, after) = (run.start.total, run.end.total);
+        let done = run.iterations < iters
             || !(before.is_finite() && after.is_finite())
             || before - after < opts.refine_tol * before.abs();
         log = Some(match log {
-            None => block,
-            Some(l) => join(l, block),
+            None => run,
+            Some(l) => join(l, run),
         });
         if done {
             break;

@@ -17,7 +17,7 @@ use crate::capture::resample::SlotData;
 use crate::fit::FitOptions;
 use crate::fit::chamfer::ScanSlot;
 use crate::fit::data::scan_slots;
-use crate::fit::driver::RunPlan;
+use crate::fit::driver::{RunPlan, TOL_COST};
 use crate::motion::chi::NUM_SLOTS;
 
 /// Which stage.
@@ -89,6 +89,7 @@ pub fn plan(
                 rounds: 1,
                 iters: opts.iters_markers,
                 robust: (r, r),
+                tol_cost: TOL_COST,
             },
         });
     }
@@ -101,6 +102,7 @@ pub fn plan(
                 rounds: opts.outer_init,
                 iters: opts.iters_init,
                 robust: (6.0 * r, 2.0 * r),
+                tol_cost: TOL_COST,
             },
         });
     }
@@ -113,6 +115,7 @@ pub fn plan(
                 rounds: opts.outer_coarse,
                 iters: opts.iters_coarse,
                 robust: (2.0 * r, r),
+                tol_cost: TOL_COST,
             },
         });
         stages.push(Stage {
@@ -123,6 +126,7 @@ pub fn plan(
                 rounds: opts.outer_fine,
                 iters: opts.iters_fine,
                 robust: (r, r),
+                tol_cost: TOL_COST,
             },
         });
     }
