@@ -222,6 +222,7 @@ fn residual_refinement_objective_gradient_matches_finite_differences() {
             ("coefficients", layout.motion_range(), 1e-3),
             ("beta", layout.beta_range(), 1e-2),
             ("rigid", layout.rigid_range(), 1e-3),
+            ("placement", layout.placement_range(), 1e-3),
         ],
     );
 }

@@ -35,7 +35,7 @@ fn error(frames: Option<usize>, refine: bool) -> f64 {
 
 #[test]
 fn the_refinement_follows_unseen_motion_and_is_no_worse_from_five_frames() {
-    // Measured: 61.1 → 21.8 mm from every frame, 59.8 → 37.5 mm from 5 frames per segment.
+    // Measured: 61.1 → 21.5 mm from every frame, 59.8 → 36.7 mm from 5 frames per segment.
     let (off, on) = (error(None, false), error(None, true));
     assert!(
         on < 0.6 * off,

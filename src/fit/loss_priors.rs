@@ -8,6 +8,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use crate::fit::FitError;
 use crate::fit::layout::Motion;
 use crate::fit::objective::{EvalState, Forward, LossTerm, Objective, Terms, scalar};
+use crate::fit::residual::ResidualBasis;
 use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
 
 /// Refinement: χ itself (or a residual added to χ₀ in a cosine basis) is the unknown (no
@@ -19,6 +20,8 @@ pub struct FreeChi {
     /// The residual basis `[100 × K]` (the first K DCT cosines as columns), with a residual
     /// layout.
     pub basis: Option<Tensor<2>>,
+    /// χ₀ and the basis as plain values, with a residual layout (evaluated without burn).
+    pub plain: Option<ResidualBasis>,
     /// Weight of the mean squared second difference of χ over the slots.
     pub smooth: f64,
     /// Weight of the mean squared distance to χ₀.
@@ -40,6 +43,11 @@ impl FreeChi {
                     device,
                 )
                 .transpose()
+            }),
+            plain: (k > 0).then(|| ResidualBasis {
+                anchor: anchor.to_vec(),
+                basis: crate::decoder::model::dct_basis(k),
+                k,
             }),
             smooth,
             anchor_w,

@@ -29,6 +29,7 @@ pub mod options;
 pub mod placement;
 pub mod problem;
 pub mod refine;
+mod residual;
 pub mod result;
 pub mod stages;
 pub mod start_library;

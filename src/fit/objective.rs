@@ -41,6 +41,15 @@ use crate::math::Mat3;
 use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
 use crate::motion::chi_pose::{pose_from_chi, pose_from_chi_backward};
 
+/// The body side's output: the pull on χ (∂L/∂χ of the data terms) and the other gradients.
+struct BodySide {
+    pull: Vec<f32>,
+    beta: [f64; NUM_BETAS],
+    yaw: f64,
+    dt: [f64; 3],
+    delta: Vec<[f32; 3]>,
+}
+
 /// Values of the terms at a point (unweighted, except `total`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct Terms {
@@ -308,6 +317,40 @@ impl Objective {
         let t_model = std::time::Instant::now();
         let d = &self.device;
         let v = self.layout.view(p);
+        let mut terms = Terms::default();
+        let plain = match (self.layout.motion, &self.free) {
+            (Motion::Residual(_), Some(free)) => free.plain.as_ref().map(|b| (free, b)),
+            (Motion::Residual(_), None) => return Err(FitError::MissingAnchor),
+            _ => None,
+        };
+        if let Some((free, basis)) = plain {
+            // The refinement's residual: no burn graph.
+            let chi_v = basis.chi(v.motion());
+            let mut decoder_s = t_model.elapsed().as_secs_f64();
+            let body = self.body_side(&v, &chi_v, st, &mut terms)?;
+            let t_dec = std::time::Instant::now();
+            let ms = crate::fit::residual::motion_side(
+                self,
+                free,
+                &chi_v,
+                &body.pull,
+                v.beta(),
+                v.placement(),
+                &mut terms,
+            );
+            let mut g = basis.backward(&ms.chi);
+            g.extend((0..NUM_BETAS).map(|k| ms.beta[k] + body.beta[k]));
+            g.push(body.yaw);
+            g.extend(body.dt);
+            g.extend(
+                ms.delta
+                    .iter()
+                    .zip(body.delta.iter().flatten())
+                    .map(|(a, b)| a + *b as f64),
+            );
+            decoder_s += t_dec.elapsed().as_secs_f64();
+            return self.finish(g, terms, st, t_model, decoder_s);
+        }
         // Decoder side, forward.
         let motion = t1(v.motion(), d).require_grad();
         let beta_t = t1(v.beta(), d).require_grad();
@@ -327,41 +370,11 @@ impl Objective {
             ),
         };
         let chi_v = values(chi.clone())?;
-        let (local, translation) = pose_from_chi(&chi_v);
         let mut decoder_s = t_model.elapsed().as_secs_f64();
-        // Body side, forward and backward.
-        let beta: [f32; NUM_BETAS] = std::array::from_fn(|k| v.beta()[k] as f32);
-        let rest_joints = self.joints.shape(&beta);
-        let kin = kinematics(&rest_joints, &local, &translation);
-        let rigid = self.rigid(v.dyaw(), v.dt());
-        let posed = Posed {
-            beta,
-            delta: (!v.placement().is_empty())
-                .then(|| rows(&v.placement().iter().map(|x| *x as f32).collect::<Vec<_>>())),
-            transforms: skinning_transforms(&kin, &rest_joints, &rigid),
-        };
-        let mut grad = BodyGrad {
-            transforms: vec![[0.0; 12]; NUM_SLOTS * NUM_JOINTS],
-            beta: [0.0; NUM_BETAS],
-            delta: vec![[0.0; 3]; v.placement().len() / 3],
-        };
-        let mut terms = Terms::default();
-        let body_terms: [&dyn BodyTerm; 2] = [&Dense, &Markers];
-        for term in body_terms {
-            term.add(self, &posed, st, &mut terms, &mut grad)?;
-        }
-        let kg = kinematics_backward(&kin, &rest_joints, &local, &rigid, &grad.transforms);
-        self.joints.backward(&kg.rest_joints, &mut grad.beta);
-        let (g_yaw, g_dt) = self.rigid_backward(v.dyaw(), &kg.rotation, &kg.rigid_translation);
+        let body = self.body_side(&v, &chi_v, st, &mut terms)?;
         // Decoder side: its own terms plus the body's pull on the pose, backward.
         let t_dec = std::time::Instant::now();
-        let pull = Tensor::<3>::from_data(
-            TensorData::new(
-                pose_from_chi_backward(&chi_v, &kg.local, &kg.translation),
-                chi.dims(),
-            ),
-            d,
-        );
+        let pull = Tensor::<3>::from_data(TensorData::new(body.pull.clone(), chi.dims()), d);
         let mut total = (chi.clone() * pull).sum();
         let f = Forward {
             motion: motion.clone(),
@@ -388,10 +401,10 @@ impl Objective {
         block(&mut g, beta_t.grad(&grads), v.beta().len())?;
         let nb = v.motion().len();
         for k in 0..NUM_BETAS {
-            g[nb + k] += grad.beta[k];
+            g[nb + k] += body.beta[k];
         }
-        g.push(g_yaw);
-        g.extend(g_dt);
+        g.push(body.yaw);
+        g.extend(body.dt);
         let n_delta = v.placement().len();
         block(
             &mut g,
@@ -399,12 +412,65 @@ impl Objective {
             n_delta,
         )?;
         let off = g.len() - n_delta;
-        for (i, dl) in grad.delta.iter().enumerate() {
+        for (i, dl) in body.delta.iter().enumerate() {
             for a in 0..3 {
                 g[off + 3 * i + a] += dl[a] as f64;
             }
         }
         decoder_s += t_dec.elapsed().as_secs_f64();
+        self.finish(g, terms, st, t_model, decoder_s)
+    }
+
+    /// The body side at χ: forward kinematics and skinning, the data terms, and their backward to
+    /// χ (the pull), β, the rigid correction and the placement.
+    fn body_side(
+        &self,
+        v: &crate::fit::layout::Params<'_>,
+        chi_v: &[f32],
+        st: &mut EvalState,
+        terms: &mut Terms,
+    ) -> Result<BodySide, FitError> {
+        let (local, translation) = pose_from_chi(chi_v);
+        let beta: [f32; NUM_BETAS] = std::array::from_fn(|k| v.beta()[k] as f32);
+        let rest_joints = self.joints.shape(&beta);
+        let kin = kinematics(&rest_joints, &local, &translation);
+        let rigid = self.rigid(v.dyaw(), v.dt());
+        let posed = Posed {
+            beta,
+            delta: (!v.placement().is_empty())
+                .then(|| rows(&v.placement().iter().map(|x| *x as f32).collect::<Vec<_>>())),
+            transforms: skinning_transforms(&kin, &rest_joints, &rigid),
+        };
+        let mut grad = BodyGrad {
+            transforms: vec![[0.0; 12]; NUM_SLOTS * NUM_JOINTS],
+            beta: [0.0; NUM_BETAS],
+            delta: vec![[0.0; 3]; v.placement().len() / 3],
+        };
+        let body_terms: [&dyn BodyTerm; 2] = [&Dense, &Markers];
+        for term in body_terms {
+            term.add(self, &posed, st, terms, &mut grad)?;
+        }
+        let kg = kinematics_backward(&kin, &rest_joints, &local, &rigid, &grad.transforms);
+        self.joints.backward(&kg.rest_joints, &mut grad.beta);
+        let (yaw, dt) = self.rigid_backward(v.dyaw(), &kg.rotation, &kg.rigid_translation);
+        Ok(BodySide {
+            pull: pose_from_chi_backward(chi_v, &kg.local, &kg.translation),
+            beta: grad.beta,
+            yaw,
+            dt,
+            delta: grad.delta,
+        })
+    }
+
+    /// The weighted total, the state's counters and the checks of one evaluation.
+    fn finish(
+        &self,
+        mut g: Vec<f64>,
+        mut terms: Terms,
+        st: &mut EvalState,
+        t_model: std::time::Instant,
+        decoder_s: f64,
+    ) -> Result<(f64, Vec<f64>, Terms), FitError> {
         terms.total = self.weights.dense * terms.dense
             + self.weights.mocap * terms.mocap
             + self.weights.time * terms.time
