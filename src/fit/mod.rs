@@ -25,6 +25,7 @@ mod loss_markers;
 mod loss_priors;
 mod loss_time;
 pub mod objective;
+mod objective_body;
 pub mod options;
 pub mod placement;
 pub mod problem;

@@ -23,32 +23,19 @@ use std::sync::Arc;
 
 use burn::tensor::{Device, Tensor, TensorData};
 
-use crate::body::fk_grad::{M3, Rigid, kinematics, kinematics_backward, skinning_transforms};
 use crate::body::marker_points::MarkerPoints;
-use crate::body::model::{NUM_BETAS, NUM_JOINTS};
+use crate::body::model::NUM_BETAS;
 use crate::body::skin_grad::{Affine, BodyPoints, ShapeBasis};
 use crate::decoder::model::Cvae;
 use crate::fit::FitError;
 use crate::fit::chamfer::{Pairs, ScanSlot};
 use crate::fit::data::MarkerObs;
 use crate::fit::layout::{Layout, Motion};
-use crate::fit::loss_dense::Dense;
-use crate::fit::loss_markers::Markers;
 use crate::fit::loss_priors::{FreeChi, Priors};
 use crate::fit::loss_time::Time;
 use crate::fit::weights::Weights;
 use crate::math::Mat3;
 use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
-use crate::motion::chi_pose::{pose_from_chi, pose_from_chi_backward};
-
-/// The body side's output: the pull on χ (∂L/∂χ of the data terms) and the other gradients.
-struct BodySide {
-    pull: Vec<f32>,
-    beta: [f64; NUM_BETAS],
-    yaw: f64,
-    dt: [f64; 3],
-    delta: Vec<[f32; 3]>,
-}
 
 /// Values of the terms at a point (unweighted, except `total`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
@@ -243,58 +230,10 @@ pub(crate) fn scalar(t: Tensor<1>) -> Result<f64, FitError> {
         .ok_or_else(|| FitError::Tensor("empty scalar".into()))
 }
 
-/// Rows of `n` values as arrays.
-fn rows<const N: usize>(v: &[f32]) -> Vec<[f32; N]> {
-    v.chunks_exact(N)
-        .map(|c| std::array::from_fn(|k| c[k]))
-        .collect()
-}
-
 impl Objective {
     /// Length of the parameter vector.
     pub fn num_params(&self) -> usize {
         self.layout.len()
-    }
-
-    /// `up` row-major and the heading rotation `R_z(yaw0 + δyaw)` with its derivative.
-    fn heading(&self, dyaw: f64) -> (M3, M3, M3) {
-        let up: M3 = std::array::from_fn(|c| self.up[(c / 3, c % 3)]);
-        let yaw = self.yaw0 as f64 + dyaw;
-        let (s, c) = (yaw.sin() as f32, yaw.cos() as f32);
-        let rz = [c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0];
-        let drz = [-s, -c, 0.0, c, -s, 0.0, 0.0, 0.0, 0.0];
-        (up, rz, drz)
-    }
-
-    /// capture_from_canonical at the correction (δyaw, δt): `R = up R_z`, `T = up (t0 + δt)`.
-    fn rigid(&self, dyaw: f64, dt: [f64; 3]) -> Rigid {
-        let (up, rz, _) = self.heading(dyaw);
-        let t: [f32; 3] = std::array::from_fn(|a| self.t0[a] + dt[a] as f32);
-        Rigid {
-            rotation: std::array::from_fn(|c| {
-                let (r, k) = (c / 3, c % 3);
-                (0..3).map(|m| up[3 * r + m] * rz[3 * m + k]).sum()
-            }),
-            translation: std::array::from_fn(|r| (0..3).map(|m| up[3 * r + m] * t[m]).sum()),
-        }
-    }
-
-    /// The gradients of δyaw and δt from those of `R` and `T`.
-    fn rigid_backward(&self, dyaw: f64, d_rot: &M3, d_trans: &[f32; 3]) -> (f64, [f64; 3]) {
-        let (up, _, drz) = self.heading(dyaw);
-        let mut g_yaw = 0.0f64;
-        for r in 0..3 {
-            for k in 0..3 {
-                let d: f32 = (0..3).map(|m| up[3 * r + m] * drz[3 * m + k]).sum();
-                g_yaw += d_rot[3 * r + k] as f64 * d as f64;
-            }
-        }
-        let g_t = std::array::from_fn(|m| {
-            (0..3)
-                .map(|r| up[3 * r + m] as f64 * d_trans[r] as f64)
-                .sum()
-        });
-        (g_yaw, g_t)
     }
 
     /// Cost, gradient and terms at `p` (of [`Objective::layout`]).
@@ -419,47 +358,6 @@ impl Objective {
         }
         decoder_s += t_dec.elapsed().as_secs_f64();
         self.finish(g, terms, st, t_model, decoder_s)
-    }
-
-    /// The body side at χ: forward kinematics and skinning, the data terms, and their backward to
-    /// χ (the pull), β, the rigid correction and the placement.
-    fn body_side(
-        &self,
-        v: &crate::fit::layout::Params<'_>,
-        chi_v: &[f32],
-        st: &mut EvalState,
-        terms: &mut Terms,
-    ) -> Result<BodySide, FitError> {
-        let (local, translation) = pose_from_chi(chi_v);
-        let beta: [f32; NUM_BETAS] = std::array::from_fn(|k| v.beta()[k] as f32);
-        let rest_joints = self.joints.shape(&beta);
-        let kin = kinematics(&rest_joints, &local, &translation);
-        let rigid = self.rigid(v.dyaw(), v.dt());
-        let posed = Posed {
-            beta,
-            delta: (!v.placement().is_empty())
-                .then(|| rows(&v.placement().iter().map(|x| *x as f32).collect::<Vec<_>>())),
-            transforms: skinning_transforms(&kin, &rest_joints, &rigid),
-        };
-        let mut grad = BodyGrad {
-            transforms: vec![[0.0; 12]; NUM_SLOTS * NUM_JOINTS],
-            beta: [0.0; NUM_BETAS],
-            delta: vec![[0.0; 3]; v.placement().len() / 3],
-        };
-        let body_terms: [&dyn BodyTerm; 2] = [&Dense, &Markers];
-        for term in body_terms {
-            term.add(self, &posed, st, terms, &mut grad)?;
-        }
-        let kg = kinematics_backward(&kin, &rest_joints, &local, &rigid, &grad.transforms);
-        self.joints.backward(&kg.rest_joints, &mut grad.beta);
-        let (yaw, dt) = self.rigid_backward(v.dyaw(), &kg.rotation, &kg.rigid_translation);
-        Ok(BodySide {
-            pull: pose_from_chi_backward(chi_v, &kg.local, &kg.translation),
-            beta: grad.beta,
-            yaw,
-            dt,
-            delta: grad.delta,
-        })
     }
 
     /// The weighted total, the state's counters and the checks of one evaluation.
