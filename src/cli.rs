@@ -256,18 +256,19 @@ pub struct TuningArgs {
     /// relative to the marker term (e.g. 0.05; larger keeps markers nearer the set's placement).
     #[arg(long)]
     pub placement: Option<f64>,
-    /// After the prior fit, refine the motion for at most this many L-BFGS iterations (0: off;
-    /// default 600 markers only, 200 with scans).
+    /// After the prior fit, refine the motion for at most this many L-BFGS iterations, with and
+    /// without scans (0: off; default 600 markers only, 200 with scans).
     #[arg(long)]
     pub refine: Option<u64>,
     /// The refinement's iteration cap when scans are fitted (default 200).
     #[arg(long)]
     pub refine_dense: Option<u64>,
-    /// Refinement freedom: a residual in this many DCT cosines over the 100 slots (0: χ free per
-    /// slot).
+    /// Refinement freedom: a residual in at most this many DCT cosines over the 100 slots (default
+    /// 24, and at most 0.8 of the slots with data; 0: χ free per slot).
     #[arg(long)]
     pub refine_basis: Option<usize>,
-    /// Refinement stop: relative cost decrease per 25 iterations below which it stops.
+    /// Refinement stop: relative cost decrease per 25 iterations below which it stops (default
+    /// 0.001).
     #[arg(long)]
     pub refine_tol: Option<f64>,
     /// Refinement: weight of the temporal smoothness (mean squared second difference of χ).
