@@ -92,20 +92,26 @@ fn bench_objective(c: &mut Criterion) {
         });
     }
     if let Some(coarse) = stages.iter().find(|s| s.kind == StageKind::Coarse) {
-        let free = layout.refining();
-        let mut obj = builder.objective(coarse, &a, weights, free);
+        // The refinement's layouts: the default cosine residual (plain Rust) and χ free per slot
+        // (burn).
         let anchor = vec![0.0f32; NUM_SLOTS * CHI_DIM];
-        obj.free = Some(FreeChi {
-            anchor,
-            smooth: opts.refine_smooth,
-            anchor_w: opts.refine_anchor,
-        });
-        let q = free.start(&vec![0.0; free.motion_len()]);
-        let mut st = EvalState::refreshing();
-        obj.evaluate(&q, &mut st).expect("first evaluation");
-        g.bench_function("refine", |b| {
-            b.iter(|| black_box(obj.evaluate(&q, &mut st).expect("evaluate")))
-        });
+        for (name, basis) in [("refine", opts.refine_basis), ("refine_free", 0)] {
+            let free = layout.refining(basis);
+            let mut obj = builder.objective(coarse, &a, weights, free);
+            obj.free = Some(FreeChi::new(
+                &anchor,
+                basis,
+                opts.refine_smooth,
+                opts.refine_anchor,
+                &obj.device,
+            ));
+            let q = free.start(&vec![0.0; free.motion_len()]);
+            let mut st = EvalState::refreshing();
+            obj.evaluate(&q, &mut st).expect("first evaluation");
+            g.bench_function(name, |b| {
+                b.iter(|| black_box(obj.evaluate(&q, &mut st).expect("evaluate")))
+            });
+        }
     }
     g.finish();
 }

@@ -207,7 +207,7 @@ fn residual_refinement_objective_gradient_matches_finite_differences() {
     let decoder = complete4d::decoder::load::shipped(&device).unwrap().0;
     let z = burn::tensor::Tensor::<2>::zeros([1, 64], &device);
     let b = burn::tensor::Tensor::<2>::zeros([1, 8], &device);
-    let anchor: Vec<f32> = decoder.decode(z, b).into_data().to_vec().unwrap();
+    let anchor: Vec<f32> = decoder.decode(z, b).into_data().try_to_vec().unwrap();
     let obj = objective(layout, Some(FreeChi::new(&anchor, k, 10.0, 0.1, &device)));
     let p0: Vec<f64> = (0..layout.len())
         .map(|_| rng.random_range(-0.01..0.01))
