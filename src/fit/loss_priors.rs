@@ -17,9 +17,6 @@ use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
 pub struct FreeChi {
     /// χ₀ `[100 × 124]`: the prior fit's motion.
     pub anchor: Tensor<2>,
-    /// The residual basis `[100 × K]` (the first K DCT cosines as columns), with a residual
-    /// layout.
-    pub basis: Option<Tensor<2>>,
     /// χ₀ and the basis as plain values, with a residual layout (evaluated without burn).
     pub plain: Option<ResidualBasis>,
     /// Weight of the mean squared second difference of χ over the slots.
@@ -37,13 +34,6 @@ impl FreeChi {
                 TensorData::new(anchor.to_vec(), [NUM_SLOTS, CHI_DIM]),
                 device,
             ),
-            basis: (k > 0).then(|| {
-                Tensor::<2>::from_data(
-                    TensorData::new(crate::decoder::model::dct_basis(k), [k, NUM_SLOTS]),
-                    device,
-                )
-                .transpose()
-            }),
             plain: (k > 0).then(|| ResidualBasis {
                 anchor: anchor.to_vec(),
                 basis: crate::decoder::model::dct_basis(k),

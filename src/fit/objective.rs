@@ -297,12 +297,8 @@ impl Objective {
             .then(|| t1(v.placement(), d).require_grad());
         let chi = match self.layout.motion {
             Motion::FreeChi => motion.clone().reshape([1, NUM_SLOTS, CHI_DIM]),
-            Motion::Residual(k) => {
-                let free = self.free.as_ref().ok_or(FitError::MissingAnchor)?;
-                let basis = free.basis.clone().ok_or(FitError::MissingAnchor)?;
-                (free.anchor.clone() + basis.matmul(motion.clone().reshape([k, CHI_DIM])))
-                    .reshape([1, NUM_SLOTS, CHI_DIM])
-            }
+            // Evaluated without burn above.
+            Motion::Residual(_) => return Err(FitError::MissingAnchor),
             Motion::Latent(n) => self.decoder.decode(
                 motion.clone().reshape([1, n]),
                 beta_t.clone().reshape([1, v.beta().len()]),

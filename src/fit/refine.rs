@@ -10,7 +10,6 @@
 use std::sync::Arc;
 
 use crate::capture::align::Alignment;
-use crate::decoder::model::dct_basis;
 use crate::fit::builder::ObjectiveBuilder;
 use crate::fit::driver::{RunPlan, StageLog, run_stage};
 use crate::fit::layout::{Layout, Motion};
@@ -20,7 +19,7 @@ use crate::fit::options::REFINE_BLOCK;
 use crate::fit::stages::Stage;
 use crate::fit::weights::{Weights, balanced};
 use crate::fit::{FitError, FitOptions};
-use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
+use crate::motion::chi::CHI_DIM;
 
 /// Refines from the latent-layout point `p` (of `layout`) whose decoded motion is `chi`: L-BFGS
 /// until an iteration lowers the cost by less than `refine_tol` / [`REFINE_BLOCK`] of the starting
@@ -107,7 +106,12 @@ pub fn refine(
         }
     }
     let log = log.ok_or_else(|| FitError::Optimiser("refinement without iterations".into()))?;
-    let chi = refined_chi(&free_layout, &q, chi);
+    // χ of the refinement-layout point: χ₀ + B C, or the free χ itself.
+    let m = free_layout.view(&q);
+    let chi = match obj.free.as_ref().and_then(|f| f.plain.as_ref()) {
+        Some(basis) => basis.chi(m.motion()),
+        None => m.motion().iter().map(|x| *x as f32).collect(),
+    };
     Ok((q, chi, free_layout, log))
 }
 
@@ -119,28 +123,6 @@ pub fn basis_for(k: usize, filled: usize) -> usize {
         0
     } else {
         k.min((filled * 4).div_ceil(5)).max(1)
-    }
-}
-
-/// The χ a refinement-layout point stands for.
-pub fn refined_chi(free_layout: &Layout, q: &[f64], anchor: &[f32]) -> Vec<f32> {
-    let m = free_layout.view(q);
-    match free_layout.motion {
-        Motion::Residual(k) => {
-            let b = dct_basis(k);
-            let c = m.motion();
-            let mut out = anchor.to_vec();
-            for t in 0..NUM_SLOTS {
-                for i in 0..k {
-                    let bt = b[i * NUM_SLOTS + t] as f64;
-                    for d in 0..CHI_DIM {
-                        out[t * CHI_DIM + d] += (bt * c[i * CHI_DIM + d]) as f32;
-                    }
-                }
-            }
-            out
-        }
-        _ => m.motion().iter().map(|x| *x as f32).collect(),
     }
 }
 

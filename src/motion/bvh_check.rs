@@ -115,11 +115,8 @@ pub fn doubts(
             motion.rate_hz
         ));
     }
-    let sk = motion.skeletons(model);
-    let j = &sk[0].joints;
-    let leg =
-        ((j[1] - j[4]).norm() + (j[4] - j[7]).norm() + (j[2] - j[5]).norm() + (j[5] - j[8]).norm())
-            / 2.0;
+    let (_, rest) = model.rest(&motion.beta);
+    let leg = leg_length(&rest.iter().map(|p| Vec3::from(*p)).collect::<Vec<_>>());
     let legs_per_stride = realized_speed(motion, model) as f64 * stride / leg.max(1e-6) as f64;
     if (lo..=hi).contains(&stride)
         && !(0.3..=6.0).contains(&legs_per_stride)
@@ -130,6 +127,12 @@ pub fn doubts(
         ));
     }
     out
+}
+
+/// Mean hip-to-ankle length of the two legs (joints in the body model's order).
+fn leg_length(j: &[Vec3]) -> f32 {
+    ((j[1] - j[4]).norm() + (j[4] - j[7]).norm() + (j[2] - j[5]).norm() + (j[5] - j[8]).norm())
+        / 2.0
 }
 
 /// What an import kept, per clip.
@@ -205,16 +208,9 @@ impl ClipCheck {
         let per_s = |d: f32| if dur > 0.0 { d / dur as f32 } else { 0.0 };
         let source_speed = per_s(horiz(src[0][0], src[frames - 1][0]));
         let speed = per_s(horiz(sk[0].joints[0], sk[frames - 1].joints[0]));
-        let leg = |p: &[Vec3; 22]| {
-            ((p[1] - p[4]).norm()
-                + (p[4] - p[7]).norm()
-                + (p[2] - p[5]).norm()
-                + (p[5] - p[8]).norm())
-                / 2.0
-        };
-        let src_leg =
-            median(&src.iter().map(|p| leg(p) as f64).collect::<Vec<_>>()).unwrap_or(1.0) as f32;
-        let model_leg = leg(&sk[0].joints);
+        let src_leg = median(&src.iter().map(|p| leg_length(p) as f64).collect::<Vec<_>>())
+            .unwrap_or(1.0) as f32;
+        let model_leg = leg_length(&sk[0].joints);
         let units = |travel: f32| {
             let strides = stride.map_or(dur, |s| dur / s).max(1e-6) as f32;
             1000.0 * travel / strides
