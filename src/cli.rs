@@ -229,9 +229,13 @@ pub struct FitArgs {
     /// Observe only the first S seconds of each segment and predict the rest.
     #[arg(long)]
     pub observe_first: Option<f64>,
-    /// Marker set (name or TOML path); default: the calibration's.
+    /// Marker set (name or TOML path); default: the calibration's, else the shipped set that knows
+    /// the most labels. Labels it does not know go to the landmark dictionary, then are attached.
     #[arg(long)]
     pub marker_set: Option<String>,
+    /// Do not attach unknown labels (wands, clusters, custom names) after a first fit: ignore them.
+    #[arg(long)]
+    pub no_attach: bool,
     /// Decoder folder; default: the shipped decoder.
     #[arg(long)]
     pub decoder: Option<PathBuf>,

@@ -1,8 +1,10 @@
 //! The body model: Anny-derived fitting and truth models, forward kinematics and skinning (plain
-//! Rust with analytic gradients for the fit, and differentiable burn for training), rotations, phenotypes, marker sets.
+//! Rust with analytic gradients for the fit, and differentiable burn for training), rotations, phenotypes, marker sets, the landmark dictionary.
 
 pub mod fk_grad;
 pub mod job;
+pub mod labels;
+pub mod landmarks;
 pub mod lbs;
 pub mod marker_points;
 pub mod markers;
@@ -10,6 +12,7 @@ pub mod model;
 pub mod phenotype;
 pub mod rotation;
 pub mod skin_grad;
+pub mod surface;
 pub mod truth;
 
 pub use lbs::BodyTensors;

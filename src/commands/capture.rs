@@ -131,6 +131,7 @@ pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
     };
     let base = FitOptions {
         marker_set: a.marker_set,
+        attach: !a.no_attach,
         seed: a.seed,
         ..Default::default()
     }

@@ -5,6 +5,7 @@
 use rand::SeedableRng;
 use rand::seq::index::sample;
 
+use crate::body::labels::{Source, match_labels};
 use crate::body::markers::{Marker, MarkerSet};
 use crate::body::model::BodyModel;
 use crate::capture::Capture;
@@ -15,19 +16,56 @@ use crate::fit::chamfer::ScanSlot;
 use crate::motion::chi::NUM_SLOTS;
 use crate::warnings::Warnings;
 
-/// The marker set restricted to the observed labels it knows, in observation order, and for each
-/// of its markers the index of the observed label.
+/// The observed labels that map to body points, in observation order, and for each of them the
+/// column of the observed label; the labels left for [`crate::fit::attach`].
 #[derive(Debug, Clone)]
 pub struct MatchedMarkers {
-    /// The restricted set.
+    /// The markers of the mapped labels.
     pub set: MarkerSet,
     /// `obs_index[i]`: column of marker `i` in the slot data.
     pub obs_index: Vec<usize>,
+    /// Where each marker comes from (set, dictionary, attached).
+    pub sources: Vec<Source>,
+    /// Columns of the labels no set or dictionary knows.
+    pub unknown: Vec<usize>,
 }
 
-/// Matches the observed labels against the marker set of the options (else the calibration's,
-/// else `qualisys16`). Labels the set does not know and labels excluded by the options are
-/// reported; `None` when no marker can be used.
+impl MatchedMarkers {
+    /// The markers with `more` added (column, marker, source), in column order.
+    pub fn with(&self, more: &[(usize, Marker, Source)]) -> Self {
+        let mut rows: Vec<(usize, Marker, Source)> = self
+            .obs_index
+            .iter()
+            .zip(&self.set.markers)
+            .zip(&self.sources)
+            .map(|((c, m), s)| (*c, m.clone(), s.clone()))
+            .chain(more.iter().cloned())
+            .collect();
+        rows.sort_by_key(|r| r.0);
+        let added: Vec<usize> = more.iter().map(|r| r.0).collect();
+        Self {
+            set: MarkerSet {
+                name: self.set.name.clone(),
+                description: self.set.description.clone(),
+                markers: rows.iter().map(|r| r.1.clone()).collect(),
+            },
+            obs_index: rows.iter().map(|r| r.0).collect(),
+            sources: rows.into_iter().map(|r| r.2).collect(),
+            unknown: self
+                .unknown
+                .iter()
+                .copied()
+                .filter(|c| !added.contains(c))
+                .collect(),
+        }
+    }
+}
+
+/// Maps the observed labels to body points ([`crate::body::labels::match_labels`]) with the
+/// options' marker set, else the calibration's, else the shipped set that knows the most labels;
+/// the landmark dictionary takes the labels the set does not know. Labels excluded by the options
+/// are left out; what maps where is logged, unknown labels are reported when they will not be
+/// attached. `None` when no label maps to the body.
 ///
 /// # Errors
 /// A marker set that does not load.
@@ -44,54 +82,67 @@ pub fn match_markers(
     let name = opts
         .marker_set
         .clone()
-        .or_else(|| cap.calib.marker_set().map(str::to_string))
-        .unwrap_or_else(|| "qualisys16".into());
+        .or_else(|| cap.calib.marker_set().map(str::to_string));
     let base = cap.calib.path.parent().unwrap_or(std::path::Path::new("."));
-    let set = MarkerSet::resolve(&name, base, model.num_vertices())?;
-    let mut markers: Vec<Marker> = Vec::new();
-    let mut obs_index = Vec::new();
-    let mut unknown = Vec::new();
-    for (j, l) in data.marker_labels.iter().enumerate() {
-        if opts.exclude_markers.contains(l) {
-            continue;
-        }
-        match set.markers.iter().find(|m| &m.label == l) {
-            Some(m) => {
-                markers.push(m.clone());
-                obs_index.push(j);
-            }
-            None => unknown.push(l.clone()),
-        }
-    }
+    let set = name
+        .map(|n| MarkerSet::resolve(&n, base, model.num_vertices()))
+        .transpose()?;
+    let columns: Vec<usize> = (0..data.marker_labels.len())
+        .filter(|&j| !opts.exclude_markers.contains(&data.marker_labels[j]))
+        .collect();
+    let labels: Vec<String> = columns
+        .iter()
+        .map(|&j| data.marker_labels[j].clone())
+        .collect();
+    let m = match_labels(&labels, set, model)?;
     let source = format!("segment {}", data.segment.name);
-    if !unknown.is_empty() {
+    let set_name = m.set_name.clone().unwrap_or_else(|| "dictionary".into());
+    let dict: Vec<String> = m
+        .markers
+        .iter()
+        .zip(&m.sources)
+        .filter(|(_, s)| matches!(s, Source::Dictionary(..)))
+        .map(|(k, s)| format!("{} ({s})", k.label))
+        .collect();
+    if !dict.is_empty() {
+        tracing::info!(
+            "{source}: {} labels from the landmark dictionary: {}",
+            dict.len(),
+            dict.join(", ")
+        );
+    }
+    let unknown: Vec<usize> = m.unknown.iter().map(|(i, _)| columns[*i]).collect();
+    if !unknown.is_empty() && (!opts.attach || m.markers.is_empty()) {
+        let names: Vec<&str> = unknown
+            .iter()
+            .map(|&j| data.marker_labels[j].as_str())
+            .collect();
+        let why = if m.markers.is_empty() {
+            "and no known label to attach them after"
+        } else {
+            "(attachment is off)"
+        };
         warnings.push(
             source.clone(),
             format!(
-                "{} labels are not in marker set {}: {} (ignored)",
-                unknown.len(),
-                set.name,
-                unknown.join(", ")
+                "{} labels are in neither marker set {set_name} nor the landmark dictionary {why}: {} (ignored)",
+                names.len(),
+                names.join(", ")
             ),
         );
     }
-    if markers.is_empty() {
-        warnings.push(
-            source,
-            format!(
-                "no observed label is in marker set {}: markers are not used",
-                set.name
-            ),
-        );
+    if m.markers.is_empty() {
         return Ok(None);
     }
     Ok(Some(MatchedMarkers {
         set: MarkerSet {
-            name: set.name,
-            description: set.description,
-            markers,
+            name: set_name,
+            description: String::new(),
+            markers: m.markers,
         },
-        obs_index,
+        obs_index: m.index.iter().map(|&i| columns[i]).collect(),
+        sources: m.sources,
+        unknown: if opts.attach { unknown } else { Vec::new() },
     }))
 }
 

@@ -5,7 +5,8 @@
 //! Files, in the order a fit uses them:
 //!
 //! - [`options`]: the settings, checked;
-//! - [`data`]: the marker set matched to the labels, marker tensors, scans per stage budget;
+//! - [`data`]: the labels matched to body points (set, dictionary), marker tensors, scans per
+//!   stage budget; [`attach`]: unknown labels attached after a first fit;
 //! - [`stages`]: the stage plan (markers, init, coarse, fine) as data;
 //! - [`layout`]: the typed parameter vector (latent size from the decoder);
 //! - [`builder`], [`objective`] and the terms `loss_dense`, `loss_markers`, `loss_time`,
@@ -15,6 +16,7 @@
 //! - [`result`]: the fitted segment and its rendering;
 //! - [`chamfer`]: nearest neighbours and the robust Chamfer.
 
+pub mod attach;
 pub mod builder;
 pub mod chamfer;
 pub mod data;
@@ -46,12 +48,13 @@ use crate::body::marker_points::MarkerPoints;
 use crate::body::model::BodyModel;
 use crate::body::skin_grad::ShapeBasis;
 use crate::capture::align::{initial_alignments, up_rotation};
+use crate::capture::resample::SlotData;
 use crate::capture::resample::resample_segment;
 use crate::capture::{Capture, Segment};
 use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
 use crate::fit::builder::ObjectiveBuilder;
-use crate::fit::data::{MarkerObs, match_markers};
+use crate::fit::data::{MarkerObs, MatchedMarkers, match_markers};
 use crate::fit::driver::{StageLog, Stop, run_stage};
 use crate::fit::objective::values;
 use crate::fit::stages::StageKind;
@@ -117,7 +120,9 @@ impl FitError {
     }
 }
 
-/// Fits one segment.
+/// Fits one segment. Labels that neither the marker set nor the landmark dictionary knows are
+/// attached to the body after a first fit on the known ones (`FitOptions::attach`), and the
+/// segment is fitted again with all of them.
 ///
 /// # Errors
 /// Invalid options; a segment outside the data or without data; a marker set that does not load;
@@ -132,19 +137,115 @@ pub fn fit_segment(
 ) -> Result<SegmentFit, Error> {
     opts.validate()?;
     let t_prep = Instant::now();
-    let device = decoder.basis().device();
     let data = resample_segment(cap, seg, &opts.selection)?;
-    let have_dense = data.point_count() > 0;
     let matched = match_markers(&data, cap, opts, model, warnings)?;
-    let have_markers = matched.is_some();
-    if !have_dense && !have_markers {
-        return Err(CaptureError::format(
-            &cap.root,
-            format!("segment {}", seg.name),
-            "no usable data: no scan points and no marker of the marker set",
-        )
-        .into());
+    if data.point_count() == 0 && matched.is_none() {
+        let what = if data.marker_count() > 0 {
+            format!(
+                "no scan points, and none of the marker labels is in a marker set or the landmark dictionary (markers are attached only after a fit on known ones): {}",
+                data.marker_labels.join(", ")
+            )
+        } else {
+            "no usable data: no scan points and no marker of the marker set".to_string()
+        };
+        return Err(CaptureError::format(&cap.root, format!("segment {}", seg.name), what).into());
     }
+    let seconds = t_prep.elapsed().as_secs_f64();
+    let m = match matched {
+        Some(m) if !m.unknown.is_empty() => m,
+        matched => {
+            return fit_matched(
+                cap, seg, opts, decoder, model, data, matched, seconds, warnings,
+            );
+        }
+    };
+    // Rounds of (fit, attach): a better fit after the first attachments lets more be attached.
+    // The warnings of the latest fit only (the earlier ones are superseded).
+    let mut m = m;
+    let mut fit_warnings = Warnings::new();
+    let mut fit = fit_matched(
+        cap,
+        seg,
+        opts,
+        decoder,
+        model,
+        data,
+        Some(m.clone()),
+        seconds,
+        &mut fit_warnings,
+    )?;
+    let source = format!("segment {}", seg.name);
+    for round in 0..ATTACH_ROUNDS {
+        let att = attach::attach(&fit, &fit.data, &m.unknown, model);
+        let last = att.markers.is_empty() || round + 1 == ATTACH_ROUNDS;
+        if last && !att.rejected.is_empty() {
+            let list: Vec<String> = att
+                .rejected
+                .iter()
+                .filter(|(l, _)| {
+                    // Labels attached in this round are not rejected.
+                    !att.markers.iter().any(|(_, k, _)| &k.label == l)
+                })
+                .map(|(l, why)| format!("{l} ({why})"))
+                .collect();
+            warnings.push(
+                source.clone(),
+                format!(
+                    "{} unknown labels could not be attached to the body and are ignored: {}",
+                    list.len(),
+                    list.join("; ")
+                ),
+            );
+        }
+        if att.markers.is_empty() {
+            break;
+        }
+        let list: Vec<String> = att
+            .markers
+            .iter()
+            .map(|(_, k, s)| format!("{} ({s})", k.label))
+            .collect();
+        tracing::info!("{source}: attached {}", list.join("; "));
+        m = m.with(&att.markers);
+        let spent = fit.seconds_prepare + fit.seconds_optimise;
+        fit_warnings = Warnings::new();
+        fit = fit_matched(
+            cap,
+            seg,
+            opts,
+            decoder,
+            model,
+            fit.data,
+            Some(m.clone()),
+            spent,
+            &mut fit_warnings,
+        )?;
+    }
+    warnings.extend(fit_warnings);
+    Ok(fit)
+}
+
+/// Rounds of attaching unknown labels (each followed by a fit).
+const ATTACH_ROUNDS: usize = 2;
+
+/// Fits one segment's data with these markers; `seconds_before` (time spent on the segment so
+/// far) counts into the preparation time.
+#[allow(clippy::too_many_arguments)]
+fn fit_matched(
+    cap: &Capture,
+    seg: &Segment,
+    opts: &FitOptions,
+    decoder: &Cvae,
+    model: &BodyModel,
+    data: SlotData,
+    matched: Option<MatchedMarkers>,
+    seconds_before: f64,
+    warnings: &mut Warnings,
+) -> Result<SegmentFit, Error> {
+    let t_prep = Instant::now();
+    let device = decoder.basis().device();
+    let have_dense = data.point_count() > 0;
+    let have_markers = matched.is_some();
     let up = up_rotation(cap.calib.up);
     let aligns = initial_alignments(&data, cap.calib.up);
     let stages = stages::plan(model, &data, opts, have_dense, have_markers);
@@ -159,7 +260,7 @@ pub fn fit_segment(
         robust_m: opts.robust_m,
         placement_ratio: opts.placement.filter(|r| *r > 0.0),
     };
-    let seconds_prepare = t_prep.elapsed().as_secs_f64();
+    let seconds_prepare = seconds_before + t_prep.elapsed().as_secs_f64();
     let t_opt = Instant::now();
     let no_start = || FitError::NoStart(seg.name.clone());
     let first = stages.first().ok_or_else(no_start)?;
@@ -278,6 +379,10 @@ pub fn fit_segment(
         markers_used: matched.as_ref().map(|m| m.set.labels()).unwrap_or_default(),
         slots_with_scans: data.scans.iter().filter(|s| s.is_some()).count(),
         slots_with_markers: data.markers.iter().filter(|m| m.is_some()).count(),
+        marker_sources: matched
+            .as_ref()
+            .map(|m| m.sources.iter().map(ToString::to_string).collect())
+            .unwrap_or_default(),
         marker_set: matched.map(|m| m.set),
         marker_offsets,
         data,

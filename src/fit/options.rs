@@ -13,8 +13,12 @@ pub struct FitOptions {
     /// Data selection (scans, markers, frames, points, observe-first).
     #[serde(skip)]
     pub selection: DataSelection,
-    /// Marker set name or path (else the calibration's, else `qualisys16`).
+    /// Marker set name or path (else the calibration's, else the shipped set that knows the most
+    /// labels); labels it does not know go to the landmark dictionary.
     pub marker_set: Option<String>,
+    /// Attach labels that no set or dictionary knows to the body after a first fit on the known
+    /// ones, then fit again with all ([`crate::fit::attach`]).
+    pub attach: bool,
     /// Marker labels to leave out of the fit (for held-out evaluation).
     pub exclude_markers: Vec<String>,
     /// Markers-stage L-BFGS iterations.
@@ -85,6 +89,7 @@ impl Default for FitOptions {
                 ..Default::default()
             },
             marker_set: None,
+            attach: true,
             exclude_markers: Vec::new(),
             iters_markers: 200,
             outer_init: 16,

@@ -52,6 +52,8 @@ pub struct SegmentFit {
     /// The marker set used (matched to the observed labels).
     #[serde(skip)]
     pub marker_set: Option<MarkerSet>,
+    /// Where each marker of `marker_set` comes from (set, dictionary, attached).
+    pub marker_sources: Vec<String>,
     /// Estimated placement displacement per marker of `marker_set` (m, rest frame); empty when
     /// the placement was not estimated.
     pub marker_offsets: Vec<[f32; 3]>,

@@ -1,0 +1,250 @@
+//! Marker labels to body points, for any labelled set: a marker set given by name or file first,
+//! else the shipped set that knows the most labels, then the landmark dictionary
+//! ([`crate::body::landmarks`]) for the labels left. Labels are compared in lower case with
+//! letters and digits only (`L.ASIS`, `l_asis`, `LASI`, `Left ASIS`, `ASIS_L` all read `asis`
+//! on the left); a side is a leading or trailing `l`/`r`/`left`/`right`. What is left unknown
+//! (wands, clusters, custom names) is for the fit to attach ([`crate::fit::attach`]).
+
+use std::path::Path;
+
+use crate::body::landmarks::{LANDMARKS, Landmark, Side, place};
+use crate::body::markers::{Marker, MarkerSet, shipped_marker_sets};
+use crate::body::model::BodyModel;
+use crate::error::BodyError;
+
+/// Where a marker's body point comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Source {
+    /// A marker of a set (its name).
+    Set(String),
+    /// A dictionary landmark: its code and side.
+    Dictionary(&'static str, Side),
+    /// Attached by the fit to the body point nearest its trajectory.
+    Attached(String),
+}
+
+impl std::fmt::Display for Source {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Source::Set(s) => write!(f, "set {s}"),
+            Source::Dictionary(c, s) => write!(f, "dictionary {}{c}", s.letter()),
+            Source::Attached(how) => write!(f, "attached ({how})"),
+        }
+    }
+}
+
+/// The labels that map to body points, in the order given, and those that do not.
+#[derive(Debug, Clone)]
+pub struct LabelMatch {
+    /// The markers of the mapped labels (label = the observed label).
+    pub markers: Vec<Marker>,
+    /// Index of each marker's label in the labels given.
+    pub index: Vec<usize>,
+    /// Where each marker comes from.
+    pub sources: Vec<Source>,
+    /// Labels no set or dictionary entry knows: (index, label).
+    pub unknown: Vec<(usize, String)>,
+    /// The set used for exact labels (given, or the best shipped one), if any.
+    pub set_name: Option<String>,
+}
+
+/// A label in lower case, letters and digits only.
+pub fn normalise(label: &str) -> String {
+    label
+        .chars()
+        .filter(char::is_ascii_alphanumeric)
+        .map(|c| c.to_ascii_lowercase())
+        .collect()
+}
+
+fn by_stem(stem: &str, sided: bool) -> Option<&'static Landmark> {
+    LANDMARKS
+        .iter()
+        .find(|l| l.sided == sided && l.stems.contains(&stem))
+}
+
+/// The dictionary landmark and side a label names, if any.
+pub fn lookup(label: &str) -> Option<(&'static Landmark, Side)> {
+    let n = normalise(label);
+    if let Some(l) = by_stem(&n, false) {
+        return Some((l, Side::Mid));
+    }
+    const SIDES: [(&str, Side); 4] = [
+        ("left", Side::Left),
+        ("right", Side::Right),
+        ("l", Side::Left),
+        ("r", Side::Right),
+    ];
+    for (w, side) in SIDES {
+        if let Some(rest) = n.strip_prefix(w)
+            && let Some(l) = by_stem(rest, true)
+        {
+            return Some((l, side));
+        }
+    }
+    for (w, side) in SIDES {
+        if let Some(rest) = n.strip_suffix(w)
+            && let Some(l) = by_stem(rest, true)
+        {
+            return Some((l, side));
+        }
+    }
+    None
+}
+
+/// The shipped set with the most of `labels` (at least 3), ties to the first shipped.
+fn best_shipped(labels: &[String], model: &BodyModel) -> Result<Option<MarkerSet>, BodyError> {
+    let mut best: Option<(usize, MarkerSet)> = None;
+    for name in shipped_marker_sets() {
+        let s = MarkerSet::resolve(name, Path::new("."), model.num_vertices())?;
+        let n = labels.iter().filter(|l| s.index_of(l).is_some()).count();
+        if n >= 3 && best.as_ref().is_none_or(|(b, _)| n > *b) {
+            best = Some((n, s));
+        }
+    }
+    Ok(best.map(|(_, s)| s))
+}
+
+/// Maps `labels` to body points: `set` (given by name or file) first, else the best shipped set;
+/// then the dictionary. A landmark named by two labels is used for the first only (the second is
+/// left unknown).
+///
+/// # Errors
+/// A dictionary landmark that does not resolve on the model (a bug in the dictionary).
+pub fn match_labels(
+    labels: &[String],
+    set: Option<MarkerSet>,
+    model: &BodyModel,
+) -> Result<LabelMatch, BodyError> {
+    let set = match set {
+        Some(s) => Some(s),
+        None => best_shipped(labels, model)?,
+    };
+    let mut out = LabelMatch {
+        markers: Vec::new(),
+        index: Vec::new(),
+        sources: Vec::new(),
+        unknown: Vec::new(),
+        set_name: set.as_ref().map(|s| s.name.clone()),
+    };
+    let mut taken: Vec<(&'static str, Side)> = Vec::new();
+    for (i, l) in labels.iter().enumerate() {
+        if let Some(m) = set
+            .as_ref()
+            .and_then(|s| s.markers.iter().find(|m| &m.label == l))
+        {
+            out.markers.push(m.clone());
+            out.index.push(i);
+            out.sources.push(Source::Set(
+                set.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+            ));
+            continue;
+        }
+        match lookup(l) {
+            Some((lm, side)) if !taken.contains(&(lm.code, side)) => {
+                taken.push((lm.code, side));
+                out.markers.push(place(lm, side, l, model)?);
+                out.index.push(i);
+                out.sources.push(Source::Dictionary(lm.code, side));
+            }
+            _ => out.unknown.push((i, l.clone())),
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn labels_of_many_conventions_name_the_same_landmarks() {
+        for (label, code, side) in [
+            ("LASI", "ASI", Side::Left),
+            ("L_ASIS", "ASI", Side::Left),
+            ("r_asis", "ASI", Side::Right),
+            ("R.ASIS", "ASI", Side::Right),
+            ("ASIS_R", "ASI", Side::Right),
+            ("Left ASIS", "ASI", Side::Left),
+            ("IAS_L", "ASI", Side::Left),
+            ("r mall", "ANK", Side::Right),
+            ("RLMAL", "ANK", Side::Right),
+            ("RMMAL", "MMA", Side::Right),
+            ("L_TAM", "MMA", Side::Left),
+            ("LMKN", "MKN", Side::Left),
+            ("R_FME", "MKN", Side::Right),
+            ("RLFC", "KNE", Side::Right),
+            ("L.Knee", "KNE", Side::Left),
+            ("R_MT_1", "MT1", Side::Right),
+            ("LFMH", "MT1", Side::Left),
+            ("RVMH", "MT5", Side::Right),
+            ("r met", "MT5", Side::Right),
+            ("RCAL", "HEE", Side::Right),
+            ("L_FCC", "HEE", Side::Left),
+            ("r_tubtib", "TTB", Side::Right),
+            ("l_suppat", "SPT", Side::Left),
+            ("r_shoulder", "SHO", Side::Right),
+            ("L_SAJ", "SHO", Side::Left),
+            ("L.TO", "TOE", Side::Left),
+            ("RTRC", "TRO", Side::Right),
+            ("SACRUM", "SACR", Side::Mid),
+            ("VSAC", "SACR", Side::Mid),
+            ("th12", "T12", Side::Mid),
+            ("CV7", "C7", Side::Mid),
+            ("RHEA", "RHEA", Side::Mid),
+            ("SXS", "STRN", Side::Mid),
+        ] {
+            let (lm, s) = lookup(label).unwrap_or_else(|| panic!("{label} not found"));
+            assert_eq!((lm.code, s), (code, side), "{label}");
+        }
+        for unknown in [
+            "R_THIGH_1",
+            "LTH1",
+            "L.Sac.Wand",
+            "r knee 1",
+            "Marker56",
+            "LTHAP",
+            "PV1",
+            "RASI1",
+        ] {
+            assert!(lookup(unknown).is_none(), "{unknown} should be unknown");
+        }
+    }
+
+    #[test]
+    fn the_best_shipped_set_goes_first_and_the_dictionary_takes_the_rest() {
+        let model = BodyModel::shipped().unwrap();
+        let labels: Vec<String> = [
+            "LASI",
+            "RASI",
+            "LKNE",
+            "RKNE",
+            "LANK",
+            "RANK",
+            "LSHA",
+            "RMKN",
+            "R_THIGH_1",
+            "LTHI",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        let m = match_labels(&labels, None, &model).unwrap();
+        // Helen Hayes knows LSHA (and the wand LTHI), so it wins over Plug-in Gait.
+        assert_eq!(m.set_name.as_deref(), Some("helen_hayes"));
+        let lthi = m.markers.iter().find(|k| k.label == "LTHI").unwrap();
+        assert!(lthi.offset_m > 0.05, "the Helen Hayes thigh wand");
+        let i = m.markers.iter().position(|k| k.label == "RMKN").unwrap();
+        assert_eq!(m.sources[i], Source::Dictionary("MKN", Side::Right));
+        assert_eq!(m.unknown, vec![(8, "R_THIGH_1".to_string())]);
+        // A given set wins: Plug-in Gait's LTHI is on the skin.
+        let pig = MarkerSet::resolve("plugin_gait", Path::new("."), model.num_vertices()).unwrap();
+        let m = match_labels(&labels, Some(pig), &model).unwrap();
+        let lthi = m.markers.iter().find(|k| k.label == "LTHI").unwrap();
+        assert!(lthi.offset_m < 0.02);
+        // Two labels of one landmark: the second stays unknown.
+        let dup: Vec<String> = ["r_asis", "RASIS"].iter().map(|s| s.to_string()).collect();
+        let m = match_labels(&dup, None, &model).unwrap();
+        assert_eq!((m.markers.len(), m.unknown.len()), (1, 1));
+    }
+}
