@@ -100,15 +100,19 @@ pub enum EvalCmd {
         #[command(flatten)]
         tuning: TuningArgs,
     },
-    /// Markers-only completion of real gait trials, with held-out markers.
+    /// Markers-only completion of real gait trials: calibration on one gait cycle, held-out
+    /// markers on the next.
     Real {
         /// Decoder folder; default: the shipped decoder.
         #[arg(long)]
         decoder: Option<PathBuf>,
-        /// A trial FILE.c3d=MARKER_SET (repeatable); default: the embedded Walk1, vicon_zerowire
-        /// and admarche2 trials.
+        /// A trial FILE.c3d or FILE.c3d=MARKER_SET (repeatable); default: the embedded Walk1,
+        /// vicon_zerowire and admarche2 trials.
         #[arg(long)]
         trial: Vec<String>,
+        /// Also write every result as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
         /// Work folder.
         #[arg(long, default_value = "target/eval-real")]
         work: PathBuf,

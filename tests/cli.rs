@@ -15,6 +15,7 @@ mod capture_folder;
 mod decoder;
 mod fit;
 mod fit_gradient;
+mod marker_labels;
 mod motion;
 mod refine;
 mod synth;

@@ -9,7 +9,7 @@
 
 use std::path::Path;
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::body::model::{NUM_JOINTS, Skeleton, SkinWeights, skin};
 use crate::capture::calib::toml_msg;
@@ -17,7 +17,7 @@ use crate::error::BodyError;
 use crate::math::Vec3;
 
 /// One marker.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Marker {
     /// The label it has in C3D files.
@@ -34,7 +34,7 @@ pub struct Marker {
 }
 
 /// A named marker set.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct MarkerSet {
     /// Name.
@@ -145,6 +145,23 @@ impl MarkerSet {
             }
         }
         Ok(set)
+    }
+
+    /// The set as marker-set TOML (what [`MarkerSet::parse`] reads), after `header` (comment lines).
+    ///
+    /// # Errors
+    /// A value TOML cannot hold (a bug).
+    pub fn to_toml(&self, header: &str) -> Result<String, BodyError> {
+        let body = toml::to_string(self)
+            .map_err(|e| BodyError::format(Path::new(&self.name), "", e.to_string()))?;
+        let mut out = String::new();
+        for line in header.lines() {
+            out.push_str("# ");
+            out.push_str(line);
+            out.push('\n');
+        }
+        out.push_str(&body);
+        Ok(out)
     }
 
     /// Labels in order.

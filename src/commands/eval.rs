@@ -47,6 +47,7 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
         EvalCmd::Real {
             decoder,
             trial,
+            json,
             work,
             tuning,
         } => {
@@ -69,6 +70,8 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             });
             drop(bar);
             print!("{}", table(&rows));
+            let ok: Vec<_> = rows.iter().filter_map(|r| r.1.as_ref().ok()).collect();
+            write_json(json, &ok, "real-trial results")?;
         }
         EvalCmd::Bvh { files, bvh, json } => {
             use complete4d::report::inspect_bvh::inspect_bvh;

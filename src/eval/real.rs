@@ -1,62 +1,103 @@
-//! `eval real`: markers-only completion of real gait trials (a C3D file and its marker set). One
-//! gait cycle is cut from the left foot's stance onsets (the first marker of LHEE, LANK, CG, PG
-//! with its horizontal speed falling under 0.3 m/s); every fourth label of the set is held out of
-//! the fit; the residual of the markers used and the error of the held-out ones are reported (mm).
+//! `eval real`: markers-only completion of real gait trials (a C3D file, with or without its
+//! marker set: without one, the shipped set that knows the most labels, the landmark dictionary
+//! and attachment map the labels). Gait cycles are cut from the left foot's stance onsets (the
+//! first left heel, ankle or metatarsal marker whose horizontal speed falls under 0.3 m/s). Per
+//! trial:
+//!
+//! - (a) calibration: the first cycle with every marker, unknown labels attached and the
+//!   placement estimated; residual of all markers used (mm);
+//! - (c) marker hold-out: the next cycle with every fourth label of the calibrated set left out
+//!   of the fit, once with the markers as the set, dictionary and attachment place them (rule)
+//!   and once as calibrated on the first cycle; error of the held-out markers (mm).
 
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::body::labels::lookup;
+use crate::body::landmarks::Side;
 use crate::body::markers::MarkerSet;
 use crate::body::model::BodyModel;
 use crate::capture::{Capture, CaptureOptions, Segment};
 use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
-use crate::fit::{FitOptions, fit_segment};
+use crate::fit::subject::calibrated_set;
+use crate::fit::{FitOptions, SegmentFit, fit_segment};
 use crate::io::atomic::write_bytes_atomic;
 use crate::motion::chi::NUM_SLOTS;
 use crate::warnings::Warnings;
+
+/// Placement prior of the calibration cycle, when the options give none.
+pub const CALIBRATION_PLACEMENT: f64 = 0.05;
 
 /// One trial's result.
 #[derive(Debug, Clone, Serialize)]
 pub struct RealResult {
     /// C3D file.
     pub file: String,
-    /// Marker set.
+    /// Marker set whose labels were used as they are (given, or the best shipped one), or
+    /// `dictionary`.
     pub marker_set: String,
-    /// Segment cut (capture clock).
-    pub segment: [f64; 2],
-    /// Markers used by the fit.
+    /// Labelled markers in the file.
+    pub labels: usize,
+    /// Calibration cycle (capture clock, s).
+    pub calibration_cycle: [f64; 2],
+    /// Test cycle (capture clock, s); the calibration cycle when the trial has one only.
+    pub test_cycle: [f64; 2],
+    /// Whether the test cycle is another cycle than the calibration one.
+    pub test_is_other_cycle: bool,
+    /// Markers used on the calibration cycle (known and attached).
     pub used: usize,
-    /// Markers held out.
+    /// Of them, attached automatically.
+    pub attached: usize,
+    /// (a) Mean residual of the markers used, calibration cycle (mm).
+    pub calibration_residual_mm: f64,
+    /// Markers held out of the test cycle's fits.
     pub held_out: usize,
-    /// Mean residual of the used markers (mm).
-    pub used_residual_mm: f64,
-    /// Mean error of the held-out markers (mm).
-    pub held_out_error_mm: f64,
-    /// Fit wall time (s).
+    /// (c) Mean error of the held-out markers, markers as placed by set, dictionary and
+    /// attachment (mm).
+    pub held_out_rule_mm: f64,
+    /// (c) The same with the markers calibrated on the first cycle (mm).
+    pub held_out_calibrated_mm: f64,
+    /// Mean residual of the used markers on the test cycle, calibrated (mm).
+    pub test_residual_mm: f64,
+    /// Wall time of the three fits (s).
     pub seconds: f64,
 }
 
-/// Cuts one left-foot gait cycle from the markers: between two stance onsets.
+/// The left foot's marker column to cut gait cycles with: a left heel, ankle, fifth or second
+/// metatarsal label (dictionary), else Biogesta's `CG`/`PG`.
+fn left_foot_marker(labels: &[String]) -> Option<usize> {
+    for code in ["HEE", "ANK", "MT5", "TOE"] {
+        if let Some(j) = labels
+            .iter()
+            .position(|l| lookup(l).is_some_and(|(lm, s)| lm.code == code && s == Side::Left))
+        {
+            return Some(j);
+        }
+    }
+    ["CG", "PG"]
+        .iter()
+        .find_map(|l| labels.iter().position(|x| x == l))
+}
+
+/// Cuts the left-foot gait cycles from the markers: between consecutive stance onsets 0.6–2 s
+/// apart, in time order.
 ///
 /// # Errors
-/// No foot marker, or no two stance onsets 0.6–2 s apart.
-pub fn cycle_from_markers(cap: &Capture) -> Result<Segment, Error> {
+/// No left foot marker, or no two stance onsets 0.6–2 s apart.
+pub fn cycles_from_markers(cap: &Capture) -> Result<Vec<Segment>, Error> {
     let m = cap
         .markers
         .as_ref()
         .ok_or_else(|| CaptureError::format(&cap.root, "", "no markers"))?;
-    let j = ["LHEE", "LANK", "CG", "PG"]
-        .iter()
-        .find_map(|l| m.labels.iter().position(|x| x == l))
-        .ok_or_else(|| {
-            CaptureError::format(
-                &cap.root,
-                "",
-                "no left foot marker (LHEE, LANK, CG or PG) to cut a gait cycle",
-            )
-        })?;
+    let j = left_foot_marker(&m.labels).ok_or_else(|| {
+        CaptureError::format(
+            &cap.root,
+            "",
+            "no left foot marker (heel, ankle or metatarsal label) to cut gait cycles",
+        )
+    })?;
     let n = m.data.num_frames;
     let dt = 1.0 / m.data.rate_hz;
     let half = ((0.04 / dt).round() as usize).max(1);
@@ -80,22 +121,35 @@ pub fn cycle_from_markers(cap: &Capture) -> Result<Segment, Error> {
             _ => {}
         }
     }
-    for w in onsets.windows(2) {
-        let d = w[1] - w[0];
-        if (0.6..2.0).contains(&d) {
-            return Segment::new("cycle", w[0], w[1])
-                .map_err(|e| CaptureError::format(&cap.root, "gait cycle", e).into());
-        }
+    let cycles: Vec<Segment> = onsets
+        .windows(2)
+        .filter(|w| (0.6..2.0).contains(&(w[1] - w[0])))
+        .enumerate()
+        .map(|(i, w)| {
+            Segment::new(&format!("cycle{}", i + 1), w[0], w[1])
+                .map_err(|e| CaptureError::format(&cap.root, "gait cycle", e).into())
+        })
+        .collect::<Result<_, Error>>()?;
+    if cycles.is_empty() {
+        return Err(CaptureError::format(
+            &cap.root,
+            "",
+            format!(
+                "no two left-foot stance onsets 0.6-2 s apart (found {})",
+                onsets.len()
+            ),
+        )
+        .into());
     }
-    Err(CaptureError::format(
-        &cap.root,
-        "",
-        format!(
-            "no two left-foot stance onsets 0.6-2 s apart (found {})",
-            onsets.len()
-        ),
-    )
-    .into())
+    Ok(cycles)
+}
+
+/// Cuts one left-foot gait cycle from the markers (the first of [`cycles_from_markers`]).
+///
+/// # Errors
+/// As [`cycles_from_markers`].
+pub fn cycle_from_markers(cap: &Capture) -> Result<Segment, Error> {
+    Ok(cycles_from_markers(cap)?.remove(0))
 }
 
 /// Where a trial's C3D comes from.
@@ -107,13 +161,13 @@ pub enum TrialSource {
     Embedded(&'static str, &'static [u8]),
 }
 
-/// A real trial and the marker set its labels follow.
+/// A real trial and the marker set its labels follow, if given.
 #[derive(Debug, Clone)]
 pub struct RealTrial {
     /// The C3D file.
     pub source: TrialSource,
-    /// Marker set name or TOML path.
-    pub marker_set: String,
+    /// Marker set name or TOML path (`None`: from the labels).
+    pub marker_set: Option<String>,
 }
 
 impl RealTrial {
@@ -128,18 +182,22 @@ impl RealTrial {
             .unwrap_or_default()
     }
 
-    /// Parses `C3D=SET` (a file and its marker set).
+    /// Parses `C3D` or `C3D=SET` (a file and its marker set).
     ///
     /// # Errors
-    /// A value without `=`, or an empty side.
+    /// An empty file or set.
     pub fn parse(spec: &str) -> Result<Self, Error> {
         match spec.split_once('=') {
             Some((f, s)) if !f.is_empty() && !s.is_empty() => Ok(Self {
                 source: TrialSource::File(PathBuf::from(f)),
-                marker_set: s.to_string(),
+                marker_set: Some(s.to_string()),
+            }),
+            None if !spec.is_empty() => Ok(Self {
+                source: TrialSource::File(PathBuf::from(spec)),
+                marker_set: None,
             }),
             _ => Err(Error::Usage(format!(
-                "trial {spec:?}: expected FILE.c3d=MARKER_SET"
+                "trial {spec:?}: expected FILE.c3d or FILE.c3d=MARKER_SET"
             ))),
         }
     }
@@ -151,7 +209,7 @@ impl RealTrial {
 pub fn shipped_trials() -> Vec<RealTrial> {
     let t = |name: &'static str, bytes: &'static [u8], set: &str| RealTrial {
         source: TrialSource::Embedded(name, bytes),
-        marker_set: set.to_string(),
+        marker_set: Some(set.to_string()),
     };
     vec![
         t(
@@ -172,8 +230,45 @@ pub fn shipped_trials() -> Vec<RealTrial> {
     ]
 }
 
-/// Runs the evaluation on one trial in the folder `work` (a capture folder is laid out there),
-/// fitting with `base` (markers only).
+/// Mean distance (mm) of `set`'s model points under `fit` to the observations of the same labels
+/// at the capture frames nearest the slots, and the number of samples.
+fn marker_error(
+    fit: &SegmentFit,
+    set: &MarkerSet,
+    cap: &Capture,
+    model: &BodyModel,
+) -> (f64, usize) {
+    let Some(mk) = cap.markers.as_ref() else {
+        return (f64::NAN, 0);
+    };
+    let pos = fit.marker_points(model, set, &[]);
+    let cols: Vec<Option<usize>> = set
+        .markers
+        .iter()
+        .map(|m| mk.labels.iter().position(|l| l == &m.label))
+        .collect();
+    let (mut s, mut cnt) = (0.0f64, 0usize);
+    for k in 0..NUM_SLOTS {
+        let t = fit.segment.start_s + fit.times_s[k] as f64;
+        let f = ((t - mk.time_s(0)) * mk.data.rate_hz).round();
+        if f < 0.0 {
+            continue;
+        }
+        for (i, c) in cols.iter().enumerate() {
+            if let Some(o) = c.and_then(|j| mk.position(f as usize, j)) {
+                let p = pos[k][i];
+                let d2 = (o[0] - p[0]).powi(2) + (o[1] - p[1]).powi(2) + (o[2] - p[2]).powi(2);
+                s += (d2 as f64).sqrt() * 1000.0;
+                cnt += 1;
+            }
+        }
+    }
+    (if cnt > 0 { s / cnt as f64 } else { f64::NAN }, cnt)
+}
+
+/// Runs the evaluation on one trial in the folder `work` (a capture folder is laid out there,
+/// with the marker sets of the test cycle's fits: `rule.toml`, `calibrated.toml`), fitting with
+/// `base` (markers only).
 ///
 /// # Errors
 /// Unreadable C3D, no cycle found, fit failures.
@@ -183,9 +278,7 @@ pub fn run_trial(
     work: &Path,
     base: &FitOptions,
 ) -> Result<RealResult, Error> {
-    let set_name = trial.marker_set.as_str();
     let model = BodyModel::shipped()?;
-    let set = MarkerSet::resolve(set_name, Path::new("."), model.num_vertices())?;
     std::fs::create_dir_all(work).map_err(|source| crate::error::WriteError {
         path: work.to_path_buf(),
         source,
@@ -198,77 +291,98 @@ pub fn run_trial(
         TrialSource::Embedded(n, b) => (format!("{n} (embedded)"), b.to_vec()),
     };
     write_bytes_atomic(&work.join("markers.c3d"), &bytes)?;
-    let calib = format!("[mocap]\nmarker_set = \"{set_name}\"\n");
+    let calib = match &trial.marker_set {
+        Some(s) => format!("[mocap]\nmarker_set = \"{s}\"\n"),
+        None => "[mocap]\n".to_string(),
+    };
     write_bytes_atomic(&work.join("calib.toml"), calib.as_bytes())?;
     let cap = Capture::load(work, &CaptureOptions::default())?;
-    let seg = cycle_from_markers(&cap)?;
-    let present: Vec<String> = set
-        .labels()
-        .into_iter()
-        .filter(|l| cap.markers.as_ref().is_some_and(|m| m.labels.contains(l)))
-        .collect();
-    let held: Vec<String> = present
+    let cycles = cycles_from_markers(&cap)?;
+    let cal_seg = cycles[0].clone();
+    let test_seg = cycles
         .iter()
-        .enumerate()
-        .filter(|(i, _)| i % 4 == 3)
-        .map(|(_, l)| l.clone())
-        .collect();
+        .find(|c| c.start_s >= cal_seg.end_s - 1e-6)
+        .or(cycles.get(1))
+        .unwrap_or(&cal_seg)
+        .clone();
     let mut opts = base.clone();
     opts.selection.scans = false;
-    opts.marker_set = Some(set_name.to_string());
-    opts.exclude_markers = held.clone();
+    opts.marker_set = trial.marker_set.clone();
+    opts.placement = opts.placement.or(Some(CALIBRATION_PLACEMENT));
     let mut w = Warnings::new();
     let t0 = std::time::Instant::now();
-    let fit = fit_segment(&cap, &seg, &opts, decoder, &model, &mut w)?;
-    let seconds = t0.elapsed().as_secs_f64();
+    // (a) Calibration cycle: all markers, attachment, placement.
+    let cal = fit_segment(&cap, &cal_seg, &opts, decoder, &model, &mut w)?;
+    let no_markers = || CaptureError::format(&cap.root, "", "no marker could be used");
+    let rule = cal.marker_set.clone().ok_or_else(no_markers)?;
+    let calibrated = calibrated_set(&cal, &model, "calibrated").ok_or_else(no_markers)?;
     let rendered = crate::fit::Rendered {
         meshes: Vec::new(),
-        markers: fit.render_markers(&model),
+        markers: cal.render_markers(&model),
     };
-    let (_, used_mean, _) = crate::report::fit::residuals(&fit, &rendered);
-    // Held-out markers: the model's points of those labels against the observations.
-    let held_set = MarkerSet {
-        name: set.name.clone(),
-        description: String::new(),
-        markers: set
-            .markers
-            .iter()
-            .filter(|m| held.contains(&m.label))
-            .cloned()
-            .collect(),
-    };
-    let pos = fit.marker_points(&model, &held_set, &[]);
-    let Some(mk) = cap.markers.as_ref() else {
-        return Err(CaptureError::format(&cap.root, "", "no markers").into());
-    };
-    let (mut s, mut cnt) = (0.0f64, 0usize);
-    for k in 0..NUM_SLOTS {
-        let t = seg.start_s + fit.times_s[k] as f64;
-        let f = ((t - mk.time_s(0)) * mk.data.rate_hz).round();
-        if f < 0.0 {
-            continue;
-        }
-        for (i, m) in held_set.markers.iter().enumerate() {
-            if let Some(j) = mk.labels.iter().position(|l| l == &m.label)
-                && let Some(o) = mk.position(f as usize, j)
-            {
-                let p = pos[k][i];
-                s += (((o[0] - p[0]).powi(2) + (o[1] - p[1]).powi(2) + (o[2] - p[2]).powi(2))
-                    as f64)
-                    .sqrt()
-                    * 1000.0;
-                cnt += 1;
-            }
-        }
+    let (_, cal_residual, _) = crate::report::fit::residuals(&cal, &rendered);
+    let attached = cal
+        .marker_sources
+        .iter()
+        .filter(|s| s.starts_with("attached"))
+        .count();
+    // (c) Test cycle: every fourth label held out, rule and calibrated placement.
+    let held: Vec<String> = rule
+        .labels()
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| i % 4 == 3)
+        .map(|(_, l)| l)
+        .collect();
+    let mut results = Vec::new();
+    for (file, set) in [("rule.toml", &rule), ("calibrated.toml", &calibrated)] {
+        let path = work.join(file);
+        let header = format!(
+            "{} of {c3d_name}, from the fit of {}",
+            set.name, cal_seg.name
+        );
+        write_bytes_atomic(&path, set.to_toml(&header)?.as_bytes())?;
+        let mut o = base.clone();
+        o.selection.scans = false;
+        o.marker_set = Some(path.display().to_string());
+        o.attach = false;
+        o.exclude_markers = held.clone();
+        let fit = fit_segment(&cap, &test_seg, &o, decoder, &model, &mut w)?;
+        let held_set = MarkerSet {
+            name: set.name.clone(),
+            description: String::new(),
+            markers: set
+                .markers
+                .iter()
+                .filter(|m| held.contains(&m.label))
+                .cloned()
+                .collect(),
+        };
+        let used_set = fit.marker_set.clone().ok_or_else(no_markers)?;
+        results.push((
+            marker_error(&fit, &held_set, &cap, &model).0,
+            marker_error(&fit, &used_set, &cap, &model).0,
+        ));
     }
+    let seconds = t0.elapsed().as_secs_f64();
+    let labels = cap
+        .markers
+        .as_ref()
+        .map_or(0, |m| m.used.iter().filter(|u| **u).count());
     Ok(RealResult {
         file: c3d_name,
-        marker_set: set_name.to_string(),
-        segment: [seg.start_s, seg.end_s],
-        used: fit.markers_used.len(),
+        marker_set: rule.name.clone(),
+        labels,
+        calibration_cycle: [cal_seg.start_s, cal_seg.end_s],
+        test_cycle: [test_seg.start_s, test_seg.end_s],
+        test_is_other_cycle: test_seg.start_s != cal_seg.start_s,
+        used: rule.markers.len(),
+        attached,
+        calibration_residual_mm: cal_residual.unwrap_or(f64::NAN),
         held_out: held.len(),
-        used_residual_mm: used_mean.unwrap_or(f64::NAN),
-        held_out_error_mm: if cnt > 0 { s / cnt as f64 } else { f64::NAN },
+        held_out_rule_mm: results[0].0,
+        held_out_calibrated_mm: results[1].0,
+        test_residual_mm: results[1].1,
         seconds,
     })
 }
@@ -295,36 +409,60 @@ pub fn run_all(
         .collect()
 }
 
-/// The results as a table.
+/// The results as a table, with the medians over the trials that ran.
 pub fn table(rows: &[(RealTrial, Result<RealResult, String>)]) -> String {
     use std::fmt::Write as _;
     let mut s = format!(
-        "{:<34} {:<12} {:>15} {:>6} {:>9} {:>14} {:>16} {:>7}\n",
+        "{:<40} {:<12} {:>6} {:>6} {:>5} {:>8} {:>5} {:>9} {:>9} {:>8} {:>7}\n",
         "trial",
-        "marker set",
-        "cycle (s)",
+        "labels via",
+        "labels",
         "used",
-        "held out",
-        "residual mm",
-        "held-out err mm",
+        "att.",
+        "(a) mm",
+        "held",
+        "(c) rule",
+        "(c) cal.",
+        "test mm",
         "time s"
     );
     for (t, r) in rows {
         let _ = match r {
             Ok(r) => writeln!(
                 s,
-                "{:<34} {:<12} {:>15} {:>6} {:>9} {:>14.1} {:>16.1} {:>7.2}",
+                "{:<40} {:<12} {:>6} {:>6} {:>5} {:>8.1} {:>5} {:>9.1} {:>9.1} {:>8.1} {:>7.1}{}",
                 t.name(),
-                t.marker_set,
-                format!("{:.2}-{:.2}", r.segment[0], r.segment[1]),
+                r.marker_set,
+                r.labels,
                 r.used,
+                r.attached,
+                r.calibration_residual_mm,
                 r.held_out,
-                r.used_residual_mm,
-                r.held_out_error_mm,
-                r.seconds
+                r.held_out_rule_mm,
+                r.held_out_calibrated_mm,
+                r.test_residual_mm,
+                r.seconds,
+                if r.test_is_other_cycle {
+                    ""
+                } else {
+                    "  (one cycle: tested on it)"
+                }
             ),
-            Err(e) => writeln!(s, "{:<34} {:<12} failed: {e}", t.name(), t.marker_set),
+            Err(e) => writeln!(s, "{:<40} failed: {e}", t.name()),
         };
     }
+    let ok: Vec<&RealResult> = rows.iter().filter_map(|(_, r)| r.as_ref().ok()).collect();
+    let med = |f: &dyn Fn(&RealResult) -> f64| {
+        let v: Vec<f64> = ok.iter().map(|r| f(r)).filter(|x| x.is_finite()).collect();
+        crate::math::median(&v).unwrap_or(f64::NAN)
+    };
+    let _ = writeln!(
+        s,
+        "median over {} trials: (a) {:.1} mm, (c) rule {:.1} mm, (c) calibrated {:.1} mm",
+        ok.len(),
+        med(&|r| r.calibration_residual_mm),
+        med(&|r| r.held_out_rule_mm),
+        med(&|r| r.held_out_calibrated_mm)
+    );
     s
 }

@@ -1,28 +1,54 @@
 //! Automatic attachment of labels that no set or dictionary knows (wands, cluster plates, custom
 //! names): after a first fit on the known labels, each unknown marker's observations are taken
-//! into the frame of every body joint; the joint in whose frame it moves least is the body part
-//! that carries it, its mean position there is its rest position, and the nearest point of the
-//! surface that joint skins (triangle, barycentric weights, distance along the normal) is its
-//! marker. Markers that move with no body part, lie inside the body (computed joint centres) or
+//! into the frame of every body joint; for the joints in whose frames it moves least, its mean
+//! position there is a rest position, and the nearest surface point (triangle, barycentric
+//! weights, distance along the normal) a candidate marker; the candidate that, skinned, follows
+//! the observations best is the marker. Markers that move with no body part, lie inside the body (computed joint centres) or
 //! far off it are not attached, with the reason.
 
 use crate::body::labels::Source;
 use crate::body::markers::Marker;
-use crate::body::model::{BodyModel, JOINT_NAMES, NUM_JOINTS, forward_kinematics};
-use crate::body::surface::closest_point;
+use crate::body::model::{BodyModel, JOINT_NAMES, NUM_JOINTS, Skeleton, forward_kinematics};
+use crate::body::surface::{SurfacePoint, closest_point};
 use crate::capture::resample::SlotData;
 use crate::fit::SegmentFit;
-use crate::math::Vec3;
+use crate::math::{Mat3, Vec3};
 use crate::motion::chi::{NUM_SLOTS, decode};
 
 /// Most a marker may move in its body part's frame, RMS (m).
 pub const MAX_SPREAD_M: f32 = 0.03;
 /// Fewest observed slots to attach a marker.
 pub const MIN_SLOTS: usize = 3;
+/// Joints tried per marker (those it moves least with).
+const CANDIDATES: usize = 4;
 /// Deepest under the surface a marker may lie (m); deeper points are computed, not markers.
 pub const MAX_DEPTH_M: f32 = 0.02;
 /// Farthest off the surface (m): the marker-set limit.
 pub const MAX_HEIGHT_M: f32 = 0.3;
+
+/// Surface → rest point refits per candidate.
+const REFIT_STEPS: usize = 3;
+
+/// The skin weights of a surface point (its corners' blended).
+fn blend(s: &SurfacePoint, dense: &[f32]) -> [f32; NUM_JOINTS] {
+    let mut w = [0.0f32; NUM_JOINTS];
+    for (v, b) in s.vertices.iter().zip(s.weights) {
+        for (i, wi) in w.iter_mut().enumerate() {
+            *wi += b * dense[*v as usize * NUM_JOINTS + i];
+        }
+    }
+    w
+}
+
+/// The linear map rest point → posed point of skin weights `w`: `A q + b`.
+fn posed_map(sk: &Skeleton, w: &[f32; NUM_JOINTS]) -> (Mat3, Vec3) {
+    let (mut a, mut b) = (Mat3::zeros(), Vec3::zeros());
+    for (i, wi) in w.iter().enumerate().filter(|(_, wi)| **wi > 0.0) {
+        a += sk.world[i] * *wi;
+        b += sk.offsets[i] * *wi;
+    }
+    (a, b)
+}
 
 /// The result of attaching.
 #[derive(Debug, Clone, Default)]
@@ -61,8 +87,8 @@ pub fn attach(fit: &SegmentFit, data: &SlotData, columns: &[usize], model: &Body
             ));
             continue;
         }
-        // The joint in whose frame the marker moves least.
-        let (best, spread, at_rest) = (0..NUM_JOINTS)
+        // Per joint: how much the marker moves in its frame, and its mean place there.
+        let mut by_joint: Vec<(usize, f32, Vec3)> = (0..NUM_JOINTS)
             .map(|j| {
                 let local: Vec<Vec3> = obs
                     .iter()
@@ -73,34 +99,79 @@ pub fn attach(fit: &SegmentFit, data: &SlotData, columns: &[usize], model: &Body
                     / local.len() as f32;
                 (j, var.sqrt(), mean)
             })
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .unwrap_or((0, f32::INFINITY, Vec3::zeros()));
-        let joint = JOINT_NAMES[best];
-        if spread > MAX_SPREAD_M {
+            .collect();
+        by_joint.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let (least_joint, least) = (JOINT_NAMES[by_joint[0].0], by_joint[0].1);
+        if least > MAX_SPREAD_M {
             out.rejected.push((
                 label,
                 format!(
-                    "moves with no body part (least {:.0} mm RMS, with the {joint})",
-                    spread * 1000.0
+                    "moves with no body part (least {:.0} mm RMS, with the {least_joint})",
+                    least * 1000.0
                 ),
             ));
             continue;
         }
-        // The nearest surface the joint skins (half its weight at least), else any.
-        let skinned = |f: usize| {
-            model.faces[f]
+        // The candidates' surface points, judged by how the marker, skinned there, follows its
+        // observations (a point rigid with a joint may sit where that joint's skin is not).
+        let mut best: Option<(f32, usize, SurfacePoint, f32)> = None;
+        for &(j, spread, at_rest) in by_joint.iter().take(CANDIDATES) {
+            if spread > MAX_SPREAD_M {
+                break;
+            }
+            // Rest point → surface point → the rest point that, skinned with that surface
+            // point's weights, fits the observations best (linear least squares), a few times.
+            let mut r = at_rest;
+            let mut found = None;
+            for _ in 0..REFIT_STEPS {
+                let Some(s) = closest_point(&rest, &model.faces, &r, |_| true) else {
+                    break;
+                };
+                let w = blend(&s, &dense);
+                let (mut ata, mut atb) = (Mat3::zeros(), Vec3::zeros());
+                for (k, y) in &obs {
+                    let (a, b) = posed_map(&skels[*k], &w);
+                    ata += a.transpose() * a;
+                    atb += a.transpose() * (y - b);
+                }
+                if let Some(q) = ata.try_inverse().map(|m| m * atb) {
+                    r = q;
+                }
+                found = Some(s);
+            }
+            let Some(s) = closest_point(&rest, &model.faces, &r, |_| true).or(found) else {
+                continue;
+            };
+            let height = (r - s.point).dot(&s.normal);
+            let q = s.point + s.normal * height;
+            let w = blend(&s, &dense);
+            let sq: f32 = obs
                 .iter()
-                .map(|v| dense[*v as usize * NUM_JOINTS + best])
-                .sum::<f32>()
-                >= 1.5
-        };
-        let Some(s) = closest_point(&rest, &model.faces, &at_rest, skinned)
-            .or_else(|| closest_point(&rest, &model.faces, &at_rest, |_| true))
-        else {
+                .map(|(k, y)| {
+                    let (a, b) = posed_map(&skels[*k], &w);
+                    (a * q + b - y).norm_squared()
+                })
+                .sum();
+            let rms = (sq / obs.len() as f32).sqrt();
+            if best.as_ref().is_none_or(|b| rms < b.0) {
+                best = Some((rms, j, s, height));
+            }
+        }
+        let Some((rms, best_joint, s, height)) = best else {
             out.rejected.push((label, "the body has no surface".into()));
             continue;
         };
-        let height = (at_rest - s.point).dot(&s.normal);
+        let joint = JOINT_NAMES[best_joint];
+        if rms > MAX_SPREAD_M {
+            out.rejected.push((
+                label,
+                format!(
+                    "follows no body point (least {:.0} mm RMS, near the {joint})",
+                    rms * 1000.0
+                ),
+            ));
+            continue;
+        }
         if height < -MAX_DEPTH_M {
             out.rejected.push((
                 label,
@@ -117,9 +188,9 @@ pub fn attach(fit: &SegmentFit, data: &SlotData, columns: &[usize], model: &Body
             continue;
         }
         let how = format!(
-            "{joint}, {:.0} mm off the skin, {:.0} mm RMS motion",
+            "{joint}, {:.0} mm off the skin, {:.0} mm RMS residual",
             height * 1000.0,
-            spread * 1000.0
+            rms * 1000.0
         );
         out.markers.push((
             c,

@@ -37,6 +37,7 @@ pub mod result;
 pub mod stages;
 pub mod start_library;
 pub mod starts;
+pub mod subject;
 pub mod weights;
 
 use std::sync::Arc;
@@ -161,7 +162,6 @@ pub fn fit_segment(
     };
     // Rounds of (fit, attach): a better fit after the first attachments lets more be attached.
     // The warnings of the latest fit only (the earlier ones are superseded).
-    let mut m = m;
     let mut fit_warnings = Warnings::new();
     let mut fit = fit_matched(
         cap,
@@ -175,17 +175,21 @@ pub fn fit_segment(
         &mut fit_warnings,
     )?;
     let source = format!("segment {}", seg.name);
+    // Each round attaches every unknown label afresh from the latest fit.
+    let base = m;
+    let mut attached: Vec<String> = Vec::new();
     for round in 0..ATTACH_ROUNDS {
-        let att = attach::attach(&fit, &fit.data, &m.unknown, model);
-        let last = att.markers.is_empty() || round + 1 == ATTACH_ROUNDS;
+        let att = attach::attach(&fit, &fit.data, &base.unknown, model);
+        let labels: Vec<String> = att
+            .markers
+            .iter()
+            .map(|(_, k, _)| k.label.clone())
+            .collect();
+        let last = labels.is_empty() || round + 1 == ATTACH_ROUNDS;
         if last && !att.rejected.is_empty() {
             let list: Vec<String> = att
                 .rejected
                 .iter()
-                .filter(|(l, _)| {
-                    // Labels attached in this round are not rejected.
-                    !att.markers.iter().any(|(_, k, _)| &k.label == l)
-                })
                 .map(|(l, why)| format!("{l} ({why})"))
                 .collect();
             warnings.push(
@@ -197,16 +201,18 @@ pub fn fit_segment(
                 ),
             );
         }
-        if att.markers.is_empty() {
+        if labels.is_empty() && attached.is_empty() {
             break;
         }
-        let list: Vec<String> = att
-            .markers
-            .iter()
-            .map(|(_, k, s)| format!("{} ({s})", k.label))
-            .collect();
-        tracing::info!("{source}: attached {}", list.join("; "));
-        m = m.with(&att.markers);
+        if last {
+            let list: Vec<String> = att
+                .markers
+                .iter()
+                .map(|(_, k, s)| format!("{} ({s})", k.label))
+                .collect();
+            tracing::info!("{source}: attached {}", list.join("; "));
+        }
+        attached = labels;
         let spent = fit.seconds_prepare + fit.seconds_optimise;
         fit_warnings = Warnings::new();
         fit = fit_matched(
@@ -216,10 +222,13 @@ pub fn fit_segment(
             decoder,
             model,
             fit.data,
-            Some(m.clone()),
+            Some(base.with(&att.markers)),
             spent,
             &mut fit_warnings,
         )?;
+        if attached.is_empty() {
+            break;
+        }
     }
     warnings.extend(fit_warnings);
     Ok(fit)

@@ -1,0 +1,204 @@
+//! Any labelled marker set: labels no set knows are attached to the body, a subject's marker
+//! placement is calibrated, and labels that map to nothing give an error naming them.
+
+use std::path::Path;
+
+use complete4d::body::BodyModel;
+use complete4d::body::markers::MarkerSet;
+use complete4d::body::surface::closest_point;
+use complete4d::capture::resample::DataSelection;
+use complete4d::fit::subject::calibrated_set;
+use complete4d::fit::{FitOptions, SegmentFit, fit_segment};
+use complete4d::math::Vec3;
+use complete4d::synth::{MotionSource, RigToml, SynthBody, SynthJob, run_with_truth};
+use complete4d::warnings::Warnings;
+use complete4d::{Capture, CaptureOptions};
+
+use crate::common::{bin, fixture};
+
+/// The sample capture copied to `dir` with `extra` appended to its calib.toml (the `[mocap]`
+/// table is its last).
+fn sample_with(dir: &Path, extra: &str) {
+    let src = fixture("sample_capture");
+    for f in ["markers.c3d", "segments.toml"] {
+        std::fs::copy(src.join(f), dir.join(f)).unwrap();
+    }
+    let calib = std::fs::read_to_string(src.join("calib.toml")).unwrap();
+    std::fs::write(dir.join("calib.toml"), format!("{calib}{extra}\n")).unwrap();
+}
+
+fn markers_only() -> FitOptions {
+    FitOptions {
+        selection: DataSelection {
+            scans: false,
+            markers: true,
+            ..Default::default()
+        },
+        ..Default::default()
+    }
+}
+
+fn fit_first(dir: &Path, opts: &FitOptions) -> Result<SegmentFit, complete4d::Error> {
+    let cap = Capture::load(dir, &CaptureOptions::default())?;
+    let device = complete4d::backend::autodiff_device();
+    let (decoder, _) = complete4d::decoder::load::shipped(&device).unwrap();
+    let model = BodyModel::shipped().unwrap();
+    fit_segment(
+        &cap,
+        &cap.segments[0],
+        opts,
+        &decoder,
+        &model,
+        &mut Warnings::new(),
+    )
+}
+
+/// Rest positions under `beta` of `labels` in `set`.
+fn rest_of(set: &MarkerSet, labels: &[&str], beta: &[f32; 8], model: &BodyModel) -> Vec<Vec3> {
+    let (rest, _) = model.rest(beta);
+    let all = set.rest_positions(&rest);
+    labels
+        .iter()
+        .map(|l| Vec3::from(all[set.index_of(l).unwrap()]))
+        .collect()
+}
+
+#[test]
+fn unknown_labels_are_attached_near_their_truth() {
+    // The sample's LKNE and RANK renamed to labels no set or dictionary knows.
+    let dir = tempfile::tempdir().unwrap();
+    sample_with(
+        dir.path(),
+        "label_map = { LKNE = \"WAND7\", RANK = \"CLUSTER_B2\" }",
+    );
+    let fit = fit_first(dir.path(), &markers_only()).unwrap();
+    let set = fit.marker_set.as_ref().unwrap();
+    let model = BodyModel::shipped().unwrap();
+    let q16 = MarkerSet::resolve("qualisys16", Path::new("."), model.num_vertices()).unwrap();
+    let truth = rest_of(&q16, &["LKNE", "RANK"], &fit.beta, &model);
+    let got = rest_of(set, &["WAND7", "CLUSTER_B2"], &fit.beta, &model);
+    for (i, l) in ["WAND7", "CLUSTER_B2"].iter().enumerate() {
+        let k = set.index_of(l).unwrap();
+        assert!(
+            fit.marker_sources[k].starts_with("attached"),
+            "{l}: {}",
+            fit.marker_sources[k]
+        );
+        let d = (got[i] - truth[i]).norm() * 1000.0;
+        eprintln!(
+            "{l}: attached {d:.1} mm from its truth ({})",
+            fit.marker_sources[k]
+        );
+        assert!(d < 15.0, "{l}: {d:.1} mm from its truth");
+    }
+    // Switched off, they are ignored.
+    let off = FitOptions {
+        attach: false,
+        ..markers_only()
+    };
+    let fit = fit_first(dir.path(), &off).unwrap();
+    assert!(fit.marker_set.unwrap().index_of("WAND7").is_none());
+}
+
+#[test]
+fn labels_that_map_to_nothing_give_an_error_naming_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let names = [
+        "HEAD", "C7", "STRN", "SACR", "LSHO", "RSHO", "LWRI", "RWRI", "LASI", "RASI", "LKNE",
+        "RKNE", "LANK", "RANK", "LTOE", "RTOE",
+    ];
+    let map: Vec<String> = names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| format!("{n} = \"PT{i:02}\""))
+        .collect();
+    sample_with(dir.path(), &format!("label_map = {{ {} }}", map.join(", ")));
+    // The calib names qualisys16; the renamed labels are in neither it nor the dictionary.
+    let e = fit_first(dir.path(), &markers_only())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("PT00") && e.contains("PT15") && e.contains("dictionary"),
+        "{e}"
+    );
+    bin()
+        .args(["fit", "--no-scans", "-o"])
+        .arg(dir.path().join("out"))
+        .arg(dir.path())
+        .assert()
+        .failure()
+        .stderr(predicates::str::contains("PT07"));
+    assert!(!dir.path().join("out").join("cycle_01").exists());
+}
+
+#[test]
+fn calibration_recovers_markers_placed_off_the_rule() {
+    // A subject whose knee, ankle, shoulder and toe markers sit 25–45 mm from where qualisys16
+    // puts them, and whose right knee marker is on an 80 mm wand.
+    let model = BodyModel::shipped().unwrap();
+    let q16 = MarkerSet::resolve("qualisys16", Path::new("."), model.num_vertices()).unwrap();
+    let rest = &model.v_template;
+    let mut truth = q16.clone();
+    let moves: [(&str, [f32; 3]); 4] = [
+        ("LKNE", [0.0, -0.03, 0.02]),
+        ("RANK", [0.0, 0.025, 0.0]),
+        ("LSHO", [0.0, 0.03, -0.02]),
+        ("RTOE", [0.0, -0.01, 0.04]),
+    ];
+    let at_rest = q16.rest_positions(rest);
+    for (l, d) in moves {
+        let i = q16.index_of(l).unwrap();
+        let p = Vec3::from(at_rest[i]) + Vec3::from(d);
+        let s = closest_point(rest, &model.faces, &p, |_| true).unwrap();
+        truth.markers[i].vertices = s.vertices;
+        truth.markers[i].weights = s.weights;
+    }
+    let rk = q16.index_of("RKNE").unwrap();
+    truth.markers[rk].offset_m = 0.08;
+    let dir = tempfile::tempdir().unwrap();
+    let set_path = dir.path().join("subject_truth.toml");
+    std::fs::write(&set_path, truth.to_toml("test subject").unwrap()).unwrap();
+    let mut rig = RigToml::default();
+    rig.mocap.marker_set = set_path.display().to_string();
+    let cap_dir = dir.path().join("cap");
+    let job = SynthJob {
+        motion: MotionSource::parse("gen:speed=1.2").unwrap(),
+        body: SynthBody::Beta([0.3, -0.2, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        rig,
+        seed: 3,
+        duration_s: 1.2,
+        markers: true,
+        truth_meshes: false,
+        out: cap_dir.clone(),
+    };
+    run_with_truth(&job).unwrap();
+    // The capture's calib names the truth set: fit with the rule set instead.
+    let rule = FitOptions {
+        marker_set: Some("qualisys16".into()),
+        placement: Some(0.05),
+        ..markers_only()
+    };
+    let fit = fit_first(&cap_dir, &rule).unwrap();
+    let cal = calibrated_set(&fit, &model, "subject").unwrap();
+    let labels: Vec<&str> = q16.markers.iter().map(|m| m.label.as_str()).collect();
+    let t = rest_of(&truth, &labels, &fit.beta, &model);
+    let r = rest_of(&q16, &labels, &fit.beta, &model);
+    let c = rest_of(&cal, &labels, &fit.beta, &model);
+    let mut worst_moved: (f32, f32) = (0.0, 0.0);
+    for (i, l) in labels.iter().enumerate() {
+        let (er, ec) = ((r[i] - t[i]).norm() * 1000.0, (c[i] - t[i]).norm() * 1000.0);
+        eprintln!("{l}: rule {er:.1} mm, calibrated {ec:.1} mm from the truth");
+        if er > 20.0 {
+            worst_moved = (worst_moved.0.max(er), worst_moved.1.max(ec));
+        }
+    }
+    eprintln!(
+        "moved markers: rule up to {:.1} mm, calibrated up to {:.1} mm",
+        worst_moved.0, worst_moved.1
+    );
+    assert!(worst_moved.0 > 20.0);
+    assert!(
+        worst_moved.1 < 0.5 * worst_moved.0,
+        "calibration did not recover the moved markers: {worst_moved:?}"
+    );
+}
