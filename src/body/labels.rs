@@ -153,6 +153,39 @@ pub fn match_labels(
     Ok(out)
 }
 
+/// How each label maps, for `inspect`: `(label, where)` in label order, where is `set NAME`,
+/// `dictionary CODE (anatomical name)` or `attached by the fit`.
+///
+/// # Errors
+/// As [`match_labels`].
+pub fn describe(
+    labels: &[String],
+    set: Option<MarkerSet>,
+    model: &BodyModel,
+) -> Result<Vec<(String, String)>, BodyError> {
+    let m = match_labels(labels, set, model)?;
+    let mut rows: Vec<(usize, String, String)> = m
+        .index
+        .iter()
+        .zip(&m.sources)
+        .zip(&m.markers)
+        .map(|((i, s), k)| {
+            let how = match s {
+                Source::Dictionary(..) => format!("{s} ({})", k.landmark),
+                other => other.to_string(),
+            };
+            (*i, k.label.clone(), how)
+        })
+        .chain(
+            m.unknown
+                .iter()
+                .map(|(i, l)| (*i, l.clone(), "attached by the fit".to_string())),
+        )
+        .collect();
+    rows.sort_by_key(|r| r.0);
+    Ok(rows.into_iter().map(|r| (r.1, r.2)).collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

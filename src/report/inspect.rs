@@ -181,6 +181,8 @@ pub enum Inspection {
         summary: MarkerSummary,
         /// The segments `fit` would cut the trial into, and why.
         plan: Option<SegmentPlan>,
+        /// How each labelled marker maps to the body: (label, set / dictionary / attached).
+        label_map: Vec<(String, String)>,
         /// Warnings.
         warnings: Vec<Warning>,
     },
@@ -316,9 +318,19 @@ pub fn inspect(
             let summary = summarize_markers(&m.data);
             let mut warnings = cap.warnings.clone();
             let plan = plan_of(&cap, &mut warnings);
+            let model = crate::body::BodyModel::shipped()?;
+            let labels: Vec<String> = m
+                .labels
+                .iter()
+                .zip(&m.used)
+                .filter(|(_, u)| **u)
+                .map(|(l, _)| l.clone())
+                .collect();
+            let label_map = crate::body::labels::describe(&labels, None, &model)?;
             Ok(Inspection::Markers {
                 summary,
                 plan,
+                label_map,
                 warnings: warnings.as_slice().to_vec(),
             })
         }

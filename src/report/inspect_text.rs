@@ -134,9 +134,19 @@ impl Inspection {
             Inspection::Markers {
                 summary,
                 plan,
+                label_map,
                 warnings,
             } => {
                 fmt_markers(&mut out, summary);
+                if !label_map.is_empty() {
+                    let _ = writeln!(
+                        out,
+                        "  labels → body (marker set, landmark dictionary, or attached by the fit)"
+                    );
+                    for (l, how) in label_map {
+                        let _ = writeln!(out, "    {l:<14} {how}");
+                    }
+                }
                 if let Some(p) = plan {
                     fmt_plan(&mut out, p);
                 }
