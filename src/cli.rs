@@ -38,6 +38,9 @@ pub enum Command {
     Synth(SynthArgs),
     /// Complete a capture: a dense 100-frame mesh sequence per segment.
     Fit(FitArgs),
+    /// Calibrate a subject from markers: β and every marker's place on the body, written as a
+    /// marker set with the subject's shape (reuse with `fit --subject`).
+    Subject(SubjectArgs),
     /// Fit every capture of a manifest (resumable; shardable for cluster job arrays).
     Batch(BatchArgs),
     /// Evaluations that print tables.
@@ -240,10 +243,50 @@ pub struct FitArgs {
     /// Do not attach unknown labels (wands, clusters, custom names) after a first fit: ignore them.
     #[arg(long)]
     pub no_attach: bool,
+    /// A subject file from `complete4d subject`: its markers as calibrated, its β as the start
+    /// and the shape prior's mean (instead of --marker-set).
+    #[arg(long, conflicts_with = "marker_set")]
+    pub subject: Option<PathBuf>,
     /// Decoder folder; default: the shipped decoder.
     #[arg(long)]
     pub decoder: Option<PathBuf>,
     /// Fit tuning.
+    #[command(flatten)]
+    pub tuning: TuningArgs,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// `subject` arguments.
+#[derive(Debug, Args)]
+pub struct SubjectArgs {
+    /// Captures of the subject (capture folders or bare C3D files).
+    #[arg(required = true)]
+    pub captures: Vec<PathBuf>,
+    /// Output subject file (TOML).
+    #[arg(short, long)]
+    pub out: PathBuf,
+    /// Segment START_S:END_S to use in every capture (repeatable); default: each capture's
+    /// segments.toml, else its first gait cycles from the markers.
+    #[arg(long)]
+    pub segment: Vec<String>,
+    /// Gait cycles per capture when they are found from the markers.
+    #[arg(long, default_value_t = 2)]
+    pub cycles: usize,
+    /// Marker set for the labels (name or TOML path); default as for `fit`.
+    #[arg(long)]
+    pub marker_set: Option<String>,
+    /// Do not attach unknown labels.
+    #[arg(long)]
+    pub no_attach: bool,
+    /// Subject name (default: the output file's stem).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Decoder folder; default: the shipped decoder.
+    #[arg(long)]
+    pub decoder: Option<PathBuf>,
+    /// Fit tuning (placement defaults to 0.05 here).
     #[command(flatten)]
     pub tuning: TuningArgs,
     /// Seed.

@@ -74,6 +74,7 @@ fn objective(layout: Layout, free: Option<FreeChi>) -> Objective {
         up: Mat3::identity(),
         yaw0: 0.3,
         t0: [0.1, -0.2, 0.0],
+        beta_mean: [0.1, 0.0, -0.2, 0.0, 0.0, 0.3, 0.0, 0.0],
         weights: Weights {
             dense: 1.0,
             mocap: 1.0,

@@ -14,6 +14,8 @@ use complete4d::synth::{MotionSource, RigToml, SynthBody, SynthJob, run_with_tru
 use complete4d::warnings::Warnings;
 use complete4d::{Capture, CaptureOptions};
 
+use predicates::prelude::*;
+
 use crate::common::{bin, fixture};
 
 /// The sample capture copied to `dir` with `extra` appended to its calib.toml (the `[mocap]`
@@ -201,4 +203,108 @@ fn calibration_recovers_markers_placed_off_the_rule() {
         worst_moved.1 < 0.5 * worst_moved.0,
         "calibration did not recover the moved markers: {worst_moved:?}"
     );
+}
+
+#[test]
+fn a_subject_file_is_written_reused_and_refused_with_too_few_markers() {
+    let dir = tempfile::tempdir().unwrap();
+    let subject = dir.path().join("anna.toml");
+    bin()
+        .args(["-q", "subject"])
+        .arg(fixture("sample_capture"))
+        .arg("-o")
+        .arg(&subject)
+        .assert()
+        .success()
+        .stdout(predicates::str::contains("16 markers from 1 segments"));
+    let model = BodyModel::shipped().unwrap();
+    let set = MarkerSet::resolve(
+        &subject.display().to_string(),
+        Path::new("."),
+        model.num_vertices(),
+    )
+    .unwrap();
+    let beta = set.beta.expect("the subject's shape");
+    let cal = set.calibration.as_ref().unwrap();
+    assert_eq!(cal.segments.len(), 1);
+    assert_eq!(cal.residual_mm.len(), 16);
+    assert!(
+        cal.residual_mm.values().all(|r| *r < 20.0),
+        "{:?}",
+        cal.residual_mm
+    );
+    // Reused: the fit starts from the subject's β and its prior pulls there.
+    let opts = FitOptions {
+        marker_set: Some(subject.display().to_string()),
+        ..markers_only()
+    };
+    let fit = fit_first(&fixture("sample_capture"), &opts).unwrap();
+    let d: f32 = fit
+        .beta
+        .iter()
+        .zip(beta)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f32>()
+        .sqrt();
+    eprintln!("β moved {d:.3} from the subject's");
+    assert!(d < 0.1, "β moved {d} from the subject's");
+    bin()
+        .args(["-q", "fit", "--no-scans", "--subject"])
+        .arg(&subject)
+        .arg(fixture("sample_capture"))
+        .arg("-o")
+        .arg(dir.path().join("fit"))
+        .assert()
+        .success();
+    // A marker set without β is not a subject file.
+    bin()
+        .args(["fit", "--subject"])
+        .arg(fixture("../models/body/markers/qualisys16.toml"))
+        .arg(fixture("sample_capture"))
+        .arg("-o")
+        .arg(dir.path().join("no"))
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains("not a subject file"));
+    // Three usable markers: refused, saying so.
+    let few = tempfile::tempdir().unwrap();
+    let names = [
+        "HEAD", "C7", "STRN", "SACR", "LSHO", "RSHO", "LWRI", "RWRI", "LASI", "RASI", "LKNE",
+        "RKNE", "LANK",
+    ];
+    let map: Vec<String> = names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| format!("{n} = \"PT{i:02}\""))
+        .collect();
+    sample_with(few.path(), &format!("label_map = {{ {} }}", map.join(", ")));
+    bin()
+        .args(["subject", "--no-attach"])
+        .arg(few.path())
+        .arg("-o")
+        .arg(few.path().join("s.toml"))
+        .assert()
+        .code(2)
+        .stderr(
+            predicates::str::contains("3 usable markers")
+                .and(predicates::str::contains("at least 4")),
+        );
+    assert!(!few.path().join("s.toml").exists());
+}
+
+#[test]
+fn markers_fitted_fills_the_labels_of_the_set_the_input_lacks() {
+    let dir = tempfile::tempdir().unwrap();
+    sample_with(dir.path(), "");
+    let opts = FitOptions {
+        exclude_markers: vec!["RTOE".into()],
+        ..markers_only()
+    };
+    let fit = fit_first(dir.path(), &opts).unwrap();
+    assert!(fit.marker_set.as_ref().unwrap().index_of("RTOE").is_none());
+    let cap = Capture::load(dir.path(), &CaptureOptions::default()).unwrap();
+    let model = BodyModel::shipped().unwrap();
+    let fm = complete4d::report::markers_fitted::fitted_markers(&fit, &cap, &model).unwrap();
+    assert_eq!(fm.labels.len(), 16);
+    assert!(fm.labels.iter().any(|l| l == "RTOE"));
 }

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use crate::body::landmarks::{LANDMARKS, Landmark, Side, place};
 use crate::body::markers::{Marker, MarkerSet, shipped_marker_sets};
-use crate::body::model::BodyModel;
+use crate::body::model::{BodyModel, NUM_BETAS};
 use crate::error::BodyError;
 
 /// Where a marker's body point comes from.
@@ -46,6 +46,10 @@ pub struct LabelMatch {
     pub unknown: Vec<(usize, String)>,
     /// The set used for exact labels (given, or the best shipped one), if any.
     pub set_name: Option<String>,
+    /// That set's subject shape, when it is a subject calibration.
+    pub beta: Option<[f32; NUM_BETAS]>,
+    /// That set's markers whose labels are not among the labels given.
+    pub absent: Vec<Marker>,
 }
 
 /// A label in lower case, letters and digits only.
@@ -126,6 +130,8 @@ pub fn match_labels(
         sources: Vec::new(),
         unknown: Vec::new(),
         set_name: set.as_ref().map(|s| s.name.clone()),
+        beta: set.as_ref().and_then(|s| s.beta),
+        absent: Vec::new(),
     };
     let mut taken: Vec<(&'static str, Side)> = Vec::new();
     for (i, l) in labels.iter().enumerate() {
@@ -150,6 +156,20 @@ pub fn match_labels(
             _ => out.unknown.push((i, l.clone())),
         }
     }
+    // The set's markers the labels lack, unless another label named their landmark.
+    out.absent = set
+        .as_ref()
+        .map(|s| {
+            s.markers
+                .iter()
+                .filter(|m| {
+                    !labels.contains(&m.label)
+                        && lookup(&m.label).is_none_or(|(lm, sd)| !taken.contains(&(lm.code, sd)))
+                })
+                .cloned()
+                .collect()
+        })
+        .unwrap_or_default();
     Ok(out)
 }
 

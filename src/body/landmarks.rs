@@ -299,11 +299,7 @@ mod tests {
     use crate::body::model::BodyModel;
 
     fn rest_of(m: &Marker, model: &BodyModel) -> Vec3 {
-        let set = MarkerSet {
-            name: "t".into(),
-            description: String::new(),
-            markers: vec![m.clone()],
-        };
+        let set = MarkerSet::new("t", "", vec![m.clone()]);
         Vec3::from(set.rest_positions(&model.v_template)[0])
     }
 

@@ -11,7 +11,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::body::model::{NUM_JOINTS, Skeleton, SkinWeights, skin};
+use crate::body::model::{NUM_BETAS, NUM_JOINTS, Skeleton, SkinWeights, skin};
 use crate::capture::calib::toml_msg;
 use crate::error::BodyError;
 use crate::math::Vec3;
@@ -42,9 +42,48 @@ pub struct MarkerSet {
     /// What it is.
     #[serde(default)]
     pub description: String,
+    /// A subject's shape, when the set is a subject calibration (`complete4d subject`): fits
+    /// with this set start from it and their shape prior pulls toward it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beta: Option<[f32; NUM_BETAS]>,
+    /// What a subject calibration used and how well it fitted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<CalibrationRecord>,
     /// Markers, in file order.
     #[serde(rename = "marker")]
     pub markers: Vec<Marker>,
+}
+
+/// What a subject calibration used and its residuals.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationRecord {
+    /// The segments fitted (`capture: name start-end s`).
+    pub segments: Vec<String>,
+    /// Placement prior weight.
+    pub placement: f64,
+    /// Mean residual per label over the segments (mm).
+    pub residual_mm: std::collections::BTreeMap<String, f64>,
+    /// Labels of the captures that are not in the set (not mapped, not attached: see the log).
+    #[serde(default)]
+    pub not_used: Vec<String>,
+}
+
+impl MarkerSet {
+    /// A set of `markers` without a subject shape.
+    pub fn new(
+        name: impl Into<String>,
+        description: impl Into<String>,
+        markers: Vec<Marker>,
+    ) -> Self {
+        Self {
+            name: name.into(),
+            description: description.into(),
+            beta: None,
+            calibration: None,
+            markers,
+        }
+    }
 }
 
 const SHIPPED: [(&str, &str); 4] = [
@@ -112,6 +151,15 @@ impl MarkerSet {
             toml::from_str(text).map_err(|e| BodyError::format(path, "", toml_msg(&e)))?;
         if set.markers.is_empty() {
             return Err(BodyError::format(path, "", "no [[marker]] entries"));
+        }
+        if let Some(b) = set.beta
+            && let Some(k) = b.iter().position(|x| !(x.is_finite() && x.abs() <= 10.0))
+        {
+            return Err(BodyError::format(
+                path,
+                format!("beta[{k}]"),
+                format!("{}: must be finite and within ±10", b[k]),
+            ));
         }
         for (i, m) in set.markers.iter().enumerate() {
             let place = format!("marker {i} ({})", m.label);

@@ -12,6 +12,7 @@ pub mod align;
 pub mod calib;
 pub mod cycles;
 pub mod events;
+pub mod marker_cycles;
 pub mod resample;
 pub mod segments;
 

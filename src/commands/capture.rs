@@ -129,8 +129,28 @@ pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
         observe_first_s: a.observe_first,
         seed: a.seed,
     };
+    let marker_set = match &a.subject {
+        Some(p) => {
+            let model = complete4d::body::BodyModel::shipped()?;
+            let s = complete4d::body::MarkerSet::resolve(
+                &p.display().to_string(),
+                std::path::Path::new("."),
+                model.num_vertices(),
+            )
+            .context("--subject")?;
+            if s.beta.is_none() {
+                return Err(UsageError(format!(
+                    "{}: a marker set without beta, not a subject file (use --marker-set)",
+                    p.display()
+                )))
+                .context("--subject");
+            }
+            Some(p.display().to_string())
+        }
+        None => a.marker_set,
+    };
     let base = FitOptions {
-        marker_set: a.marker_set,
+        marker_set,
         attach: !a.no_attach,
         seed: a.seed,
         ..Default::default()
@@ -222,5 +242,57 @@ pub fn batch(a: cli::BatchArgs, quiet: bool) -> anyhow::Result<()> {
             summary.entries.len()
         );
     }
+    Ok(())
+}
+
+pub fn subject(a: cli::SubjectArgs) -> anyhow::Result<()> {
+    use complete4d::capture::Segment;
+    use complete4d::fit::subject::{SubjectJob, calibrate};
+    let segments = a
+        .segment
+        .iter()
+        .enumerate()
+        .map(|(k, s)| Segment::parse_cli(s, k + 1))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(UsageError)
+        .context("--segment")?;
+    let base = FitOptions {
+        marker_set: a.marker_set,
+        attach: !a.no_attach,
+        seed: a.seed,
+        ..Default::default()
+    };
+    let name = a.name.clone().unwrap_or_else(|| {
+        a.out
+            .file_stem()
+            .map_or("subject".into(), |s| s.to_string_lossy().into_owned())
+    });
+    let job = SubjectJob {
+        captures: a.captures,
+        segments,
+        cycles: a.cycles,
+        options: tuned(&a.tuning, base)?,
+        name,
+    };
+    let device = complete4d::backend::autodiff_device();
+    let decoder = complete4d::decoder::load::load_or_shipped(a.decoder.as_deref(), &device)?;
+    let model = complete4d::body::BodyModel::shipped()?;
+    let mut warnings = complete4d::warnings::Warnings::new();
+    let set = calibrate(&job, &decoder, &model, &mut warnings)?;
+    let header = format!(
+        "Subject calibration written by complete4d subject: a marker set with the subject's\nshape (beta). Reuse: complete4d fit CAPTURE --subject {}",
+        a.out.display()
+    );
+    complete4d::io::atomic::write_bytes_atomic(&a.out, set.to_toml(&header)?.as_bytes())?;
+    let cal = set.calibration.as_ref();
+    let res: Vec<f64> = cal.map_or(Vec::new(), |c| c.residual_mm.values().copied().collect());
+    println!(
+        "subject {}: {} markers from {} segments, mean residual {:.1} mm -> {}",
+        set.name,
+        set.markers.len(),
+        cal.map_or(0, |c| c.segments.len()),
+        res.iter().sum::<f64>() / res.len().max(1) as f64,
+        a.out.display()
+    );
     Ok(())
 }

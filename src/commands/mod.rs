@@ -25,6 +25,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Body(a) => capture::body(a),
         Command::Synth(a) => capture::synth(a),
         Command::Fit(a) => capture::fit(a, quiet),
+        Command::Subject(a) => capture::subject(a),
         Command::Batch(a) => capture::batch(a, quiet),
         Command::Eval(c) => eval::eval(c, quiet),
         Command::Train(a) => model::train(a, quiet),

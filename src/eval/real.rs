@@ -8,17 +8,19 @@
 //!   placement estimated; residual of all markers used (mm);
 //! - (c) marker hold-out: the next cycle with every fourth label of the calibrated set left out
 //!   of the fit, once with the markers as the set, dictionary and attachment place them (rule)
-//!   and once as calibrated on the first cycle; error of the held-out markers (mm).
+//!   and once as calibrated on the first cycle (its placement and β); error of the held-out
+//!   markers (mm);
+//! - (b) temporal hold-out: the next cycle with the calibrated markers observed at 20 and at 5 of
+//!   the 100 slots; error of every marker at every slot (mm).
 
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use crate::body::labels::lookup;
-use crate::body::landmarks::Side;
 use crate::body::markers::MarkerSet;
 use crate::body::model::BodyModel;
-use crate::capture::{Capture, CaptureOptions, Segment};
+pub use crate::capture::marker_cycles::{cycle_from_markers, cycles_from_markers};
+use crate::capture::{Capture, CaptureOptions};
 use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
 use crate::fit::subject::calibrated_set;
@@ -26,6 +28,9 @@ use crate::fit::{FitOptions, SegmentFit, fit_segment};
 use crate::io::atomic::write_bytes_atomic;
 use crate::motion::chi::NUM_SLOTS;
 use crate::warnings::Warnings;
+
+/// Observed slots of the temporal hold-out (b).
+pub const TEMPORAL_SLOTS: [usize; 2] = [20, 5];
 
 /// Placement prior of the calibration cycle, when the options give none.
 pub const CALIBRATION_PLACEMENT: f64 = 0.05;
@@ -61,95 +66,13 @@ pub struct RealResult {
     pub held_out_calibrated_mm: f64,
     /// Mean residual of the used markers on the test cycle, calibrated (mm).
     pub test_residual_mm: f64,
-    /// Wall time of the three fits (s).
+    /// (b) Temporal hold-out on the test cycle, calibrated markers observed at 20 of the 100
+    /// slots: mean error of all the markers at every slot (mm).
+    pub temporal_20_mm: f64,
+    /// (b) The same from 5 slots (mm).
+    pub temporal_5_mm: f64,
+    /// Wall time of the fits (s).
     pub seconds: f64,
-}
-
-/// The left foot's marker column to cut gait cycles with: a left heel, ankle, fifth or second
-/// metatarsal label (dictionary), else Biogesta's `CG`/`PG`.
-fn left_foot_marker(labels: &[String]) -> Option<usize> {
-    for code in ["HEE", "ANK", "MT5", "TOE"] {
-        if let Some(j) = labels
-            .iter()
-            .position(|l| lookup(l).is_some_and(|(lm, s)| lm.code == code && s == Side::Left))
-        {
-            return Some(j);
-        }
-    }
-    ["CG", "PG"]
-        .iter()
-        .find_map(|l| labels.iter().position(|x| x == l))
-}
-
-/// Cuts the left-foot gait cycles from the markers: between consecutive stance onsets 0.6–2 s
-/// apart, in time order.
-///
-/// # Errors
-/// No left foot marker, or no two stance onsets 0.6–2 s apart.
-pub fn cycles_from_markers(cap: &Capture) -> Result<Vec<Segment>, Error> {
-    let m = cap
-        .markers
-        .as_ref()
-        .ok_or_else(|| CaptureError::format(&cap.root, "", "no markers"))?;
-    let j = left_foot_marker(&m.labels).ok_or_else(|| {
-        CaptureError::format(
-            &cap.root,
-            "",
-            "no left foot marker (heel, ankle or metatarsal label) to cut gait cycles",
-        )
-    })?;
-    let n = m.data.num_frames;
-    let dt = 1.0 / m.data.rate_hz;
-    let half = ((0.04 / dt).round() as usize).max(1);
-    let speed: Vec<Option<f64>> = (0..n)
-        .map(|f| {
-            let (a, b) = (f.checked_sub(half)?, (f + half < n).then_some(f + half)?);
-            let (p, q) = (m.position(a, j)?, m.position(b, j)?);
-            let d = ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt() as f64;
-            Some(d / ((b - a) as f64 * dt))
-        })
-        .collect();
-    let mut onsets = Vec::new();
-    let mut moving = false;
-    for (f, s) in speed.iter().enumerate() {
-        match s {
-            Some(v) if *v > 0.8 => moving = true,
-            Some(v) if *v < 0.3 && moving => {
-                onsets.push(m.time_s(f));
-                moving = false;
-            }
-            _ => {}
-        }
-    }
-    let cycles: Vec<Segment> = onsets
-        .windows(2)
-        .filter(|w| (0.6..2.0).contains(&(w[1] - w[0])))
-        .enumerate()
-        .map(|(i, w)| {
-            Segment::new(&format!("cycle{}", i + 1), w[0], w[1])
-                .map_err(|e| CaptureError::format(&cap.root, "gait cycle", e).into())
-        })
-        .collect::<Result<_, Error>>()?;
-    if cycles.is_empty() {
-        return Err(CaptureError::format(
-            &cap.root,
-            "",
-            format!(
-                "no two left-foot stance onsets 0.6-2 s apart (found {})",
-                onsets.len()
-            ),
-        )
-        .into());
-    }
-    Ok(cycles)
-}
-
-/// Cuts one left-foot gait cycle from the markers (the first of [`cycles_from_markers`]).
-///
-/// # Errors
-/// As [`cycles_from_markers`].
-pub fn cycle_from_markers(cap: &Capture) -> Result<Segment, Error> {
-    Ok(cycles_from_markers(cap)?.remove(0))
 }
 
 /// Where a trial's C3D comes from.
@@ -348,21 +271,32 @@ pub fn run_trial(
         o.attach = false;
         o.exclude_markers = held.clone();
         let fit = fit_segment(&cap, &test_seg, &o, decoder, &model, &mut w)?;
-        let held_set = MarkerSet {
-            name: set.name.clone(),
-            description: String::new(),
-            markers: set
-                .markers
+        let held_set = MarkerSet::new(
+            set.name.clone(),
+            "",
+            set.markers
                 .iter()
                 .filter(|m| held.contains(&m.label))
                 .cloned()
                 .collect(),
-        };
+        );
         let used_set = fit.marker_set.clone().ok_or_else(no_markers)?;
         results.push((
             marker_error(&fit, &held_set, &cap, &model).0,
             marker_error(&fit, &used_set, &cap, &model).0,
         ));
+    }
+    // (b) Test cycle from K slots, calibrated markers: error of every marker at every slot.
+    let cal_path = work.join("calibrated.toml");
+    let mut temporal = Vec::new();
+    for k in TEMPORAL_SLOTS {
+        let mut o = base.clone();
+        o.selection.scans = false;
+        o.selection.frames = Some(k);
+        o.marker_set = Some(cal_path.display().to_string());
+        o.attach = false;
+        let fit = fit_segment(&cap, &test_seg, &o, decoder, &model, &mut w)?;
+        temporal.push(marker_error(&fit, &calibrated, &cap, &model).0);
     }
     let seconds = t0.elapsed().as_secs_f64();
     let labels = cap
@@ -383,6 +317,8 @@ pub fn run_trial(
         held_out_rule_mm: results[0].0,
         held_out_calibrated_mm: results[1].0,
         test_residual_mm: results[1].1,
+        temporal_20_mm: temporal[0],
+        temporal_5_mm: temporal[1],
         seconds,
     })
 }
@@ -413,7 +349,7 @@ pub fn run_all(
 pub fn table(rows: &[(RealTrial, Result<RealResult, String>)]) -> String {
     use std::fmt::Write as _;
     let mut s = format!(
-        "{:<40} {:<12} {:>6} {:>6} {:>5} {:>8} {:>5} {:>9} {:>9} {:>8} {:>7}\n",
+        "{:<40} {:<12} {:>6} {:>6} {:>5} {:>8} {:>5} {:>9} {:>9} {:>8} {:>7} {:>7} {:>7}\n",
         "trial",
         "labels via",
         "labels",
@@ -424,13 +360,15 @@ pub fn table(rows: &[(RealTrial, Result<RealResult, String>)]) -> String {
         "(c) rule",
         "(c) cal.",
         "test mm",
+        "(b) 20",
+        "(b) 5",
         "time s"
     );
     for (t, r) in rows {
         let _ = match r {
             Ok(r) => writeln!(
                 s,
-                "{:<40} {:<12} {:>6} {:>6} {:>5} {:>8.1} {:>5} {:>9.1} {:>9.1} {:>8.1} {:>7.1}{}",
+                "{:<40} {:<12} {:>6} {:>6} {:>5} {:>8.1} {:>5} {:>9.1} {:>9.1} {:>8.1} {:>7.1} {:>7.1} {:>7.1}{}",
                 t.name(),
                 r.marker_set,
                 r.labels,
@@ -441,6 +379,8 @@ pub fn table(rows: &[(RealTrial, Result<RealResult, String>)]) -> String {
                 r.held_out_rule_mm,
                 r.held_out_calibrated_mm,
                 r.test_residual_mm,
+                r.temporal_20_mm,
+                r.temporal_5_mm,
                 r.seconds,
                 if r.test_is_other_cycle {
                     ""
@@ -458,11 +398,13 @@ pub fn table(rows: &[(RealTrial, Result<RealResult, String>)]) -> String {
     };
     let _ = writeln!(
         s,
-        "median over {} trials: (a) {:.1} mm, (c) rule {:.1} mm, (c) calibrated {:.1} mm",
+        "median over {} trials: (a) {:.1} mm, (c) rule {:.1} mm, (c) calibrated {:.1} mm, (b) 20 slots {:.1} mm, 5 slots {:.1} mm",
         ok.len(),
         med(&|r| r.calibration_residual_mm),
         med(&|r| r.held_out_rule_mm),
-        med(&|r| r.held_out_calibrated_mm)
+        med(&|r| r.held_out_calibrated_mm),
+        med(&|r| r.temporal_20_mm),
+        med(&|r| r.temporal_5_mm)
     );
     s
 }

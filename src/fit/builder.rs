@@ -2,6 +2,7 @@
 //! decoder, marker model and observations, slot times, the up rotation), and the objective of one
 //! stage, alignment, weighting and layout built from them.
 
+use crate::body::model::NUM_BETAS;
 use burn::tensor::Device;
 
 use crate::body::marker_points::MarkerPoints;
@@ -35,6 +36,8 @@ pub struct ObjectiveBuilder {
     pub robust_m: f32,
     /// Placement prior weight relative to the balanced marker weight, when estimated.
     pub placement_ratio: Option<f64>,
+    /// Mean of the shape prior and the starts' shape (a subject's β, else zero).
+    pub beta_mean: [f64; NUM_BETAS],
 }
 
 impl ObjectiveBuilder {
@@ -77,6 +80,7 @@ impl ObjectiveBuilder {
             refresh_always: false,
             free: None,
             placement,
+            beta_mean: self.beta_mean,
         }
     }
 }

@@ -28,6 +28,9 @@ pub struct MatchedMarkers {
     pub sources: Vec<Source>,
     /// Columns of the labels no set or dictionary knows.
     pub unknown: Vec<usize>,
+    /// The set's markers whose labels the data lacks (or the options exclude): written to
+    /// `markers_fitted.c3d` too.
+    pub absent: Vec<Marker>,
 }
 
 impl MatchedMarkers {
@@ -45,9 +48,8 @@ impl MatchedMarkers {
         let added: Vec<usize> = more.iter().map(|r| r.0).collect();
         Self {
             set: MarkerSet {
-                name: self.set.name.clone(),
-                description: self.set.description.clone(),
                 markers: rows.iter().map(|r| r.1.clone()).collect(),
+                ..self.set.clone()
             },
             obs_index: rows.iter().map(|r| r.0).collect(),
             sources: rows.into_iter().map(|r| r.2).collect(),
@@ -57,6 +59,7 @@ impl MatchedMarkers {
                 .copied()
                 .filter(|c| !added.contains(c))
                 .collect(),
+            absent: self.absent.clone(),
         }
     }
 }
@@ -138,11 +141,14 @@ pub fn match_markers(
         set: MarkerSet {
             name: set_name,
             description: String::new(),
+            beta: m.beta,
+            calibration: None,
             markers: m.markers,
         },
         obs_index: m.index.iter().map(|&i| columns[i]).collect(),
         sources: m.sources,
         unknown: if opts.attach { unknown } else { Vec::new() },
+        absent: m.absent,
     }))
 }
 

@@ -56,7 +56,12 @@ impl LossTerm for Priors {
         _st: &mut EvalState,
         terms: &mut Terms,
     ) -> Result<Option<Tensor<1>>, FitError> {
-        let b2 = (f.beta.clone() * f.beta.clone()).sum();
+        let mean: Vec<f32> = obj.beta_mean.iter().map(|b| *b as f32).collect();
+        let n = mean.len();
+        let db = f.beta.clone()
+            - Tensor::<1>::from_data(TensorData::new(mean, [n]), &obj.device)
+                .reshape(f.beta.dims());
+        let b2 = (db.clone() * db).sum();
         terms.beta2 = scalar(b2.clone())?;
         let mut total = b2.mul_scalar(obj.weights.prior_beta as f32);
         match (obj.layout.motion, &obj.free) {

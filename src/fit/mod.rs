@@ -46,7 +46,7 @@ use std::time::Instant;
 use burn::tensor::{Tensor, TensorData};
 
 use crate::body::marker_points::MarkerPoints;
-use crate::body::model::BodyModel;
+use crate::body::model::{BodyModel, NUM_BETAS};
 use crate::body::skin_grad::ShapeBasis;
 use crate::capture::align::{initial_alignments, up_rotation};
 use crate::capture::resample::SlotData;
@@ -234,6 +234,10 @@ pub fn fit_segment(
     Ok(fit)
 }
 
+/// How much stronger the shape prior is when the marker set carries the subject's β (its mean):
+/// the calibrated shape is all but held (MoSh keeps it fixed after calibration).
+pub const SUBJECT_BETA_FACTOR: f64 = 10_000.0;
+
 /// Rounds of attaching unknown labels (each followed by a fit).
 const ATTACH_ROUNDS: usize = 2;
 
@@ -252,6 +256,18 @@ fn fit_matched(
     warnings: &mut Warnings,
 ) -> Result<SegmentFit, Error> {
     let t_prep = Instant::now();
+    // A subject's known shape: its prior is SUBJECT_BETA_FACTOR times stronger.
+    let subject_opts;
+    let opts = match matched.as_ref().and_then(|m| m.set.beta) {
+        Some(_) => {
+            subject_opts = FitOptions {
+                prior_beta: opts.prior_beta * SUBJECT_BETA_FACTOR,
+                ..opts.clone()
+            };
+            &subject_opts
+        }
+        None => opts,
+    };
     let device = decoder.basis().device();
     let have_dense = data.point_count() > 0;
     let have_markers = matched.is_some();
@@ -268,6 +284,10 @@ fn fit_matched(
         up,
         robust_m: opts.robust_m,
         placement_ratio: opts.placement.filter(|r| *r > 0.0),
+        beta_mean: matched
+            .as_ref()
+            .and_then(|m| m.set.beta)
+            .map_or([0.0; NUM_BETAS], |b| b.map(f64::from)),
     };
     let seconds_prepare = seconds_before + t_prep.elapsed().as_secs_f64();
     let t_opt = Instant::now();
@@ -388,6 +408,10 @@ fn fit_matched(
         markers_used: matched.as_ref().map(|m| m.set.labels()).unwrap_or_default(),
         slots_with_scans: data.scans.iter().filter(|s| s.is_some()).count(),
         slots_with_markers: data.markers.iter().filter(|m| m.is_some()).count(),
+        absent_markers: matched
+            .as_ref()
+            .map(|m| m.absent.clone())
+            .unwrap_or_default(),
         marker_sources: matched
             .as_ref()
             .map(|m| m.sources.iter().map(ToString::to_string).collect())

@@ -95,6 +95,8 @@ pub struct Objective {
     /// Weight of the placement prior (the mean squared displacement, m²), when the layout has a
     /// placement block.
     pub placement: Option<f64>,
+    /// Mean of the shape prior ‖β − β̄‖² (a subject's shape, else zero).
+    pub beta_mean: [f64; NUM_BETAS],
 }
 
 /// Mutable evaluation state of one run.

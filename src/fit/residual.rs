@@ -110,8 +110,13 @@ pub fn motion_side(
     }
     terms.smooth = smooth * ls / n_acc + anchor_w * la / n;
     // Shape prior.
-    terms.beta2 = beta.iter().map(|b| b * b).sum();
-    let g_beta = beta
+    let db: Vec<f64> = beta
+        .iter()
+        .zip(&obj.beta_mean)
+        .map(|(b, m)| b - m)
+        .collect();
+    terms.beta2 = db.iter().map(|b| b * b).sum();
+    let g_beta = db
         .iter()
         .map(|b| obj.weights.prior_beta * 2.0 * b)
         .collect();

@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use crate::body::markers::MarkerSet;
+use crate::body::markers::{Marker, MarkerSet};
 use crate::body::model::{BodyModel, SkinWeights, forward_kinematics, skin};
 use crate::capture::Segment;
 use crate::capture::align::Alignment;
@@ -54,6 +54,9 @@ pub struct SegmentFit {
     pub marker_set: Option<MarkerSet>,
     /// Where each marker of `marker_set` comes from (set, dictionary, attached).
     pub marker_sources: Vec<String>,
+    /// Markers of the set whose labels the data lacks (as the set places them).
+    #[serde(skip)]
+    pub absent_markers: Vec<Marker>,
     /// Estimated placement displacement per marker of `marker_set` (m, rest frame); empty when
     /// the placement was not estimated.
     pub marker_offsets: Vec<[f32; 3]>,

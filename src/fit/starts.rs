@@ -98,7 +98,10 @@ pub fn rank_starts(
     for (ai, a) in alignments.iter().enumerate() {
         let obj = builder.objective(first, a, weights, layout);
         for z in codes {
-            let p = layout.start(z);
+            let mut p = layout.start(z);
+            for (x, b) in p[layout.beta_range()].iter_mut().zip(builder.beta_mean) {
+                *x = b;
+            }
             let mut st = EvalState::refreshing();
             let (cost, _, _) = obj.evaluate(&p, &mut st)?;
             starts.push(Start {

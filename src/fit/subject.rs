@@ -1,59 +1,110 @@
-//! A subject's calibrated markers: each marker of a fit moved by its estimated placement
-//! displacement and put back on the surface of the fitted shape's rest mesh (the nearest point of
-//! the surface the marker's body part skins, and the distance along its normal). The result is a
-//! marker set in the shipped format, reused by later fits of the same subject (`--marker-set`).
+//! A subject's calibration (`complete4d subject`): β and each marker's place on the body,
+//! estimated from one or more segments of the subject (the placement stage, unknown labels
+//! attached), and written as a marker set in the shipped format with the subject's shape
+//! (`beta`) and a `[calibration]` record (segments, placement prior, residual per label). Later
+//! fits of the subject reuse it with `--marker-set` / `--subject`: its markers as placed, its β as
+//! the start and the mean of the shape prior.
+//!
+//! Several segments are combined by averaging: β over the segments, each label's calibrated rest
+//! position over the segments that used it, put back on the mean shape's surface.
 
-use crate::body::markers::{Marker, MarkerSet};
-use crate::body::model::{BodyModel, NUM_JOINTS};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use crate::body::markers::{CalibrationRecord, Marker, MarkerSet};
+use crate::body::model::{BodyModel, NUM_BETAS, NUM_JOINTS};
 use crate::body::surface::closest_point;
-use crate::fit::SegmentFit;
+use crate::capture::marker_cycles::cycles_from_markers;
+use crate::capture::{Capture, CaptureOptions, Segment};
+use crate::decoder::model::Cvae;
+use crate::error::{CaptureError, Error};
+use crate::fit::{FitOptions, Rendered, SegmentFit, fit_segment};
 use crate::math::Vec3;
+use crate::warnings::Warnings;
 
-/// The fit's markers at their calibrated places (`None` without markers). Offsets are kept inside
-/// the marker-set bounds (−5 to 300 mm).
+/// Placement prior of a calibration, when the options give none.
+pub const DEFAULT_PLACEMENT: f64 = 0.05;
+/// Fewest markers a calibration accepts per segment.
+pub const MIN_MARKERS: usize = 4;
+
+/// A rest point put on the surface the `joint` skins (else anywhere): the marker geometry.
+fn on_surface(
+    r: Vec3,
+    joint: usize,
+    rest: &[[f32; 3]],
+    model: &BodyModel,
+    dense: &[f32],
+    m: &Marker,
+) -> Marker {
+    let skinned = |f: usize| {
+        model.faces[f]
+            .iter()
+            .map(|v| dense[*v as usize * NUM_JOINTS + joint])
+            .sum::<f32>()
+            >= 1.5
+    };
+    match closest_point(rest, &model.faces, &r, skinned)
+        .or_else(|| closest_point(rest, &model.faces, &r, |_| true))
+    {
+        Some(s) => Marker {
+            label: m.label.clone(),
+            landmark: m.landmark.clone(),
+            vertices: s.vertices,
+            weights: s.weights,
+            offset_m: (r - s.point).dot(&s.normal).clamp(-0.05, 0.3),
+        },
+        None => m.clone(),
+    }
+}
+
+/// The dominant joint of each marker of `set`.
+fn dominant_joints(set: &MarkerSet, model: &BodyModel) -> Vec<usize> {
+    let skin = set
+        .skin_weights(&model.weights, model.num_vertices())
+        .to_dense(set.markers.len());
+    (0..set.markers.len())
+        .map(|i| {
+            let w = &skin[i * NUM_JOINTS..(i + 1) * NUM_JOINTS];
+            (0..NUM_JOINTS)
+                .max_by(|a, b| w[*a].total_cmp(&w[*b]))
+                .unwrap_or(0)
+        })
+        .collect()
+}
+
+/// Each marker's calibrated rest position under the fit's shape (its set's place moved by the
+/// estimated displacement).
+fn calibrated_rest(fit: &SegmentFit, model: &BodyModel) -> Vec<Vec3> {
+    let Some(set) = fit.marker_set.as_ref() else {
+        return Vec::new();
+    };
+    let (rest, _) = model.rest(&fit.beta);
+    set.rest_positions(&rest)
+        .into_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let d = fit.marker_offsets.get(i).copied().unwrap_or([0.0; 3]);
+            Vec3::from(p) + Vec3::from(d)
+        })
+        .collect()
+}
+
+/// The fit's markers at their calibrated places, with the fit's β (`None` without markers).
+/// Offsets are kept inside the marker-set bounds (−50 to 300 mm).
 pub fn calibrated_set(fit: &SegmentFit, model: &BodyModel, name: &str) -> Option<MarkerSet> {
     let set = fit.marker_set.as_ref()?;
     let (rest, _) = model.rest(&fit.beta);
-    let placed = set.rest_positions(&rest);
-    let skin = set
-        .skin_weights(&model.weights, rest.len())
-        .to_dense(set.markers.len());
     let dense = model.weights.to_dense(rest.len());
-    let markers = set
-        .markers
-        .iter()
-        .enumerate()
-        .map(|(i, m)| {
-            let d = fit.marker_offsets.get(i).copied().unwrap_or([0.0; 3]);
-            let r = Vec3::from(placed[i]) + Vec3::from(d);
-            let w = &skin[i * NUM_JOINTS..(i + 1) * NUM_JOINTS];
-            let joint = (0..NUM_JOINTS)
-                .max_by(|a, b| w[*a].total_cmp(&w[*b]))
-                .unwrap_or(0);
-            let skinned = |f: usize| {
-                model.faces[f]
-                    .iter()
-                    .map(|v| dense[*v as usize * NUM_JOINTS + joint])
-                    .sum::<f32>()
-                    >= 1.5
-            };
-            let Some(s) = closest_point(&rest, &model.faces, &r, skinned)
-                .or_else(|| closest_point(&rest, &model.faces, &r, |_| true))
-            else {
-                return m.clone();
-            };
-            Marker {
-                label: m.label.clone(),
-                landmark: m.landmark.clone(),
-                vertices: s.vertices,
-                weights: s.weights,
-                offset_m: (r - s.point).dot(&s.normal).clamp(-0.05, 0.3),
-            }
-        })
+    let joints = dominant_joints(set, model);
+    let markers = calibrated_rest(fit, model)
+        .into_iter()
+        .zip(&set.markers)
+        .zip(joints)
+        .map(|((r, m), j)| on_surface(r, j, &rest, model, &dense, m))
         .collect();
-    Some(MarkerSet {
-        name: name.to_string(),
-        description: format!(
+    let mut out = MarkerSet::new(
+        name,
+        format!(
             "{} markers calibrated on segment {} ({:.2}-{:.2} s)",
             set.markers.len(),
             fit.segment.name,
@@ -61,5 +112,155 @@ pub fn calibrated_set(fit: &SegmentFit, model: &BodyModel, name: &str) -> Option
             fit.segment.end_s
         ),
         markers,
-    })
+    );
+    out.beta = Some(fit.beta);
+    Some(out)
+}
+
+/// What to calibrate on.
+#[derive(Debug, Clone)]
+pub struct SubjectJob {
+    /// Captures of the subject (folders or bare C3D files).
+    pub captures: Vec<PathBuf>,
+    /// Segments to use in every capture; empty: the capture's segments, else its first gait
+    /// cycles from the markers.
+    pub segments: Vec<Segment>,
+    /// Gait cycles per capture when segments are found from the markers.
+    pub cycles: usize,
+    /// Fit options (markers only is forced; placement defaults to [`DEFAULT_PLACEMENT`]).
+    pub options: FitOptions,
+    /// Name of the subject (the set's name).
+    pub name: String,
+}
+
+/// Calibrates the subject: fits every segment with placement and attachment, and combines them.
+///
+/// # Errors
+/// Unreadable captures, no segment, a fit that fails, a segment with fewer than [`MIN_MARKERS`]
+/// usable markers.
+pub fn calibrate(
+    job: &SubjectJob,
+    decoder: &Cvae,
+    model: &BodyModel,
+    warnings: &mut Warnings,
+) -> Result<MarkerSet, Error> {
+    let mut opts = job.options.clone();
+    opts.selection.scans = false;
+    opts.selection.markers = true;
+    opts.placement = opts.placement.or(Some(DEFAULT_PLACEMENT));
+    let mut fits: Vec<(String, SegmentFit)> = Vec::new();
+    for path in &job.captures {
+        let cap = Capture::load(
+            path,
+            &CaptureOptions {
+                skip_scans: true,
+                ..Default::default()
+            },
+        )?;
+        let segments = if !job.segments.is_empty() {
+            job.segments.clone()
+        } else if !cap.segments.is_empty() {
+            cap.segments.clone()
+        } else {
+            let mut c = cycles_from_markers(&cap)?;
+            c.truncate(job.cycles.max(1));
+            c
+        };
+        for seg in &segments {
+            let fit = fit_segment(&cap, seg, &opts, decoder, model, warnings)?;
+            let used = fit.marker_set.as_ref().map_or(0, |s| s.markers.len());
+            if used < MIN_MARKERS {
+                return Err(CaptureError::format(
+                    path,
+                    format!("segment {}", seg.name),
+                    format!(
+                        "{used} usable markers ({}): a calibration needs at least {MIN_MARKERS}",
+                        fit.markers_used.join(", ")
+                    ),
+                )
+                .into());
+            }
+            fits.push((path.display().to_string(), fit));
+        }
+    }
+    if fits.is_empty() {
+        return Err(Error::Usage("no segment to calibrate on".into()));
+    }
+    // β: the mean over the segments; each label's rest position: the mean of its calibrated ones.
+    let n = fits.len() as f32;
+    let beta: [f32; NUM_BETAS] =
+        std::array::from_fn(|k| fits.iter().map(|(_, f)| f.beta[k]).sum::<f32>() / n);
+    let mut order: Vec<(Marker, usize)> = Vec::new();
+    let mut sums: BTreeMap<String, (Vec3, usize)> = BTreeMap::new();
+    let mut residual: BTreeMap<String, (f64, usize)> = BTreeMap::new();
+    let mut segments = Vec::new();
+    for (src, fit) in &fits {
+        let Some(set) = fit.marker_set.as_ref() else {
+            continue;
+        };
+        segments.push(format!(
+            "{src}: {} {:.3}-{:.3} s",
+            fit.segment.name, fit.segment.start_s, fit.segment.end_s
+        ));
+        let joints = dominant_joints(set, model);
+        for ((m, r), j) in set
+            .markers
+            .iter()
+            .zip(calibrated_rest(fit, model))
+            .zip(joints)
+        {
+            let e = sums.entry(m.label.clone()).or_insert((Vec3::zeros(), 0));
+            e.0 += r;
+            e.1 += 1;
+            if !order.iter().any(|(o, _)| o.label == m.label) {
+                order.push((m.clone(), j));
+            }
+        }
+        let rendered = Rendered {
+            meshes: Vec::new(),
+            markers: fit.render_markers(model),
+        };
+        for (l, v) in crate::report::fit::residuals(fit, &rendered).0 {
+            let e = residual.entry(l).or_insert((0.0, 0));
+            e.0 += v;
+            e.1 += 1;
+        }
+    }
+    let mut not_used: Vec<String> = fits
+        .iter()
+        .flat_map(|(_, f)| f.data.marker_labels.iter().cloned())
+        .filter(|l| !sums.contains_key(l))
+        .collect();
+    not_used.sort();
+    not_used.dedup();
+    let (rest, _) = model.rest(&beta);
+    let dense = model.weights.to_dense(rest.len());
+    let markers: Vec<Marker> = order
+        .iter()
+        .map(|(m, j)| {
+            let (s, c) = sums[&m.label];
+            on_surface(s / c as f32, *j, &rest, model, &dense, m)
+        })
+        .collect();
+    let mut set = MarkerSet::new(
+        job.name.clone(),
+        format!(
+            "subject {} calibrated on {} segments ({} markers)",
+            job.name,
+            segments.len(),
+            markers.len()
+        ),
+        markers,
+    );
+    set.beta = Some(beta);
+    set.calibration = Some(CalibrationRecord {
+        segments,
+        placement: opts.placement.unwrap_or(0.0),
+        residual_mm: residual
+            .into_iter()
+            .map(|(l, (s, c))| (l, (s / c as f64 * 10.0).round() / 10.0))
+            .collect(),
+        not_used,
+    });
+    Ok(set)
 }

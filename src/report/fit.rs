@@ -58,8 +58,70 @@ pub struct SegmentReport<'a> {
     pub marker_residual_mean_mm: Option<f64>,
     /// Scan-to-mesh distances per slot with a scan.
     pub scan_residuals: Vec<SlotResidual>,
+    /// Marker residuals per slot with observed markers.
+    pub marker_residuals_per_slot: Vec<SlotMarkerResidual>,
     /// Warnings of this segment.
     pub warnings: Vec<Warning>,
+}
+
+/// Marker residuals of one slot (mm).
+#[derive(Debug, Clone, Serialize)]
+pub struct SlotMarkerResidual {
+    /// Slot.
+    pub slot: usize,
+    /// Capture time of the slot (s).
+    pub time_s: f64,
+    /// Markers observed.
+    pub markers: usize,
+    /// Mean residual (mm).
+    pub mean_mm: f64,
+    /// Largest residual (mm) and its label.
+    pub max_mm: f64,
+    /// The label of the largest.
+    pub max_label: String,
+}
+
+/// The marker residuals per slot with observed markers.
+pub fn slot_marker_residuals(fit: &SegmentFit, rendered: &Rendered) -> Vec<SlotMarkerResidual> {
+    let Some(set) = &fit.marker_set else {
+        return Vec::new();
+    };
+    let cols: Vec<Option<usize>> = set
+        .markers
+        .iter()
+        .map(|m| fit.data.marker_labels.iter().position(|l| l == &m.label))
+        .collect();
+    let mut out = Vec::new();
+    for (k, row) in fit.data.markers.iter().enumerate() {
+        let (Some(row), Some(pos)) = (row, rendered.markers.get(k)) else {
+            continue;
+        };
+        let d: Vec<(f64, &str)> = cols
+            .iter()
+            .enumerate()
+            .filter_map(|(i, c)| {
+                let o = (*row.get((*c)?)?)?;
+                Some((dist(&o, &pos[i]) * 1000.0, set.markers[i].label.as_str()))
+            })
+            .collect();
+        if d.is_empty() {
+            continue;
+        }
+        let (max_mm, max_label) = d
+            .iter()
+            .copied()
+            .max_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap_or((0.0, ""));
+        out.push(SlotMarkerResidual {
+            slot: k,
+            time_s: fit.segment.start_s + fit.times_s[k] as f64,
+            markers: d.len(),
+            mean_mm: d.iter().map(|x| x.0).sum::<f64>() / d.len() as f64,
+            max_mm,
+            max_label: max_label.to_string(),
+        });
+    }
+    out
 }
 
 /// The headline residuals of a written segment.
@@ -224,6 +286,7 @@ pub fn write_segment(
                 marker_residuals_mm: markers,
                 marker_residual_mean_mm: mean,
                 scan_residuals: scans.clone(),
+                marker_residuals_per_slot: slot_marker_residuals(fit, rendered),
                 warnings: warnings.to_vec(),
             };
             let text = crate::error::to_json_pretty(&report, "report.json")?;

@@ -1,5 +1,5 @@
 //! `markers_fitted.c3d`: the fitted body's virtual markers for every label of the fit's marker
-//! set, at the input C3D's own frames over the segment, in the C3D's own (mocap) frame and
+//! set (the labels the input lacks included, as the set places them), at the input C3D's own frames over the segment, in the C3D's own (mocap) frame and
 //! clock, with no gaps — gap filling. Labels are the file's own spellings; the header's first
 //! frame is the file's frame number of the segment's first frame.
 
@@ -28,7 +28,10 @@ pub struct FittedMarkers {
 /// segment.
 pub fn fitted_markers(fit: &SegmentFit, cap: &Capture, model: &BodyModel) -> Option<FittedMarkers> {
     let tracks = cap.markers.as_ref()?;
-    let set = fit.marker_set.as_ref()?;
+    let used = fit.marker_set.as_ref()?;
+    let mut set = used.clone();
+    set.markers.extend(fit.absent_markers.iter().cloned());
+    let set = &set;
     let seg = &fit.segment;
     let eps = 1e-9;
     let inside: Vec<usize> = (0..tracks.data.num_frames)
