@@ -22,6 +22,23 @@ pub(super) fn strip_prefix(label: &str) -> &str {
 }
 
 /// Labels as stored, unique labels, and the kind of each of `num_points` points.
+/// A Plug-in Gait / BodyBuilder computed point: a segment axis point (`PELO`, `LFEA`, `RTIL`,
+/// `HEDP`: segment code + origin/anterior/lateral/proximal) or a joint centre (`LHJC`, `RKJC`).
+pub fn is_computed_point(label: &str) -> bool {
+    const SIDED: [&str; 9] = ["FE", "TI", "FO", "TO", "CL", "HU", "RA", "HN", "FI"];
+    const MID: [&str; 3] = ["PEL", "HED", "TRX"];
+    const JOINTS: [&str; 7] = ["HJC", "KJC", "AJC", "SJC", "EJC", "WJC", "TJC"];
+    let Some((body, axis)) = label.split_at_checked(label.len().saturating_sub(1)) else {
+        return false;
+    };
+    fn unsided(b: &str) -> Option<&str> {
+        b.strip_prefix('L').or_else(|| b.strip_prefix('R'))
+    }
+    let axis_point = matches!(axis, "O" | "A" | "L" | "P")
+        && (MID.contains(&body) || unsided(body).is_some_and(|b| SIDED.contains(&b)));
+    axis_point || unsided(label).is_some_and(|b| JOINTS.contains(&b))
+}
+
 pub(super) fn labels(
     params: &Params,
     labels_raw: &[String],
@@ -53,6 +70,16 @@ pub(super) fn labels(
             }
         }
     }
+    // Plug-in Gait / BodyBuilder outputs stored as plain points: segment axes and joint centres,
+    // when a file holds a set of them (three or more).
+    let computed: Vec<bool> = (0..num_points)
+        .map(|i| {
+            labels_raw
+                .get(i)
+                .is_some_and(|l| is_computed_point(strip_prefix(l)))
+        })
+        .collect();
+    let computed_set = computed.iter().filter(|c| **c).count() >= 3;
     let mut raw_labels = Vec::with_capacity(num_points);
     let mut labels = Vec::with_capacity(num_points);
     let mut kinds = Vec::with_capacity(num_points);
@@ -65,7 +92,7 @@ pub(super) fn labels(
             (format!("*{i}"), PointKind::Unlabelled)
         } else if stripped.starts_with('*') {
             (stripped.clone(), PointKind::Unlabelled)
-        } else if model_labels.contains(&stripped) {
+        } else if model_labels.contains(&stripped) || (computed_set && computed[i]) {
             (stripped.clone(), PointKind::ModelOutput)
         } else {
             (stripped.clone(), PointKind::Marker)
@@ -245,4 +272,19 @@ pub(super) fn metadata(
         .filter(|s| !s.is_empty())
         .collect();
     (manufacturer, software, subjects)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn segment_axes_and_joint_centres_are_computed_points() {
+        for l in ["PELO", "LFEA", "RTIL", "HEDP", "LTOO", "LHJC", "RKJC"] {
+            assert!(super::is_computed_point(l), "{l}");
+        }
+        for l in [
+            "LASI", "RTOE", "LFHD", "LTIB", "RTIAP", "C7", "PELVIS", "L", "",
+        ] {
+            assert!(!super::is_computed_point(l), "{l}");
+        }
+    }
 }
