@@ -109,18 +109,21 @@ pub fn synth(a: cli::SynthArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
-    use complete4d::capture::Segment;
-    use complete4d::capture::resample::DataSelection;
-    use complete4d::pipeline::{FitJob, run_fit};
-    let segments = a
-        .segment
+/// `--segment START_S:END_S` values as segments `seg_01`, `seg_02`, ….
+fn cli_segments(specs: &[String]) -> anyhow::Result<Vec<complete4d::capture::Segment>> {
+    specs
         .iter()
         .enumerate()
-        .map(|(k, s)| Segment::parse_cli(s, k + 1))
+        .map(|(k, s)| complete4d::capture::Segment::parse_cli(s, k + 1))
         .collect::<Result<Vec<_>, _>>()
         .map_err(UsageError)
-        .context("--segment")?;
+        .context("--segment")
+}
+
+pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
+    use complete4d::capture::resample::DataSelection;
+    use complete4d::pipeline::{FitJob, run_fit};
+    let segments = cli_segments(&a.segment)?;
     let selection = DataSelection {
         scans: !a.no_scans,
         markers: !a.no_markers,
@@ -246,16 +249,8 @@ pub fn batch(a: cli::BatchArgs, quiet: bool) -> anyhow::Result<()> {
 }
 
 pub fn subject(a: cli::SubjectArgs) -> anyhow::Result<()> {
-    use complete4d::capture::Segment;
     use complete4d::fit::subject::{SubjectJob, calibrate};
-    let segments = a
-        .segment
-        .iter()
-        .enumerate()
-        .map(|(k, s)| Segment::parse_cli(s, k + 1))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(UsageError)
-        .context("--segment")?;
+    let segments = cli_segments(&a.segment)?;
     let base = FitOptions {
         marker_set: a.marker_set,
         attach: !a.no_attach,

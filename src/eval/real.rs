@@ -5,19 +5,21 @@
 //! trial:
 //!
 //! - (a) calibration: the first cycle with every marker, unknown labels attached and the
-//!   placement estimated; residual of all markers used (mm);
+//!   placement estimated; residual of all markers used at every recorded frame (mm);
 //! - (c) marker hold-out: the next cycle with every fourth label of the calibrated set left out
 //!   of the fit, once with the markers as the set, dictionary and attachment place them (rule)
 //!   and once as calibrated on the first cycle (its placement and β); error of the held-out
 //!   markers (mm);
 //! - (b) temporal hold-out: the next cycle with the calibrated markers observed at 20 and at 5 of
-//!   the 100 slots; error of every marker at every slot (mm).
+//!   the 100 slots; error of every marker (mm).
+//!
+//! Errors are those of the fit's `markers_fitted.c3d` against the input at every recorded frame
+//! of the cycle.
 
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use crate::body::markers::MarkerSet;
 use crate::body::model::BodyModel;
 pub use crate::capture::marker_cycles::{cycle_from_markers, cycles_from_markers};
 use crate::capture::{Capture, CaptureOptions};
@@ -26,7 +28,7 @@ use crate::error::{CaptureError, Error};
 use crate::fit::subject::calibrated_set;
 use crate::fit::{FitOptions, SegmentFit, fit_segment};
 use crate::io::atomic::write_bytes_atomic;
-use crate::motion::chi::NUM_SLOTS;
+use crate::report::markers_fitted::fitted_markers;
 use crate::warnings::Warnings;
 
 /// Observed slots of the temporal hold-out (b).
@@ -67,7 +69,7 @@ pub struct RealResult {
     /// Mean residual of the used markers on the test cycle, calibrated (mm).
     pub test_residual_mm: f64,
     /// (b) Temporal hold-out on the test cycle, calibrated markers observed at 20 of the 100
-    /// slots: mean error of all the markers at every slot (mm).
+    /// slots: mean error of all the markers at every recorded frame (mm).
     pub temporal_20_mm: f64,
     /// (b) The same from 5 slots (mm).
     pub temporal_5_mm: f64,
@@ -153,40 +155,38 @@ pub fn shipped_trials() -> Vec<RealTrial> {
     ]
 }
 
-/// Mean distance (mm) of `set`'s model points under `fit` to the observations of the same labels
-/// at the capture frames nearest the slots, and the number of samples.
-fn marker_error(
+/// Mean distance (mm) of the fit's `markers_fitted.c3d` markers (the set's, placed as fitted) to
+/// the input's observations at every recorded frame of the segment, over the labels `keep`
+/// accepts.
+fn fitted_error(
     fit: &SegmentFit,
-    set: &MarkerSet,
     cap: &Capture,
     model: &BodyModel,
-) -> (f64, usize) {
-    let Some(mk) = cap.markers.as_ref() else {
-        return (f64::NAN, 0);
+    keep: impl Fn(&str) -> bool,
+) -> f64 {
+    let (Some(fm), Some(mk)) = (fitted_markers(fit, cap, model), cap.markers.as_ref()) else {
+        return f64::NAN;
     };
-    let pos = fit.marker_points(model, set, &[]);
-    let cols: Vec<Option<usize>> = set
-        .markers
+    let data = &mk.data;
+    let first = (fm.first_frame - data.first_frame) as usize;
+    let n = fm.labels.len();
+    let cols: Vec<Option<usize>> = fm
+        .labels
         .iter()
-        .map(|m| mk.labels.iter().position(|l| l == &m.label))
+        .map(|l| keep(l).then(|| data.index_of(l)).flatten())
         .collect();
     let (mut s, mut cnt) = (0.0f64, 0usize);
-    for k in 0..NUM_SLOTS {
-        let t = fit.segment.start_s + fit.times_s[k] as f64;
-        let f = ((t - mk.time_s(0)) * mk.data.rate_hz).round();
-        if f < 0.0 {
-            continue;
-        }
-        for (i, c) in cols.iter().enumerate() {
-            if let Some(o) = c.and_then(|j| mk.position(f as usize, j)) {
-                let p = pos[k][i];
+    for k in 0..fm.frames {
+        for (j, c) in cols.iter().enumerate() {
+            if let Some(o) = c.and_then(|i| data.position(first + k, i)) {
+                let p = fm.positions_m[k * n + j];
                 let d2 = (o[0] - p[0]).powi(2) + (o[1] - p[1]).powi(2) + (o[2] - p[2]).powi(2);
                 s += (d2 as f64).sqrt() * 1000.0;
                 cnt += 1;
             }
         }
     }
-    (if cnt > 0 { s / cnt as f64 } else { f64::NAN }, cnt)
+    if cnt > 0 { s / cnt as f64 } else { f64::NAN }
 }
 
 /// Runs the evaluation on one trial in the folder `work` (a capture folder is laid out there,
@@ -239,11 +239,7 @@ pub fn run_trial(
     let no_markers = || CaptureError::format(&cap.root, "", "no marker could be used");
     let rule = cal.marker_set.clone().ok_or_else(no_markers)?;
     let calibrated = calibrated_set(&cal, &model, "calibrated").ok_or_else(no_markers)?;
-    let rendered = crate::fit::Rendered {
-        meshes: Vec::new(),
-        markers: cal.render_markers(&model),
-    };
-    let (_, cal_residual, _) = crate::report::fit::residuals(&cal, &rendered);
+    let cal_residual = fitted_error(&cal, &cap, &model, |_| true);
     let attached = cal
         .marker_sources
         .iter()
@@ -271,22 +267,13 @@ pub fn run_trial(
         o.attach = false;
         o.exclude_markers = held.clone();
         let fit = fit_segment(&cap, &test_seg, &o, decoder, &model, &mut w)?;
-        let held_set = MarkerSet::new(
-            set.name.clone(),
-            "",
-            set.markers
-                .iter()
-                .filter(|m| held.contains(&m.label))
-                .cloned()
-                .collect(),
-        );
-        let used_set = fit.marker_set.clone().ok_or_else(no_markers)?;
+        let is_held = |l: &str| held.iter().any(|h| h == l);
         results.push((
-            marker_error(&fit, &held_set, &cap, &model).0,
-            marker_error(&fit, &used_set, &cap, &model).0,
+            fitted_error(&fit, &cap, &model, is_held),
+            fitted_error(&fit, &cap, &model, |l| !is_held(l)),
         ));
     }
-    // (b) Test cycle from K slots, calibrated markers: error of every marker at every slot.
+    // (b) Test cycle from K slots, calibrated markers: error of every marker at every frame.
     let cal_path = work.join("calibrated.toml");
     let mut temporal = Vec::new();
     for k in TEMPORAL_SLOTS {
@@ -296,7 +283,7 @@ pub fn run_trial(
         o.marker_set = Some(cal_path.display().to_string());
         o.attach = false;
         let fit = fit_segment(&cap, &test_seg, &o, decoder, &model, &mut w)?;
-        temporal.push(marker_error(&fit, &calibrated, &cap, &model).0);
+        temporal.push(fitted_error(&fit, &cap, &model, |_| true));
     }
     let seconds = t0.elapsed().as_secs_f64();
     let labels = cap
@@ -312,7 +299,7 @@ pub fn run_trial(
         test_is_other_cycle: test_seg.start_s != cal_seg.start_s,
         used: rule.markers.len(),
         attached,
-        calibration_residual_mm: cal_residual.unwrap_or(f64::NAN),
+        calibration_residual_mm: cal_residual,
         held_out: held.len(),
         held_out_rule_mm: results[0].0,
         held_out_calibrated_mm: results[1].0,
