@@ -1,12 +1,7 @@
 //! The priors: `λ_β ‖β‖²` always; `λ_z ‖z‖²` on a latent code; on the free χ of the refinement
 //! instead, the mean squared second difference over the slots (smoothness) and the mean squared
-//! distance to the prior fit's χ₀ (anchor); and the placement prior, when the placement is
-//! estimated: the mean over the markers of ρ(‖δ‖²) = c²‖δ‖² / (c² + ‖δ‖²), c =
-//! [`PLACEMENT_SCALE_M`] — quadratic for small displacements, bounded for the few markers a lab
-//! puts far from the set's rule.
-
-/// Scale of the robust placement prior (m).
-pub const PLACEMENT_SCALE_M: f64 = 0.02;
+//! distance to the prior fit's χ₀ (anchor); and the placement prior, the mean squared length of
+//! the marker displacements (m²), when the placement is estimated.
 
 use burn::tensor::{Device, Tensor, TensorData};
 
@@ -90,11 +85,7 @@ impl LossTerm for Priors {
         }
         if let (Some(dl), Some(w)) = (&f.delta, obj.placement) {
             let m = obj.layout.placed_markers.max(1);
-            let c2 = (PLACEMENT_SCALE_M * PLACEMENT_SCALE_M) as f32;
-            let s = (dl.clone() * dl.clone()).reshape([m, 3]).sum_dim(1);
-            let l = (s.clone().mul_scalar(c2) / s.add_scalar(c2))
-                .sum()
-                .div_scalar(m as f32);
+            let l = (dl.clone() * dl.clone()).sum().div_scalar(m as f32);
             terms.placement = scalar(l.clone())?;
             total = total + l.mul_scalar(w as f32);
         }

@@ -5,7 +5,6 @@
 //! the FD gradient test checks through the objective.
 
 use crate::fit::loss_priors::FreeChi;
-use crate::fit::loss_priors::PLACEMENT_SCALE_M;
 use crate::fit::objective::{Objective, Terms};
 use crate::motion::chi::{CHI_DIM, MAX_DURATION_S, NUM_SLOTS};
 
@@ -121,22 +120,12 @@ pub fn motion_side(
         .iter()
         .map(|b| obj.weights.prior_beta * 2.0 * b)
         .collect();
-    // Placement prior: mean robust squared displacement length per marker.
+    // Placement prior: mean squared displacement length per marker.
     let g_delta = match obj.placement {
         Some(w) if !delta.is_empty() => {
             let m = obj.layout.placed_markers.max(1) as f64;
-            let c2 = PLACEMENT_SCALE_M * PLACEMENT_SCALE_M;
-            let mut g = vec![0.0; delta.len()];
-            terms.placement = 0.0;
-            for (d, gd) in delta.chunks_exact(3).zip(g.chunks_exact_mut(3)) {
-                let s: f64 = d.iter().map(|x| x * x).sum();
-                terms.placement += c2 * s / (c2 + s) / m;
-                let f = c2 * c2 / ((c2 + s) * (c2 + s));
-                for (x, gx) in d.iter().zip(gd) {
-                    *gx = w * 2.0 * x * f / m;
-                }
-            }
-            g
+            terms.placement = delta.iter().map(|x| x * x).sum::<f64>() / m;
+            delta.iter().map(|x| w * 2.0 * x / m).collect()
         }
         _ => vec![0.0; delta.len()],
     };
