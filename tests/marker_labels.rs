@@ -256,6 +256,22 @@ fn a_subject_file_is_written_reused_and_refused_with_too_few_markers() {
         .arg(dir.path().join("fit"))
         .assert()
         .success();
+    // A relative path is the working folder's, not the capture's.
+    bin()
+        .current_dir(dir.path())
+        .args([
+            "-q",
+            "fit",
+            "--no-scans",
+            "--subject",
+            "anna.toml",
+            "-o",
+            "rel",
+        ])
+        .arg(fixture("sample_capture"))
+        .assert()
+        .success();
+    assert!(dir.path().join("rel/cycle_01/markers_fitted.c3d").is_file());
     // A marker set without β is not a subject file.
     bin()
         .args(["fit", "--subject"])

@@ -135,15 +135,12 @@ pub fn match_labels(
     };
     let mut taken: Vec<(&'static str, Side)> = Vec::new();
     for (i, l) in labels.iter().enumerate() {
-        if let Some(m) = set
-            .as_ref()
-            .and_then(|s| s.markers.iter().find(|m| &m.label == l))
+        if let Some(s) = &set
+            && let Some(m) = s.markers.iter().find(|m| &m.label == l)
         {
             out.markers.push(m.clone());
             out.index.push(i);
-            out.sources.push(Source::Set(
-                set.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
-            ));
+            out.sources.push(Source::Set(s.name.clone()));
             continue;
         }
         match lookup(l) {

@@ -103,11 +103,8 @@ const fn sided(
     def: Def,
 ) -> Landmark {
     Landmark {
-        code,
-        name,
         sided: true,
-        stems,
-        def,
+        ..mid(code, name, stems, def)
     }
 }
 

@@ -120,6 +120,17 @@ fn cli_segments(specs: &[String]) -> anyhow::Result<Vec<complete4d::capture::Seg
         .context("--segment")
 }
 
+/// A `--marker-set`/`--subject` value: a file given relative to the working folder becomes
+/// absolute (the fit resolves relative set paths against the capture's calibration folder, as
+/// `calib.toml` names them); a shipped set's name stays a name.
+fn cli_marker_set(v: String) -> String {
+    let p = std::path::Path::new(&v);
+    match std::path::absolute(p) {
+        Ok(abs) if p.is_relative() && p.is_file() => abs.display().to_string(),
+        _ => v,
+    }
+}
+
 pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
     use complete4d::capture::resample::DataSelection;
     use complete4d::pipeline::{FitJob, run_fit};
@@ -134,13 +145,13 @@ pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
     };
     let marker_set = match &a.subject {
         Some(p) => {
-            let model = complete4d::body::BodyModel::shipped()?;
-            let s = complete4d::body::MarkerSet::resolve(
-                &p.display().to_string(),
-                std::path::Path::new("."),
-                model.num_vertices(),
-            )
-            .context("--subject")?;
+            // Only whether it is a subject file; the fit checks its vertices against the model.
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| complete4d::Error::from(complete4d::error::BodyError::io(p, e)))
+                .context("--subject")?;
+            let s = complete4d::body::MarkerSet::parse(&text, p, usize::MAX)
+                .map_err(complete4d::Error::from)
+                .context("--subject")?;
             if s.beta.is_none() {
                 return Err(UsageError(format!(
                     "{}: a marker set without beta, not a subject file (use --marker-set)",
@@ -148,9 +159,9 @@ pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
                 )))
                 .context("--subject");
             }
-            Some(p.display().to_string())
+            Some(cli_marker_set(p.display().to_string()))
         }
-        None => a.marker_set,
+        None => a.marker_set.map(cli_marker_set),
     };
     let base = FitOptions {
         marker_set,
@@ -252,7 +263,7 @@ pub fn subject(a: cli::SubjectArgs) -> anyhow::Result<()> {
     use complete4d::fit::subject::{SubjectJob, calibrate};
     let segments = cli_segments(&a.segment)?;
     let base = FitOptions {
-        marker_set: a.marker_set,
+        marker_set: a.marker_set.map(cli_marker_set),
         attach: !a.no_attach,
         seed: a.seed,
         ..Default::default()

@@ -155,38 +155,40 @@ pub fn shipped_trials() -> Vec<RealTrial> {
     ]
 }
 
-/// Mean distance (mm) of the fit's `markers_fitted.c3d` markers (the set's, placed as fitted) to
-/// the input's observations at every recorded frame of the segment, over the labels `keep`
-/// accepts.
-fn fitted_error(
+/// Mean distances (mm) of the fit's `markers_fitted.c3d` markers (the set's, placed as fitted)
+/// to the input's observations at every recorded frame of the segment: over the labels `split`
+/// accepts, and over the others.
+fn fitted_errors(
     fit: &SegmentFit,
     cap: &Capture,
     model: &BodyModel,
-    keep: impl Fn(&str) -> bool,
-) -> f64 {
+    split: impl Fn(&str) -> bool,
+) -> (f64, f64) {
     let (Some(fm), Some(mk)) = (fitted_markers(fit, cap, model), cap.markers.as_ref()) else {
-        return f64::NAN;
+        return (f64::NAN, f64::NAN);
     };
     let data = &mk.data;
     let first = (fm.first_frame - data.first_frame) as usize;
     let n = fm.labels.len();
-    let cols: Vec<Option<usize>> = fm
+    let cols: Vec<(Option<usize>, bool)> = fm
         .labels
         .iter()
-        .map(|l| keep(l).then(|| data.index_of(l)).flatten())
+        .map(|l| (data.index_of(l), split(l)))
         .collect();
-    let (mut s, mut cnt) = (0.0f64, 0usize);
+    let mut sums = [(0.0f64, 0usize); 2];
     for k in 0..fm.frames {
-        for (j, c) in cols.iter().enumerate() {
+        for (j, (c, side)) in cols.iter().enumerate() {
             if let Some(o) = c.and_then(|i| data.position(first + k, i)) {
                 let p = fm.positions_m[k * n + j];
                 let d2 = (o[0] - p[0]).powi(2) + (o[1] - p[1]).powi(2) + (o[2] - p[2]).powi(2);
-                s += (d2 as f64).sqrt() * 1000.0;
-                cnt += 1;
+                let e = &mut sums[usize::from(!*side)];
+                e.0 += (d2 as f64).sqrt() * 1000.0;
+                e.1 += 1;
             }
         }
     }
-    if cnt > 0 { s / cnt as f64 } else { f64::NAN }
+    let mean = |(s, c): (f64, usize)| if c > 0 { s / c as f64 } else { f64::NAN };
+    (mean(sums[0]), mean(sums[1]))
 }
 
 /// Runs the evaluation on one trial in the folder `work` (a capture folder is laid out there,
@@ -239,7 +241,7 @@ pub fn run_trial(
     let no_markers = || CaptureError::format(&cap.root, "", "no marker could be used");
     let rule = cal.marker_set.clone().ok_or_else(no_markers)?;
     let calibrated = calibrated_set(&cal, &model, "calibrated").ok_or_else(no_markers)?;
-    let cal_residual = fitted_error(&cal, &cap, &model, |_| true);
+    let cal_residual = fitted_errors(&cal, &cap, &model, |_| true).0;
     let attached = cal
         .marker_sources
         .iter()
@@ -253,6 +255,14 @@ pub fn run_trial(
         .filter(|(i, _)| i % 4 == 3)
         .map(|(_, l)| l)
         .collect();
+    // The test cycle's fits: markers as in the set file at `path`, none attached.
+    let test_opts = |path: &Path| {
+        let mut o = base.clone();
+        o.selection.scans = false;
+        o.marker_set = Some(path.display().to_string());
+        o.attach = false;
+        o
+    };
     let mut results = Vec::new();
     for (file, set) in [("rule.toml", &rule), ("calibrated.toml", &calibrated)] {
         let path = work.join(file);
@@ -261,29 +271,22 @@ pub fn run_trial(
             set.name, cal_seg.name
         );
         write_bytes_atomic(&path, set.to_toml(&header)?.as_bytes())?;
-        let mut o = base.clone();
-        o.selection.scans = false;
-        o.marker_set = Some(path.display().to_string());
-        o.attach = false;
-        o.exclude_markers = held.clone();
+        let o = FitOptions {
+            exclude_markers: held.clone(),
+            ..test_opts(&path)
+        };
         let fit = fit_segment(&cap, &test_seg, &o, decoder, &model, &mut w)?;
-        let is_held = |l: &str| held.iter().any(|h| h == l);
-        results.push((
-            fitted_error(&fit, &cap, &model, is_held),
-            fitted_error(&fit, &cap, &model, |l| !is_held(l)),
-        ));
+        results.push(fitted_errors(&fit, &cap, &model, |l| {
+            held.iter().any(|h| h == l)
+        }));
     }
     // (b) Test cycle from K slots, calibrated markers: error of every marker at every frame.
-    let cal_path = work.join("calibrated.toml");
     let mut temporal = Vec::new();
     for k in TEMPORAL_SLOTS {
-        let mut o = base.clone();
-        o.selection.scans = false;
+        let mut o = test_opts(&work.join("calibrated.toml"));
         o.selection.frames = Some(k);
-        o.marker_set = Some(cal_path.display().to_string());
-        o.attach = false;
         let fit = fit_segment(&cap, &test_seg, &o, decoder, &model, &mut w)?;
-        temporal.push(fitted_error(&fit, &cap, &model, |_| true));
+        temporal.push(fitted_errors(&fit, &cap, &model, |_| true).0);
     }
     let seconds = t0.elapsed().as_secs_f64();
     let labels = cap

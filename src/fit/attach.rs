@@ -10,7 +10,6 @@ use crate::body::labels::Source;
 use crate::body::markers::Marker;
 use crate::body::model::{BodyModel, JOINT_NAMES, NUM_JOINTS, Skeleton, forward_kinematics};
 use crate::body::surface::{SurfacePoint, closest_point};
-use crate::capture::resample::SlotData;
 use crate::fit::SegmentFit;
 use crate::math::{Mat3, Vec3};
 use crate::motion::chi::{NUM_SLOTS, decode};
@@ -59,8 +58,9 @@ pub struct Attached {
     pub rejected: Vec<(String, String)>,
 }
 
-/// Attaches the labels of `columns` (columns of `data`'s markers) to the body of `fit`.
-pub fn attach(fit: &SegmentFit, data: &SlotData, columns: &[usize], model: &BodyModel) -> Attached {
+/// Attaches the labels of `columns` (columns of the fit's slot data) to the body of `fit`.
+pub fn attach(fit: &SegmentFit, columns: &[usize], model: &BodyModel) -> Attached {
+    let data = &fit.data;
     let motion = decode(&fit.chi).to_motion(fit.beta);
     let (rest, joints) = model.rest(&fit.beta);
     let skels: Vec<_> = (0..NUM_SLOTS)

@@ -152,7 +152,7 @@ pub fn fit_segment(
         return Err(CaptureError::format(&cap.root, format!("segment {}", seg.name), what).into());
     }
     let seconds = t_prep.elapsed().as_secs_f64();
-    let m = match matched {
+    let base = match matched {
         Some(m) if !m.unknown.is_empty() => m,
         matched => {
             return fit_matched(
@@ -160,8 +160,9 @@ pub fn fit_segment(
             );
         }
     };
-    // Rounds of (fit, attach): a better fit after the first attachments lets more be attached.
-    // The warnings of the latest fit only (the earlier ones are superseded).
+    // A first fit on the known labels, then rounds of (attach, fit): each round attaches every
+    // unknown label afresh from the latest fit (a better fit lets more be attached); the last
+    // round's attachment is reported, and the warnings of the latest fit only.
     let mut fit_warnings = Warnings::new();
     let mut fit = fit_matched(
         cap,
@@ -170,49 +171,20 @@ pub fn fit_segment(
         decoder,
         model,
         data,
-        Some(m.clone()),
+        Some(base.clone()),
         seconds,
         &mut fit_warnings,
     )?;
     let source = format!("segment {}", seg.name);
-    // Each round attaches every unknown label afresh from the latest fit.
-    let base = m;
-    let mut attached: Vec<String> = Vec::new();
     for round in 0..ATTACH_ROUNDS {
-        let att = attach::attach(&fit, &fit.data, &base.unknown, model);
-        let labels: Vec<String> = att
-            .markers
-            .iter()
-            .map(|(_, k, _)| k.label.clone())
-            .collect();
-        let last = labels.is_empty() || round + 1 == ATTACH_ROUNDS;
-        if last && !att.rejected.is_empty() {
-            let list: Vec<String> = att
-                .rejected
-                .iter()
-                .map(|(l, why)| format!("{l} ({why})"))
-                .collect();
-            warnings.push(
-                source.clone(),
-                format!(
-                    "{} unknown labels could not be attached to the body and are ignored: {}",
-                    list.len(),
-                    list.join("; ")
-                ),
-            );
+        let att = attach::attach(&fit, &base.unknown, model);
+        let last = att.markers.is_empty() || round + 1 == ATTACH_ROUNDS;
+        if last {
+            report_attachment(&source, &att, warnings);
         }
-        if labels.is_empty() && attached.is_empty() {
+        if att.markers.is_empty() && round == 0 {
             break;
         }
-        if last {
-            let list: Vec<String> = att
-                .markers
-                .iter()
-                .map(|(_, k, s)| format!("{} ({s})", k.label))
-                .collect();
-            tracing::info!("{source}: attached {}", list.join("; "));
-        }
-        attached = labels;
         let spent = fit.seconds_prepare + fit.seconds_optimise;
         fit_warnings = Warnings::new();
         fit = fit_matched(
@@ -226,12 +198,39 @@ pub fn fit_segment(
             spent,
             &mut fit_warnings,
         )?;
-        if attached.is_empty() {
+        if last {
             break;
         }
     }
     warnings.extend(fit_warnings);
     Ok(fit)
+}
+
+/// Logs what was attached and warns about what could not be.
+fn report_attachment(source: &str, att: &attach::Attached, warnings: &mut Warnings) {
+    if !att.rejected.is_empty() {
+        let list: Vec<String> = att
+            .rejected
+            .iter()
+            .map(|(l, why)| format!("{l} ({why})"))
+            .collect();
+        warnings.push(
+            source,
+            format!(
+                "{} unknown labels could not be attached to the body and are ignored: {}",
+                list.len(),
+                list.join("; ")
+            ),
+        );
+    }
+    if !att.markers.is_empty() {
+        let list: Vec<String> = att
+            .markers
+            .iter()
+            .map(|(_, k, s)| format!("{} ({s})", k.label))
+            .collect();
+        tracing::info!("{source}: attached {}", list.join("; "));
+    }
 }
 
 /// How much stronger the shape prior is when the marker set carries the subject's β (its mean):
@@ -256,9 +255,10 @@ fn fit_matched(
     warnings: &mut Warnings,
 ) -> Result<SegmentFit, Error> {
     let t_prep = Instant::now();
-    // A subject's known shape: its prior is SUBJECT_BETA_FACTOR times stronger.
+    // A subject's known shape: the start and the mean of a prior SUBJECT_BETA_FACTOR times stronger.
+    let subject_beta = matched.as_ref().and_then(|m| m.set.beta);
     let subject_opts;
-    let opts = match matched.as_ref().and_then(|m| m.set.beta) {
+    let opts = match subject_beta {
         Some(_) => {
             subject_opts = FitOptions {
                 prior_beta: opts.prior_beta * SUBJECT_BETA_FACTOR,
@@ -284,10 +284,7 @@ fn fit_matched(
         up,
         robust_m: opts.robust_m,
         placement_ratio: opts.placement.filter(|r| *r > 0.0),
-        beta_mean: matched
-            .as_ref()
-            .and_then(|m| m.set.beta)
-            .map_or([0.0; NUM_BETAS], |b| b.map(f64::from)),
+        beta_mean: subject_beta.map_or([0.0; NUM_BETAS], |b| b.map(f64::from)),
     };
     let seconds_prepare = seconds_before + t_prep.elapsed().as_secs_f64();
     let t_opt = Instant::now();

@@ -57,34 +57,19 @@ fn on_surface(
     }
 }
 
-/// The dominant joint of each marker of `set`.
-fn dominant_joints(set: &MarkerSet, model: &BodyModel) -> Vec<usize> {
-    let skin = set
-        .skin_weights(&model.weights, model.num_vertices())
-        .to_dense(set.markers.len());
-    (0..set.markers.len())
-        .map(|i| {
-            let w = &skin[i * NUM_JOINTS..(i + 1) * NUM_JOINTS];
-            (0..NUM_JOINTS)
-                .max_by(|a, b| w[*a].total_cmp(&w[*b]))
-                .unwrap_or(0)
-        })
-        .collect()
-}
-
 /// Each marker's calibrated rest position under the fit's shape (its set's place moved by the
-/// estimated displacement).
-fn calibrated_rest(fit: &SegmentFit, model: &BodyModel) -> Vec<Vec3> {
-    let Some(set) = fit.marker_set.as_ref() else {
-        return Vec::new();
-    };
-    let (rest, _) = model.rest(&fit.beta);
-    set.rest_positions(&rest)
+/// estimated displacement) and its dominant joint.
+fn calibrated_rest(fit: &SegmentFit, set: &MarkerSet, model: &BodyModel) -> Vec<(Vec3, usize)> {
+    let (at_rest, weights, _) = fit.marker_rig(model, set, &fit.marker_offsets);
+    let w = weights.to_dense(set.markers.len());
+    at_rest
         .into_iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let d = fit.marker_offsets.get(i).copied().unwrap_or([0.0; 3]);
-            Vec3::from(p) + Vec3::from(d)
+        .zip(w.chunks_exact(NUM_JOINTS))
+        .map(|(p, w)| {
+            let j = (0..NUM_JOINTS)
+                .max_by(|a, b| w[*a].total_cmp(&w[*b]))
+                .unwrap_or(0);
+            (Vec3::from(p), j)
         })
         .collect()
 }
@@ -95,12 +80,10 @@ pub fn calibrated_set(fit: &SegmentFit, model: &BodyModel, name: &str) -> Option
     let set = fit.marker_set.as_ref()?;
     let (rest, _) = model.rest(&fit.beta);
     let dense = model.weights.to_dense(rest.len());
-    let joints = dominant_joints(set, model);
-    let markers = calibrated_rest(fit, model)
+    let markers = calibrated_rest(fit, set, model)
         .into_iter()
         .zip(&set.markers)
-        .zip(joints)
-        .map(|((r, m), j)| on_surface(r, j, &rest, model, &dense, m))
+        .map(|((r, j), m)| on_surface(r, j, &rest, model, &dense, m))
         .collect();
     let mut out = MarkerSet::new(
         name,
@@ -202,13 +185,7 @@ pub fn calibrate(
             "{src}: {} {:.3}-{:.3} s",
             fit.segment.name, fit.segment.start_s, fit.segment.end_s
         ));
-        let joints = dominant_joints(set, model);
-        for ((m, r), j) in set
-            .markers
-            .iter()
-            .zip(calibrated_rest(fit, model))
-            .zip(joints)
-        {
+        for (m, (r, j)) in set.markers.iter().zip(calibrated_rest(fit, set, model)) {
             let e = sums.entry(m.label.clone()).or_insert((Vec3::zeros(), 0));
             e.0 += r;
             e.1 += 1;

@@ -81,8 +81,9 @@ pub struct SlotMarkerResidual {
     pub max_label: String,
 }
 
-/// The marker residuals per slot with observed markers.
-pub fn slot_marker_residuals(fit: &SegmentFit, rendered: &Rendered) -> Vec<SlotMarkerResidual> {
+/// Every observed marker sample of the fit: (slot, marker of the set, distance to the model's
+/// point in mm).
+fn marker_samples(fit: &SegmentFit, rendered: &Rendered) -> Vec<(usize, usize, f64)> {
     let Some(set) = &fit.marker_set else {
         return Vec::new();
     };
@@ -96,32 +97,40 @@ pub fn slot_marker_residuals(fit: &SegmentFit, rendered: &Rendered) -> Vec<SlotM
         let (Some(row), Some(pos)) = (row, rendered.markers.get(k)) else {
             continue;
         };
-        let d: Vec<(f64, &str)> = cols
-            .iter()
-            .enumerate()
-            .filter_map(|(i, c)| {
-                let o = (*row.get((*c)?)?)?;
-                Some((dist(&o, &pos[i]) * 1000.0, set.markers[i].label.as_str()))
-            })
-            .collect();
-        if d.is_empty() {
-            continue;
+        for (i, c) in cols.iter().enumerate() {
+            if let Some(o) = c.and_then(|j| row.get(j).copied().flatten()) {
+                out.push((k, i, dist(&o, &pos[i]) * 1000.0));
+            }
         }
-        let (max_mm, max_label) = d
-            .iter()
-            .copied()
-            .max_by(|a, b| a.0.total_cmp(&b.0))
-            .unwrap_or((0.0, ""));
-        out.push(SlotMarkerResidual {
-            slot: k,
-            time_s: fit.segment.start_s + fit.times_s[k] as f64,
-            markers: d.len(),
-            mean_mm: d.iter().map(|x| x.0).sum::<f64>() / d.len() as f64,
-            max_mm,
-            max_label: max_label.to_string(),
-        });
     }
     out
+}
+
+/// The marker residuals per slot with observed markers.
+pub fn slot_marker_residuals(fit: &SegmentFit, rendered: &Rendered) -> Vec<SlotMarkerResidual> {
+    let Some(set) = &fit.marker_set else {
+        return Vec::new();
+    };
+    let samples = marker_samples(fit, rendered);
+    samples
+        .chunk_by(|a, b| a.0 == b.0)
+        .map(|d| {
+            let (_, i, max_mm) = d
+                .iter()
+                .copied()
+                .max_by(|a, b| a.2.total_cmp(&b.2))
+                .unwrap_or((0, 0, 0.0));
+            let k = d[0].0;
+            SlotMarkerResidual {
+                slot: k,
+                time_s: fit.segment.start_s + fit.times_s[k] as f64,
+                markers: d.len(),
+                mean_mm: d.iter().map(|x| x.2).sum::<f64>() / d.len() as f64,
+                max_mm,
+                max_label: set.markers[i].label.clone(),
+            }
+        })
+        .collect()
 }
 
 /// The headline residuals of a written segment.
@@ -144,19 +153,10 @@ pub fn residuals(
 ) -> (BTreeMap<String, f64>, Option<f64>, Vec<SlotResidual>) {
     let mut per: BTreeMap<String, (f64, usize)> = BTreeMap::new();
     if let Some(set) = &fit.marker_set {
-        let pos = &rendered.markers;
-        for (k, row) in fit.data.markers.iter().enumerate() {
-            let Some(row) = row else { continue };
-            for (i, m) in set.markers.iter().enumerate() {
-                let Some(j) = fit.data.marker_labels.iter().position(|l| l == &m.label) else {
-                    continue;
-                };
-                if let Some(o) = row[j] {
-                    let e = per.entry(m.label.clone()).or_insert((0.0, 0));
-                    e.0 += dist(&o, &pos[k][i]) * 1000.0;
-                    e.1 += 1;
-                }
-            }
+        for (_, i, d) in marker_samples(fit, rendered) {
+            let e = per.entry(set.markers[i].label.clone()).or_insert((0.0, 0));
+            e.0 += d;
+            e.1 += 1;
         }
     }
     let total: (f64, usize) = per.values().fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));

@@ -21,7 +21,6 @@ pub(super) fn strip_prefix(label: &str) -> &str {
     }
 }
 
-/// Labels as stored, unique labels, and the kind of each of `num_points` points.
 /// A Plug-in Gait / BodyBuilder computed point: a segment axis point (`PELO`, `LFEA`, `RTIL`,
 /// `HEDP`: segment code + origin/anterior/lateral/proximal) or a joint centre (`LHJC`, `RKJC`).
 pub fn is_computed_point(label: &str) -> bool {
@@ -39,6 +38,7 @@ pub fn is_computed_point(label: &str) -> bool {
     axis_point || unsided(label).is_some_and(|b| JOINTS.contains(&b))
 }
 
+/// Labels as stored, unique labels, and the kind of each of `num_points` points.
 pub(super) fn labels(
     params: &Params,
     labels_raw: &[String],
