@@ -307,8 +307,8 @@ pub struct TuningArgs {
     /// relative to the marker term (e.g. 0.05; larger keeps markers nearer the set's placement).
     #[arg(long)]
     pub placement: Option<f64>,
-    /// After the prior fit, refine the motion for at most this many L-BFGS iterations, with and
-    /// without scans (0: off; default 600 markers only, 200 with scans).
+    /// After the prior fit, refine the motion for at most this many L-BFGS iterations on the
+    /// markers (0: off; default 1000); with scans and markers the scans' refinement follows it.
     #[arg(long)]
     pub refine: Option<u64>,
     /// The refinement's iteration cap when scans are fitted (default 200).
@@ -318,8 +318,8 @@ pub struct TuningArgs {
     /// 24, and at most 0.8 of the slots with data; 0: χ free per slot).
     #[arg(long)]
     pub refine_basis: Option<usize>,
-    /// Refinement stop: relative cost decrease per 25 iterations below which it stops (default
-    /// 0.001).
+    /// Refinement stop: relative decrease of the cost over the last 25 iterations (with scans: over
+    /// a block of 25) below which it stops (default 0.001).
     #[arg(long)]
     pub refine_tol: Option<f64>,
     /// Refinement: weight of the temporal smoothness (mean squared second difference of χ).

@@ -1,5 +1,5 @@
 //! The refinement on motion the prior never saw: a real CMU walk (subject 7, in the Daz/Poser
-//! release), simulated with 16 markers and fitted markers-only, against its truth.
+//! release), simulated with 16 markers (and scans), fitted, against its truth.
 
 use complete4d::body::BodyModel;
 use complete4d::eval::trial::{TrialEvalJob, run};
@@ -11,9 +11,14 @@ use crate::common::fixture;
 
 /// Median per-frame vertex error (mm) of the walk fitted from `frames` frames per segment.
 fn error(frames: Option<usize>, refine: bool) -> f64 {
+    error_with(frames, refine, 0)
+}
+
+/// The same with `points` scanner points per frame (0: markers only).
+fn error_with(frames: Option<usize>, refine: bool, points: usize) -> f64 {
     let dir = tempfile::tempdir().unwrap();
     let mut options = FitOptions::default();
-    options.selection.scans = false;
+    options.selection.scans = points > 0;
     options.selection.frames = frames;
     if !refine {
         options = options.with_refine_iters(0);
@@ -22,7 +27,7 @@ fn error(frames: Option<usize>, refine: bool) -> f64 {
         motion: MotionSource::Bvh(fixture("bvh/cmu_daz_07_01.bvh"), BvhImport::default()),
         duration_s: 1.6,
         seed: 1,
-        points: 0,
+        points,
         markers: true,
         work: dir.path().to_path_buf(),
         options,
@@ -45,5 +50,17 @@ fn the_refinement_follows_unseen_motion_and_is_no_worse_from_five_frames() {
     assert!(
         on5 <= off5,
         "5 frames: {off5:.1} mm without, {on5:.1} mm with"
+    );
+}
+
+#[test]
+fn scans_add_to_the_markers_on_unseen_motion() {
+    // The scans' refinement starts from the markers' one: scans must not make the fit worse than
+    // markers alone (they did before, 45.6 against 33.4 mm on a held-out walk).
+    let markers = error(None, true);
+    let both = error_with(None, true, 2000);
+    assert!(
+        both <= markers + 0.5,
+        "markers only {markers:.1} mm, 2000 points + markers {both:.1} mm"
     );
 }

@@ -200,15 +200,44 @@ pub struct BodyPoints {
     pub shape: ShapeBasis,
     /// Skin weights.
     pub skin: SkinTable,
+    /// Unit outward normals of the template mesh at the points (area-weighted face normals).
+    pub normals: Vec<[f32; 3]>,
 }
 
 impl BodyPoints {
     /// The model's vertices `subset` (in that order), or all of them.
     pub fn vertices(model: &BodyModel, subset: Option<&[usize]>) -> Self {
+        let all = vertex_normals(&model.v_template, &model.faces);
+        let normals = match subset {
+            Some(s) => s.iter().map(|&i| all[i]).collect(),
+            None => all,
+        };
         Self {
             shape: ShapeBasis::vertices(model, subset),
             skin: SkinTable::vertices(&model.weights, model.num_vertices(), subset),
+            normals,
         }
+    }
+
+    /// The normals at one frame: each rest normal turned by its point's blended transform
+    /// (`transforms[frame]`, `[F, 22]`), unit length; empty when the points carry none.
+    pub fn posed_normals(&self, transforms: &[Affine], frame: usize) -> Vec<[f32; 3]> {
+        if self.normals.len() != self.len() {
+            return Vec::new();
+        }
+        let a = &transforms[frame * NUM_JOINTS..(frame + 1) * NUM_JOINTS];
+        self.normals
+            .iter()
+            .enumerate()
+            .map(|(i, n)| {
+                let t = self.skin.blend(i, a);
+                let m: [f32; 3] = std::array::from_fn(|r| {
+                    t[4 * r] * n[0] + t[4 * r + 1] * n[1] + t[4 * r + 2] * n[2]
+                });
+                let l = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
+                if l > 0.0 { m.map(|x| x / l) } else { *n }
+            })
+            .collect()
     }
 
     /// Number of points.
@@ -220,6 +249,38 @@ impl BodyPoints {
     pub fn is_empty(&self) -> bool {
         self.shape.is_empty()
     }
+}
+
+/// Area-weighted unit vertex normals of a mesh (zero for a vertex in no face).
+pub fn vertex_normals(verts: &[[f32; 3]], faces: &[[u32; 3]]) -> Vec<[f32; 3]> {
+    let mut acc = vec![[0.0f64; 3]; verts.len()];
+    for f in faces {
+        let [a, b, c] = f.map(|i| verts[i as usize].map(f64::from));
+        let (u, v) = (
+            [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
+            [c[0] - a[0], c[1] - a[1], c[2] - a[2]],
+        );
+        let n = [
+            u[1] * v[2] - u[2] * v[1],
+            u[2] * v[0] - u[0] * v[2],
+            u[0] * v[1] - u[1] * v[0],
+        ];
+        for &i in f {
+            for (x, y) in acc[i as usize].iter_mut().zip(n) {
+                *x += y;
+            }
+        }
+    }
+    acc.iter()
+        .map(|n| {
+            let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            if l > 0.0 {
+                n.map(|x| (x / l) as f32)
+            } else {
+                [0.0; 3]
+            }
+        })
+        .collect()
 }
 
 #[inline]
@@ -364,5 +425,50 @@ mod tests {
             .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0f32, f32::max))
             .fold(0.0f32, f32::max);
         assert!(worst < 1e-5, "largest difference {worst} m");
+    }
+
+    #[test]
+    fn posed_normals_are_the_posed_mesh_normals() {
+        // Posed normals (rest normals turned by the skinning) against the normals of the posed
+        // mesh itself: close wherever the skinning is near rigid, outward everywhere.
+        let model = BodyModel::shipped().unwrap();
+        let mut pose = Pose::default();
+        pose.rotations[0] = *crate::math::na::Rotation3::from_euler_angles(0.3, 0.0, 1.2).matrix();
+        pose.rotations[4] = *crate::math::na::Rotation3::from_euler_angles(0.8, 0.0, 0.0).matrix();
+        let (posed, _) = model.posed(&[0.0; 8], &pose);
+        let want = vertex_normals(&posed, &model.faces);
+        let points = BodyPoints::vertices(&model, None);
+        let joints = ShapeBasis::joints(&model);
+        let rest_joints = joints.shape(&[0.0; 8]);
+        let local: Vec<M3> = pose
+            .rotations
+            .iter()
+            .map(|m: &Mat3| std::array::from_fn(|c| m[(c / 3, c % 3)]))
+            .collect();
+        let kin = kinematics(&rest_joints, &local, &[[0.0; 3]]);
+        let a = skinning_transforms(&kin, &rest_joints, &Rigid::IDENTITY);
+        let got = points.posed_normals(&a, 0);
+        assert_eq!(got.len(), want.len());
+        let dots: Vec<f32> = got
+            .iter()
+            .zip(&want)
+            .map(|(g, w)| g[0] * w[0] + g[1] * w[1] + g[2] * w[2])
+            .collect();
+        let mut sorted = dots.clone();
+        sorted.sort_by(f32::total_cmp);
+        let median = sorted[sorted.len() / 2];
+        let p05 = sorted[sorted.len() / 20];
+        assert!(median > 0.995, "median cosine {median}");
+        assert!(p05 > 0.9, "5th percentile cosine {p05}");
+        // Unit length, and a subset picks the same normals.
+        assert!(
+            got.iter()
+                .all(|n| ((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() - 1.0).abs() < 1e-4)
+        );
+        let sub = BodyPoints::vertices(&model, Some(&[5, 700, 3000]));
+        let gs = sub.posed_normals(&a, 0);
+        for (k, i) in [5usize, 700, 3000].into_iter().enumerate() {
+            assert!((0..3).all(|c| (gs[k][c] - got[i][c]).abs() < 1e-6));
+        }
     }
 }

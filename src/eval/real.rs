@@ -208,6 +208,12 @@ pub fn run_trial(
         path: work.to_path_buf(),
         source,
     })?;
+    // The test fits name their marker sets by path: absolute, since a relative one is read
+    // against the capture's folder (this one).
+    let work = &std::path::absolute(work).map_err(|source| crate::error::WriteError {
+        path: work.to_path_buf(),
+        source,
+    })?;
     let (c3d_name, bytes) = match &trial.source {
         TrialSource::File(p) => (
             p.display().to_string(),

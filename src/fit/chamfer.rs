@@ -10,8 +10,12 @@
 //! that outliers, clutter and holes in the scan pull with a bounded force (graduated: the first
 //! rounds of the early fit stages use a wider c, up to 30 cm, so that a far start still feels the
 //! whole scan). The fit's data term
-//! is the mean of CD over the slots that have a scan. Reports quote the plain, unsquared variant in
-//! mm: the mean over both directions of the nearest-neighbour distance.
+//! is the mean of CD over the slots that have a scan, with the scan-to-model distance measured
+//! along the model's normal at the paired vertex when the pairs carry normals (point-to-plane: the
+//! fit's stages use every 4th or 8th vertex, and a point-to-vertex pull draws each vertex toward
+//! the middle of its patch of scan points, inside a curved limb). Reports quote the plain,
+//! unsquared point-to-point variant in mm: the mean over both directions of the nearest-neighbour
+//! distance.
 //!
 //! Nearest neighbours come from kiddo k-d trees: the scan trees are built once, the model trees are
 //! rebuilt when the correspondences are refreshed; between refreshes the pairs are kept and only
@@ -76,6 +80,9 @@ pub struct Pairs {
     pub scan_to_model: Vec<u32>,
     /// For each model vertex, its nearest scan point.
     pub model_to_scan: Vec<u32>,
+    /// The model's unit normals at the vertices when the pairs were found: with them a pair's
+    /// distance is measured along the vertex's normal (point-to-plane); empty: point-to-point.
+    pub normals: Vec<[f32; 3]>,
 }
 
 /// Finds the nearest-neighbour pairs (rebuilding the model tree).
@@ -98,6 +105,7 @@ pub fn pairs(scan: &ScanSlot, verts: &[[f32; 3]]) -> Pairs {
     Pairs {
         scan_to_model,
         model_to_scan,
+        normals: Vec::new(),
     }
 }
 
@@ -118,10 +126,11 @@ pub fn chamfer_with_pairs(
     }
     let ns = scan.points.len() as f32;
     let nv = verts.len() as f32;
+    let planes = (p.normals.len() == verts.len()).then_some(p.normals.as_slice());
     let mut value = 0.0f64;
     for (s, &vi) in scan.points.iter().zip(&p.scan_to_model) {
         let v = verts[vi as usize];
-        let d = [v[0] - s[0], v[1] - s[1], v[2] - s[2]];
+        let d = offset(&v, s, planes.map(|n| &n[vi as usize]));
         let (r, dr) = rho(d[0] * d[0] + d[1] * d[1] + d[2] * d[2], robust_m);
         value += (r / ns) as f64;
         let k = 2.0 * dr / ns;
@@ -141,6 +150,20 @@ pub fn chamfer_with_pairs(
         grad[i][2] += k * d[2];
     }
     (value, grad)
+}
+
+/// The pair's offset v − s, or its component along the unit normal `n` (whose squared length is
+/// the point-to-plane distance and which is the gradient's direction, `n` held fixed).
+#[inline]
+fn offset(v: &[f32; 3], s: &[f32; 3], n: Option<&[f32; 3]>) -> [f32; 3] {
+    let d = [v[0] - s[0], v[1] - s[1], v[2] - s[2]];
+    match n {
+        Some(n) => {
+            let t = d[0] * n[0] + d[1] * n[1] + d[2] * n[2];
+            [t * n[0], t * n[1], t * n[2]]
+        }
+        None => d,
+    }
 }
 
 /// Plain unsquared Chamfer distance (m): the mean over both directions of nearest-neighbour
@@ -249,6 +272,54 @@ mod tests {
                         grad[i][k]
                     );
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn point_to_plane_ignores_sliding_along_the_surface_and_has_the_right_gradient() {
+        // A flat patch of vertices on z = 0 with normals +z; scan points on the plane between
+        // them cost nothing scan-to-model, points 1 cm above cost (1 cm)² each.
+        let v: Vec<[f32; 3]> = (0..5)
+            .flat_map(|i| (0..5).map(move |j| [i as f32 * 0.03, j as f32 * 0.03, 0.0]))
+            .collect();
+        let on: Vec<[f32; 3]> = (0..8)
+            .map(|i| [0.011 + i as f32 * 0.013, 0.007 * i as f32, 0.0])
+            .collect();
+        let above: Vec<[f32; 3]> = on.iter().map(|p| [p[0], p[1], 0.01]).collect();
+        let scan_to_model_part = |pts: &[[f32; 3]]| {
+            let scan = ScanSlot::new(pts.to_vec());
+            let mut p = pairs(&scan, &v);
+            p.normals = vec![[0.0, 0.0, 1.0]; v.len()];
+            let plane = chamfer_with_pairs(&scan, &v, &p, None).0;
+            let p2p = chamfer_with_pairs(&scan, &v, &pairs(&scan, &v), None).0;
+            let back: f64 =
+                v.iter().map(|x| scan.nearest(x).1 as f64).sum::<f64>() / v.len() as f64;
+            (plane - back, p2p - back, p, scan)
+        };
+        let (s_on, p2p_on, _, _) = scan_to_model_part(&on);
+        assert!(s_on.abs() < 1e-9, "{s_on}");
+        assert!(
+            p2p_on > 1e-5,
+            "point-to-vertex counts the sliding: {p2p_on}"
+        );
+        let (s_up, _, p, scan) = scan_to_model_part(&above);
+        assert!((s_up - 1e-4).abs() < 1e-9, "{s_up}");
+        // Gradient against finite differences (pairs and normals fixed), robust kernel on.
+        let (_, g) = chamfer_with_pairs(&scan, &v, &p, Some(0.05));
+        for i in [0usize, 6, 12] {
+            for k in 0..3 {
+                let (mut vp, mut vm) = (v.clone(), v.clone());
+                vp[i][k] += 1e-3;
+                vm[i][k] -= 1e-3;
+                let fd = (chamfer_with_pairs(&scan, &vp, &p, Some(0.05)).0
+                    - chamfer_with_pairs(&scan, &vm, &p, Some(0.05)).0)
+                    / 2e-3;
+                assert!(
+                    (fd - g[i][k] as f64).abs() < 1e-5 + 1e-3 * fd.abs(),
+                    "{i} {k}: {fd} vs {}",
+                    g[i][k]
+                );
             }
         }
     }

@@ -19,10 +19,11 @@ use serde::Serialize;
 use crate::fit::FitError;
 use crate::fit::objective::{EvalState, Objective, Terms};
 use crate::fit::problem::FitProblem;
+use crate::fit::stall::{Stall, Stalling};
 use crate::fit::weights::Weights;
 
-/// L-BFGS memory.
-const LBFGS_MEMORY: usize = 7;
+/// L-BFGS memory of the prior fit's stages.
+pub const LBFGS_MEMORY: usize = 7;
 
 /// Why a run stopped.
 #[derive(Debug, Clone, PartialEq)]
@@ -98,6 +99,10 @@ pub struct RunPlan {
     pub robust: (f32, f32),
     /// An iteration that lowers the cost by less than this ends a round (absolute).
     pub tol_cost: f64,
+    /// A window of iterations over which too small a relative decrease ends a round.
+    pub stall: Option<Stall>,
+    /// L-BFGS memory (pairs kept).
+    pub memory: usize,
 }
 
 /// The cost tolerance of the fit's stages (they run their iteration budget).
@@ -173,10 +178,15 @@ pub fn run_rounds(
             obj: obj.clone(),
             state: state.clone(),
         };
-        let solver = LBFGS::new(MoreThuenteLineSearch::new(), LBFGS_MEMORY)
+        let lbfgs = LBFGS::new(MoreThuenteLineSearch::new(), plan.memory.max(1))
             .with_tolerance_grad(1e-7)
             .and_then(|s| s.with_tolerance_cost(plan.tol_cost))
             .map_err(|e| FitError::Optimiser(e.to_string()))?;
+        let never = Stall {
+            window: 0,
+            rel: 0.0,
+        };
+        let solver = Stalling::new(lbfgs, plan.stall.unwrap_or(never));
         let result = Executor::new(problem, solver)
             .configure(|s| s.param(p.clone()).max_iters(plan.iters))
             .add_observer(

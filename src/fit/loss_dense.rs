@@ -58,7 +58,11 @@ impl BodyTerm for Dense {
                                 continue;
                             };
                             let vs = &verts[r * n..(r + 1) * n];
-                            let fresh = (refresh || old[k].is_none()).then(|| pairs(scan, vs));
+                            let fresh = (refresh || old[k].is_none()).then(|| {
+                                let mut p = pairs(scan, vs);
+                                p.normals = obj.body.posed_normals(&posed.transforms, k);
+                                p
+                            });
                             let Some(pr) = fresh.as_ref().or(old[k].as_ref()) else {
                                 continue;
                             };

@@ -35,6 +35,7 @@ pub mod refine;
 mod residual;
 pub mod result;
 pub mod stages;
+pub mod stall;
 pub mod start_library;
 pub mod starts;
 pub mod subject;
@@ -325,7 +326,35 @@ fn fit_matched(
         p = q;
         logs.push(log);
     }
+    let filled_slots = (0..NUM_SLOTS)
+        .filter(|&k| data.scans[k].is_some() || data.markers[k].is_some())
+        .count();
+    if opts.refine_iters > 0 && filled_slots < opts.refine_min_slots {
+        tracing::info!(
+            "{}: refinement skipped: {filled_slots} slots carry data (fewer than {})",
+            seg.name,
+            opts.refine_min_slots
+        );
+    }
+    // With scans at the coarse stage's resolution.
+    let refine_stage = stages
+        .iter()
+        .find(|s| s.kind == StageKind::Coarse)
+        .or(stages.last())
+        .unwrap_or(first);
+    let refine_cap = if refine_stage.kind.dense() {
+        opts.refine_iters_dense
+    } else {
+        opts.refine_iters
+    };
+    let refining = opts.refine_iters > 0 && refine_cap > 0 && filled_slots >= opts.refine_min_slots;
+    // With markers and a refinement, the prior fit ends after the markers stage: the refinement
+    // (markers first, then the scans) supersedes the dense stages of the latent code, which move
+    // the fit little at 1.5 s per segment.
     for stage in stages.iter().skip(1) {
+        if refining && first.kind == StageKind::Markers {
+            break;
+        }
         let mut probe = builder.objective(stage, &a, Weights::ZERO, layout);
         let w = balanced(
             &mut probe,
@@ -348,33 +377,22 @@ fn fit_matched(
     let mut chi = values(decoder.decode(zt, bt))?;
     let (mut dyaw, mut dt) = (v.dyaw(), v.dt());
     let mut marker_offsets = v.placement_f32();
-    let filled_slots = (0..NUM_SLOTS)
-        .filter(|&k| data.scans[k].is_some() || data.markers[k].is_some())
-        .count();
-    if opts.refine_iters > 0 && filled_slots < opts.refine_min_slots {
-        tracing::info!(
-            "{}: refinement skipped: {filled_slots} slots carry data (fewer than {})",
-            seg.name,
-            opts.refine_min_slots
-        );
-    }
-    // With scans at the coarse stage's resolution.
-    let refine_stage = stages
-        .iter()
-        .find(|s| s.kind == StageKind::Coarse)
-        .or(stages.last())
-        .unwrap_or(first);
-    let refine_cap = if refine_stage.kind.dense() {
-        opts.refine_iters_dense
-    } else {
-        opts.refine_iters
-    };
-    if opts.refine_iters > 0 && refine_cap > 0 && filled_slots >= opts.refine_min_slots {
+    if refining {
         let stage = refine_stage;
         let ropts = FitOptions {
             refine_basis: refine::basis_for(opts.refine_basis, filled_slots),
             ..opts.clone()
         };
+        // With scans and markers, the markers first (an iteration costs a tenth), then the
+        // scans from there, anchored at the markers' motion.
+        if stage.kind.dense() && first.kind == StageKind::Markers {
+            let (q, refined, free_layout, mut log) =
+                refine::refine(&builder, first, &a, layout, &p, &chi, &ropts)?;
+            p = layout.assemble(layout.view(&p).motion(), &free_layout.view(&q));
+            chi = refined;
+            log.name = "refine (markers)".into();
+            logs.push(log);
+        }
         let (q, refined, free_layout, log) =
             refine::refine(&builder, stage, &a, layout, &p, &chi, &ropts)?;
         let r = free_layout.view(&q);

@@ -53,15 +53,17 @@ pub struct FitOptions {
     /// first markers stage: weight of its Gaussian prior relative to the marker term, per m² of
     /// mean squared displacement (`None`: use the marker set as placed).
     pub placement: Option<f64>,
-    /// Refinement after the prior fit: the most L-BFGS iterations (0: off); it stops earlier
-    /// when a block of iterations lowers the cost by less than `refine_tol` of it.
+    /// Refinement after the prior fit: the most L-BFGS iterations on the markers (0: off); it stops
+    /// earlier when the last [`REFINE_BLOCK`] iterations lowered the cost by less than
+    /// `refine_tol` of it.
     pub refine_iters: u64,
-    /// The same cap when scans are fitted (each iteration costs several times more).
+    /// The cap of the scans' refinement (each iteration costs about ten times more), in blocks of
+    /// [`REFINE_BLOCK`] with the pairs refreshed; with markers it starts from their refinement.
     pub refine_iters_dense: u64,
     /// Refinement freedom: a residual χ in the first K cosines of the orthonormal DCT-II over the
     /// 100 slots (K × 124 unknowns; 0: χ itself per slot, 12,400 unknowns).
     pub refine_basis: usize,
-    /// Refinement stop: relative cost decrease over a block of [`REFINE_BLOCK`] iterations.
+    /// Refinement stop: relative cost decrease over [`REFINE_BLOCK`] iterations.
     pub refine_tol: f64,
     /// Refinement: weight of the mean squared second difference of χ.
     pub refine_smooth: f64,
@@ -106,7 +108,7 @@ impl Default for FitOptions {
             prior_z: 2e-4,
             prior_beta: 2e-4,
             placement: None,
-            refine_iters: 600,
+            refine_iters: 1000,
             refine_iters_dense: 200,
             refine_basis: 24,
             refine_tol: 1e-3,

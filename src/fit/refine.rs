@@ -3,27 +3,29 @@
 //! (`refine_basis` K, K × 124 unknowns, smooth by construction) or χ itself per slot (100 × 124
 //! values) — held near the prior fit's χ (anchor) and smooth in time (mean squared second
 //! difference), under the same data terms at the coarse stage's resolution, until the cost stops
-//! falling (relative decrease per block below `refine_tol`). The motion prior gives the sequence; the refinement follows the data the decoder
-//! cannot express. It is skipped when fewer than `refine_min_slots` slots carry data: from 5
-//! frames it made the error worse.
+//! falling (relative decrease over [`REFINE_BLOCK`] iterations below `refine_tol`; see
+//! [`crate::fit::stall`]). The motion prior gives the sequence; the refinement follows the data the
+//! decoder cannot express. With scans and markers the markers are refined first (an iteration
+//! costs a tenth of one with scans) and the scans' refinement starts there. It is skipped when
+//! fewer than `refine_min_slots` slots carry data.
 
 use std::sync::Arc;
 
 use crate::capture::align::Alignment;
 use crate::fit::builder::ObjectiveBuilder;
-use crate::fit::driver::{RunPlan, StageLog, run_stage};
+use crate::fit::driver::{RunPlan, StageLog, Stop, TOL_COST, run_stage};
 use crate::fit::layout::{Layout, Motion};
 use crate::fit::loss_priors::FreeChi;
-use crate::fit::objective::EvalState;
 use crate::fit::options::REFINE_BLOCK;
 use crate::fit::stages::Stage;
+use crate::fit::stall::Stall;
 use crate::fit::weights::{Weights, balanced};
 use crate::fit::{FitError, FitOptions};
 use crate::motion::chi::CHI_DIM;
 
 /// Refines from the latent-layout point `p` (of `layout`) whose decoded motion is `chi`: L-BFGS
-/// until an iteration lowers the cost by less than `refine_tol` / [`REFINE_BLOCK`] of the starting
-/// cost, or `refine_iters` are spent; with scans in blocks of [`REFINE_BLOCK`] iterations (pairs
+/// (memory [`REFINE_MEMORY`]) until the last [`REFINE_BLOCK`] iterations lowered the cost by less
+/// than `refine_tol` of it, or `refine_iters` are spent; with scans in blocks of [`REFINE_BLOCK`] iterations (pairs
 /// refreshed before each) until a block lowers the cost by less than `refine_tol` of it, at most
 /// `refine_iters_dense`. Returns the
 /// refinement-layout point, its χ and the log (the blocks' logs joined).
@@ -65,20 +67,29 @@ pub fn refine(
     };
     let mut q = free_layout.assemble(&motion, &layout.view(p));
     let dense = stage.kind.dense();
+    // A handful of frames (at most SPARSE_BASIS cosines), or the marker placement estimated
+    // with the motion: a looser fit, as below.
+    let sparse = matches!(free_layout.motion, Motion::Residual(k) if k <= SPARSE_BASIS)
+        || free_layout.placed_markers > 0;
     let cap = if dense {
         opts.refine_iters_dense
+    } else if sparse {
+        opts.refine_iters.min(SPARSE_ITERS)
     } else {
         opts.refine_iters
     };
-    // The stop rule per iteration too: less than `refine_tol` of the starting cost per block,
-    // spread over the block's iterations (one run without scans keeps the L-BFGS memory; with
-    // scans each block refreshes the pairs).
-    let (c0, _, _) = obj.evaluate(&q, &mut EvalState::refreshing())?;
-    let tol_cost = if c0.is_finite() {
-        opts.refine_tol * c0.abs() / REFINE_BLOCK as f64
+    let memory = if sparse {
+        crate::fit::driver::LBFGS_MEMORY
     } else {
-        0.0
+        REFINE_MEMORY
     };
+    // Without scans one run under the stall rule (the L-BFGS memory kept); with scans blocks of
+    // [`REFINE_BLOCK`] iterations, each refreshing the pairs, until a block lowers the cost by less
+    // than `refine_tol` of it.
+    let stall = (!dense).then_some(Stall {
+        window: REFINE_BLOCK,
+        rel: opts.refine_tol,
+    });
     let block = if dense { REFINE_BLOCK } else { cap };
     let mut log: Option<StageLog> = None;
     let mut spent = 0;
@@ -88,13 +99,15 @@ pub fn refine(
             rounds: 1,
             iters,
             robust: (opts.robust_m, opts.robust_m),
-            tol_cost,
+            tol_cost: TOL_COST,
+            stall,
+            memory,
         };
         let (next, run) = run_stage(obj.clone(), q, plan, "refine")?;
         q = next;
         spent += iters;
         let (before, after) = (run.start.total, run.end.total);
-        let done = run.iterations < iters
+        let done = run.stop != Stop::MaxIterations
             || !(before.is_finite() && after.is_finite())
             || before - after < opts.refine_tol * before.abs();
         log = Some(match log {
@@ -114,6 +127,22 @@ pub fn refine(
     };
     Ok((q, chi, free_layout, log))
 }
+
+/// L-BFGS memory of the refinement: its cost is ill-conditioned (a pelvis rotation moves every
+/// marker, a wrist's one); 20 pairs reach in 1,500 iterations the cost that 7 reach in 3,000, at
+/// 1.3× the time per iteration.
+pub const REFINE_MEMORY: usize = 20;
+
+/// The most cosines of a sparse refinement (fewer than 10 filled slots): L-BFGS memory 7 and at
+/// most [`SPARSE_ITERS`] iterations. Fitted tighter (memory 20, 1000 iterations), 5 frames per
+/// segment were followed closely and the motion drifted between them: on five tuning clips the
+/// 5-frame errors were 49.8–70.7 mm with the looser fit and 51.2–81.3 mm with the tighter one.
+/// The same looser fit when the marker placement is estimated with the motion: fitted tighter,
+/// the motion took up the markers' displacements (a knee marker 70 mm off its rule, on a wand,
+/// was calibrated 64 mm from its truth instead of 18).
+pub const SPARSE_BASIS: usize = 8;
+/// The iteration cap of a sparse refinement.
+pub const SPARSE_ITERS: u64 = 600;
 
 /// The cosines a refinement uses with `filled` slots carrying data: at most `k`, and at most 0.8 of
 /// the filled slots (from 5 frames 4 cosines, from 20 frames 16), so that sparse observations are

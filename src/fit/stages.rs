@@ -17,7 +17,7 @@ use crate::capture::resample::SlotData;
 use crate::fit::FitOptions;
 use crate::fit::chamfer::ScanSlot;
 use crate::fit::data::scan_slots;
-use crate::fit::driver::{RunPlan, TOL_COST};
+use crate::fit::driver::{LBFGS_MEMORY, RunPlan, TOL_COST};
 use crate::motion::chi::NUM_SLOTS;
 
 /// Which stage.
@@ -90,6 +90,8 @@ pub fn plan(
                 iters: opts.iters_markers,
                 robust: (r, r),
                 tol_cost: TOL_COST,
+                stall: None,
+                memory: LBFGS_MEMORY,
             },
         });
     }
@@ -103,6 +105,8 @@ pub fn plan(
                 iters: opts.iters_init,
                 robust: (6.0 * r, 2.0 * r),
                 tol_cost: TOL_COST,
+                stall: None,
+                memory: LBFGS_MEMORY,
             },
         });
     }
@@ -116,6 +120,8 @@ pub fn plan(
                 iters: opts.iters_coarse,
                 robust: (2.0 * r, r),
                 tol_cost: TOL_COST,
+                stall: None,
+                memory: LBFGS_MEMORY,
             },
         });
         stages.push(Stage {
@@ -127,6 +133,8 @@ pub fn plan(
                 iters: opts.iters_fine,
                 robust: (r, r),
                 tol_cost: TOL_COST,
+                stall: None,
+                memory: LBFGS_MEMORY,
             },
         });
     }
