@@ -324,3 +324,44 @@ fn markers_fitted_fills_the_labels_of_the_set_the_input_lacks() {
     assert_eq!(fm.labels.len(), 16);
     assert!(fm.labels.iter().any(|l| l == "RTOE"));
 }
+
+#[test]
+fn eval_real_runs_from_a_relative_work_folder_and_calibration_helps_held_out_markers() {
+    // The benchmark's test fits name their marker sets by path under the work folder; a relative
+    // work folder once made every trial fail.
+    let dir = tempfile::tempdir().unwrap();
+    bin()
+        .current_dir(dir.path())
+        .args([
+            "-q",
+            "eval",
+            "real",
+            "--work",
+            "work",
+            "--json",
+            "real.json",
+            "--trial",
+        ])
+        .arg(fixture("c3d/admarche2.c3d"))
+        .assert()
+        .success();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("real.json")).unwrap())
+            .unwrap();
+    let row = &json[0];
+    let num = |k: &str| {
+        row[k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{k} missing in {row}"))
+    };
+    let (a, rule, cal) = (
+        num("calibration_residual_mm"),
+        num("held_out_rule_mm"),
+        num("held_out_calibrated_mm"),
+    );
+    assert!(a < 15.0, "calibration residual {a} mm");
+    assert!(
+        cal < rule,
+        "held-out markers: rule {rule} mm, calibrated {cal} mm"
+    );
+}
