@@ -71,6 +71,9 @@ pub enum EvalCmd {
         /// Evaluate at most this many test segments.
         #[arg(long)]
         max: Option<usize>,
+        /// Which test segments: all, real (retargeted BVH cycles) or generated.
+        #[arg(long, default_value = "all")]
+        origin: complete4d::motion::dataset::Origin,
         /// Also write the table as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -96,6 +99,9 @@ pub enum EvalCmd {
         /// Seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Which test segments: all, real (retargeted BVH cycles) or generated.
+        #[arg(long, default_value = "all")]
+        origin: complete4d::motion::dataset::Origin,
         /// Also write every result as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -460,7 +466,16 @@ pub enum DatasetCmd {
         /// embedded CMU 02_01 and 131_01).
         #[arg(long)]
         calibration_bvh: Vec<PathBuf>,
-        /// Augmented copies per real cycle (original, mirror, then time-scaled).
+        /// More real clips (BVH, repeatable; any humanoid skeleton): training cycles, or test
+        /// cycles when the clip's CMU subject (from its name, `…_07_04`) is in --test-subjects.
+        /// A clip whose import has doubts is left out (reported). Only clips whose terms allow a
+        /// redistributed model belong in a dataset for shipped weights.
+        #[arg(long, num_args = 1..)]
+        real_bvh: Vec<PathBuf>,
+        /// CMU subjects whose --real-bvh clips are test data only (comma-separated: 7,9).
+        #[arg(long, value_delimiter = ',')]
+        test_subjects: Vec<u32>,
+        /// Augmented copies per real training cycle (original, mirror, then time-scaled).
         #[arg(long, default_value_t = 8)]
         real_copies: usize,
         /// Worker threads.

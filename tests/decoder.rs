@@ -104,10 +104,12 @@ fn a_tiny_training_run_lowers_the_loss() {
         calibration_bvh: vec![complete4d::motion::dataset::BvhSource::File(fixture(
             "bvh/02_01.bvh",
         ))],
+        real_bvh: Vec::new(),
+        test_subjects: Vec::new(),
         real_copies: 2,
         threads: 2,
     };
-    let (data, _) = build(&model, &opts, &|_| {}).unwrap();
+    let (data, _, _) = build(&model, &opts, &|_| {}).unwrap();
     let cfg = TrainConfig {
         model: small(),
         epochs_phase1: 12,

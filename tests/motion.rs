@@ -282,3 +282,137 @@ fn dataset_cli_builds_and_reads_back() {
         .success();
     assert_eq!(std::fs::read_dir(&show).unwrap().count(), 100);
 }
+
+#[test]
+fn real_clips_of_held_out_subjects_are_test_data_once_each_on_prior_bodies() {
+    use complete4d::motion::dataset::{BuildOptions, BvhSource, Origin, build};
+    let model = BodyModel::shipped().unwrap();
+    let opts = BuildOptions {
+        count: 60,
+        seed: 5,
+        calibration_bvh: vec![BvhSource::File(fixture("bvh/02_01.bvh"))],
+        real_bvh: vec![
+            BvhSource::File(fixture("bvh/mass_walk.bvh")),
+            BvhSource::File(fixture("bvh/cmu_daz_07_01.bvh")),
+            BvhSource::File(fixture("bvh/05_06.bvh")),
+        ],
+        test_subjects: vec![7],
+        real_copies: 4,
+        threads: 2,
+    };
+    let (d, _, reports) = build(&model, &opts, &|_| {}).unwrap();
+    assert_eq!(d.len(), 60);
+    // Calibration clip first, then the others by name; every clip has a report.
+    let names: Vec<&str> = reports.iter().map(|r| r.clip.as_str()).collect();
+    assert_eq!(names, ["02_01", "05_06", "cmu_daz_07_01", "mass_walk"]);
+    let by = |n: &str| reports.iter().find(|r| r.clip == n).unwrap();
+    let daz = by("cmu_daz_07_01");
+    assert!(daz.test && daz.subject == Some(7) && daz.cycles > 0);
+    assert_eq!(daz.segments, daz.cycles, "test cycles are taken once each");
+    let cmu5 = by("05_06");
+    assert!(!cmu5.test && cmu5.subject == Some(5));
+    assert!(cmu5.segments > cmu5.cycles, "training cycles are augmented");
+    // A clip that gives nothing says why.
+    let mass = by("mass_walk");
+    if mass.segments == 0 {
+        assert!(!mass.skipped.is_empty(), "{mass:?}");
+    }
+    let test_real = d.split_of(true, Origin::Real);
+    assert_eq!(test_real.len(), daz.segments);
+    for &i in &test_real {
+        assert_eq!(d.meta[i].source, "real:cmu_daz_07_01");
+        assert_eq!(d.meta[i].subject, 7);
+    }
+    assert!(d.split_of(false, Origin::Real).len() >= cmu5.segments);
+    assert!(
+        d.split_of(true, Origin::Generated)
+            .iter()
+            .all(|&i| !d.meta[i].source.starts_with("real"))
+    );
+    // Real cycles are put on bodies from the prior, not the ±4 β fitted to a BVH skeleton.
+    for &i in &d.split_of(false, Origin::Real) {
+        assert!(
+            d.beta_of(i).iter().all(|b| b.abs() <= 2.5),
+            "{:?}",
+            d.beta_of(i)
+        );
+    }
+}
+
+#[test]
+fn a_motion_on_another_body_keeps_its_joint_angles_and_scales_its_path_with_the_legs() {
+    let model = BodyModel::shipped().unwrap();
+    let r = retarget(
+        &read_bvh(&fixture("bvh/02_01.bvh")).unwrap(),
+        &fixture("bvh/02_01.bvh"),
+        &model,
+        &BvhImport::default(),
+    )
+    .unwrap();
+    let m = r.motion;
+    let tall = m.on_body(&model, [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    let short = m.on_body(&model, [-2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    let leg = |b: &[f32; 8]| {
+        let (_, j) = model.rest(b);
+        let j: Vec<_> = j.iter().map(|p| complete4d::math::Vec3::from(*p)).collect();
+        ((j[1] - j[4]).norm() + (j[4] - j[7]).norm() + (j[2] - j[5]).norm() + (j[5] - j[8]).norm())
+            / 2.0
+    };
+    let ratio = leg(&tall.beta) / leg(&short.beta);
+    assert!(
+        (ratio - 1.0).abs() > 0.05,
+        "β 1 must change the legs ({ratio})"
+    );
+    let travel = |m: &complete4d::motion::clip::Motion| {
+        let (a, b) = (m.translation[0], m.translation[m.len() - 1]);
+        ((b.x - a.x).powi(2) + (b.y - a.y).powi(2)).sqrt()
+    };
+    let got = travel(&tall) / travel(&short);
+    assert!(
+        (got - ratio).abs() < 0.01 * ratio,
+        "travel ratio {got}, leg ratio {ratio}"
+    );
+    assert_eq!(tall.rotations, m.rotations);
+    // Soles on the floor.
+    for mm in [&tall, &short] {
+        let mut lows: Vec<f32> = SolePoints::of(&model)
+            .track(&model, mm)
+            .iter()
+            .map(|s| s.iter().map(|p| p.z).fold(f32::MAX, f32::min))
+            .collect();
+        lows.sort_by(f32::total_cmp);
+        assert!(lows[lows.len() / 10].abs() < 1e-4);
+    }
+}
+
+#[test]
+fn planting_a_retargeted_clips_feet_stops_most_of_their_sliding() {
+    use complete4d::motion::feet::{plant_feet, stance_of};
+    let model = BodyModel::shipped().unwrap();
+    let path = fixture("bvh/cmu_daz_07_01.bvh");
+    let r = retarget(
+        &read_bvh(&path).unwrap(),
+        &path,
+        &model,
+        &BvhImport::default(),
+    )
+    .unwrap();
+    let cycles = find_cycles(&r.motion, &model, &SegmentOptions::default());
+    assert!(!cycles.is_empty());
+    for c in &cycles {
+        // As the dataset takes it: the cycle's soles on the floor (on the same body).
+        let seg = r.motion.slice(c.start, c.end + 1);
+        let seg = seg.on_body(&model, seg.beta);
+        let dur = seg.duration_s();
+        let before = complete4d::motion::gait::skate_mm_per_cycle(&seg, &model, 0.005, dur);
+        let mut planted = seg.clone();
+        let stance = stance_of(&model, &planted);
+        assert!(stance.iter().any(|s| s[0]) && stance.iter().any(|s| s[1]));
+        plant_feet(&model, &mut planted, &stance, 0.025);
+        let after = complete4d::motion::gait::skate_mm_per_cycle(&planted, &model, 0.005, dur);
+        assert!(
+            after < 0.5 * before,
+            "skating {before:.1} -> {after:.1} mm per cycle"
+        );
+    }
+}

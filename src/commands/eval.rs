@@ -14,12 +14,14 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             dataset,
             decoder,
             max,
+            origin,
             json,
         } => {
             let bar = Bar::new("sequences", quiet);
-            let (rows, n) = complete4d::decoder::eval::recon(&dataset, &decoder, max, &|i, t| {
-                bar.set(i as u64, t as u64, "")
-            })?;
+            let (rows, n) =
+                complete4d::decoder::eval::recon(&dataset, &decoder, max, origin, &|i, t| {
+                    bar.set(i as u64, t as u64, "")
+                })?;
             drop(bar);
             print!("{}", complete4d::decoder::eval::table(&rows, n));
             write_json(json, &rows, "reconstruction table")?;
@@ -31,13 +33,19 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             grid,
             work,
             seed,
+            origin,
             json,
             tuning,
         } => {
-            use complete4d::eval::completion::{run, table};
+            use complete4d::eval::completion::{TestSet, run, table};
             let (base, dec) = seeded(&tuning, seed, decoder.as_deref())?;
             let bar = Bar::new("fits", quiet);
-            let results = run(&dataset, count, &grid.0, &dec, &work, &base, &|i, n| {
+            let set = TestSet {
+                dataset: &dataset,
+                count,
+                origin,
+            };
+            let results = run(&set, &grid.0, &dec, &work, &base, &|i, n| {
                 bar.set(i as u64, n as u64, "")
             })?;
             drop(bar);

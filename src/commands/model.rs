@@ -109,7 +109,7 @@ fn clips(files: Vec<std::path::PathBuf>) -> Vec<complete4d::motion::dataset::Bvh
 
 pub fn dataset(cmd: DatasetCmd, quiet: bool) -> anyhow::Result<()> {
     use complete4d::motion::dataset::{
-        BuildOptions, Dataset, build_to_file, show_segment, stats_text,
+        BuildOptions, BvhSource, Dataset, build_to_file, show_segment, stats_text,
     };
     match cmd {
         DatasetCmd::Build {
@@ -117,6 +117,8 @@ pub fn dataset(cmd: DatasetCmd, quiet: bool) -> anyhow::Result<()> {
             seed,
             out,
             calibration_bvh,
+            real_bvh,
+            test_subjects,
             real_copies,
             threads,
             template_out,
@@ -125,6 +127,8 @@ pub fn dataset(cmd: DatasetCmd, quiet: bool) -> anyhow::Result<()> {
                 count,
                 seed,
                 calibration_bvh: clips(calibration_bvh),
+                real_bvh: real_bvh.into_iter().map(BvhSource::File).collect(),
+                test_subjects,
                 real_copies,
                 threads,
             };
@@ -133,6 +137,7 @@ pub fn dataset(cmd: DatasetCmd, quiet: bool) -> anyhow::Result<()> {
                 bar.set(i as u64, count as u64, "")
             })?;
             drop(bar);
+            print!("{}", complete4d::motion::dataset::clips_table(&s.clips));
             println!(
                 "{} segments ({} test) in {:.1} s -> {} ({:.1} MB)",
                 s.segments,

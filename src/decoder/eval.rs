@@ -223,7 +223,7 @@ impl std::str::FromStr for DecoderSpec {
 }
 
 /// `eval recon`: the PCA baseline (72 components, true β), every decoder, and the temporal basis
-/// alone on the first `max` test segments of a dataset; `progress(done)` while it runs. Returns
+/// alone on the first `max` test segments of a dataset of the given origin; `progress(done)` while it runs. Returns
 /// the rows and the number of segments.
 ///
 /// # Errors
@@ -232,16 +232,31 @@ pub fn recon(
     dataset: &std::path::Path,
     decoders: &[DecoderSpec],
     max: Option<usize>,
+    origin: crate::motion::dataset::Origin,
     progress: &dyn Fn(usize, usize),
 ) -> Result<(Vec<ReconRow>, usize), Error> {
     let device = crate::backend::device();
     let d = Dataset::load(dataset)?;
-    let mut test = d.split(true);
+    let mut test = d.split_of(true, origin);
+    if test.is_empty() {
+        return Err(Error::Usage(format!(
+            "{}: no test segments of that origin",
+            dataset.display()
+        )));
+    }
     if let Some(m) = max {
         test.truncate(m);
     }
     let t0 = std::time::Instant::now();
-    let pca = Pca::fit(&d, &d.split(false), 72, 1, &device);
+    let train = d.split(false);
+    if train.len() < 2 {
+        return Err(Error::Usage(format!(
+            "{}: the PCA baseline needs at least 2 training segments, the dataset has {}",
+            dataset.display(),
+            train.len()
+        )));
+    }
+    let pca = Pca::fit(&d, &train, 72, 1, &device);
     tracing::info!("PCA fitted in {:.1} s", t0.elapsed().as_secs_f64());
     let shipped = [DecoderSpec {
         label: "decoder (shipped)".into(),
@@ -259,7 +274,8 @@ pub fn recon(
             crate::decoder::load::load_or_shipped(s.dir.as_deref(), &device)?,
         ));
     }
-    let mut methods: Vec<(String, Method)> = vec![("PCA (72, true β)".into(), Method::Pca(&pca))];
+    let mut methods: Vec<(String, Method)> =
+        vec![(format!("PCA ({}, true β)", pca.dim()), Method::Pca(&pca))];
     for (l, m) in &loaded {
         methods.push((l.clone(), Method::Decoder(m)));
     }

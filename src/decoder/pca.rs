@@ -47,7 +47,9 @@ impl Pca {
         let x = rows(d, idx, device);
         let mean = x.clone().mean_dim(0); // [1, D]
         let xc = x - mean.clone();
-        let k = components + 10;
+        // N rows span at most N − 1 directions about their mean.
+        let components = components.min(idx.len().saturating_sub(1)).max(1);
+        let k = (components + 10).min(idx.len().max(1));
         let omega = Tensor::<2>::random([D, k], Distribution::Normal(0.0, 1.0), device);
         let mut q = orthonormalise(xc.clone().matmul(omega), device); // [N, k]
         for _ in 0..2 {

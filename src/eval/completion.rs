@@ -175,22 +175,40 @@ pub fn errors_vs_truth(
     )
 }
 
-/// Runs the evaluation on the first `count` test segments, fitting with `base` (its data
+/// The test segments an evaluation takes: the first `count` of the test split of `dataset` whose
+/// origin is `origin`.
+#[derive(Debug, Clone, Copy)]
+pub struct TestSet<'a> {
+    /// The dataset file.
+    pub dataset: &'a Path,
+    /// How many segments.
+    pub count: usize,
+    /// Real, generated or all.
+    pub origin: crate::motion::dataset::Origin,
+}
+
+/// Runs the evaluation on the test segments of `set`, fitting with `base` (its data
 /// selection replaced by each grid cell's).
 ///
 /// # Errors
 /// Dataset, synthesis or fit failures.
 pub fn run(
-    dataset: &Path,
-    count: usize,
+    set: &TestSet,
     grid: &[Config],
     decoder: &Cvae,
     work: &Path,
     base: &FitOptions,
     progress: &dyn Fn(usize, usize),
 ) -> Result<Vec<CellResult>, Error> {
+    let (dataset, count) = (set.dataset, set.count);
     let d = Dataset::load(dataset)?;
-    let test = d.split(true);
+    let test = d.split_of(true, set.origin);
+    if test.is_empty() {
+        return Err(crate::error::Error::Usage(format!(
+            "{}: no test segments of that origin",
+            dataset.display()
+        )));
+    }
     let model = BodyModel::shipped()?;
     let mut out = Vec::new();
     let total = count.min(test.len()) * grid.len();

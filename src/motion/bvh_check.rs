@@ -130,7 +130,7 @@ pub fn doubts(
 }
 
 /// Mean hip-to-ankle length of the two legs (joints in the body model's order).
-fn leg_length(j: &[Vec3]) -> f32 {
+pub(crate) fn leg_length(j: &[Vec3]) -> f32 {
     ((j[1] - j[4]).norm() + (j[4] - j[7]).norm() + (j[2] - j[5]).norm() + (j[5] - j[8]).norm())
         / 2.0
 }

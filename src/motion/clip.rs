@@ -146,6 +146,37 @@ impl Motion {
         out
     }
 
+    /// The same motion on another body: joint rotations kept, the root's path scaled by the ratio
+    /// of the two bodies' leg lengths (about the world origin, so strides scale with the legs), and
+    /// the soles put back on the floor (the lowest sole point's 10th percentile at z = 0).
+    pub fn on_body(&self, model: &BodyModel, beta: [f32; NUM_BETAS]) -> Motion {
+        let rest = |b: &[f32; NUM_BETAS]| -> Vec<Vec3> {
+            model.rest(b).1.iter().map(|p| Vec3::from(*p)).collect()
+        };
+        let (old, new) = (rest(&self.beta), rest(&beta));
+        let leg = |j: &[Vec3]| crate::motion::bvh_check::leg_length(j).max(1e-6);
+        let ratio = leg(&new) / leg(&old);
+        let mut out = self.clone();
+        out.beta = beta;
+        for (t, s) in out.translation.iter_mut().zip(&self.translation) {
+            *t = (old[0] + s) * ratio - new[0];
+        }
+        let mut lows: Vec<f32> = SolePoints::of(model)
+            .track(model, &out)
+            .iter()
+            .map(|s| s.iter().map(|p| p.z).fold(f32::MAX, f32::min))
+            .collect();
+        if lows.is_empty() {
+            return out;
+        }
+        lows.sort_by(f32::total_cmp);
+        let floor = lows[lows.len() / 10];
+        for t in &mut out.translation {
+            t.z -= floor;
+        }
+        out
+    }
+
     /// Rotates the whole motion about the vertical axis through the world origin and shifts it.
     pub fn transformed(&self, model: &BodyModel, yaw: f32, shift: Vec3) -> Motion {
         let r = rot_z(yaw);

@@ -2,9 +2,11 @@
 //! walks, mirrored and time-scaled) and generated ones (random controls, β from the body model's
 //! prior N(0, I)).
 //!
-//! Split: real cycles of the calibration clips (02_01, 131_01) are training data only; generated
-//! segments belong to one of 500 virtual subjects (a seed that fixes their style noise), and
-//! subjects 450–499 are held out for testing, for every motion type.
+//! Split: real cycles of the calibration clips (02_01, 131_01) are training data only; the cycles
+//! of more real clips (`real_bvh`) are test data when their CMU subject (from the file name) is one
+//! of `test_subjects` — whole people the decoder never sees — and training data otherwise;
+//! generated segments belong to one of 500 virtual subjects (a seed that fixes their style noise),
+//! and subjects 450–499 are held out for testing, for every motion type.
 //!
 //! Files: `DATASET.safetensors` (`chi` `[N, 100, 124]`, `beta` `[N, 8]`, `test` `[N]` as int32)
 //! and `DATASET.json` (the χ constants and one metadata record per segment).
@@ -20,22 +22,61 @@ use crate::body::model::{BodyModel, NUM_BETAS};
 use crate::error::{DatasetError, Error};
 use crate::io::atomic::write_bytes_atomic;
 use crate::io::tensors::TensorFile;
-use crate::motion::chi::{
-    CHI_DIM, MAX_DURATION_S, MIN_DURATION_S, NUM_SLOTS, constants_json, encode, resample_canonical,
-};
+use crate::motion::chi::{CHI_DIM, NUM_SLOTS, constants_json, encode, resample_canonical};
 use crate::motion::gait::{
     GaitKind, GaitParams, GaitTemplate, generate, random_params, realized_speed, skate_mm_per_cycle,
 };
 
 pub use crate::motion::dataset_stats::stats_text;
 pub use crate::motion::real_clips::{
-    BvhSource, CALIBRATION_MAX_COST, calibrate_template, real_cycles, shipped_calibration_clips,
+    BvhSource, CALIBRATION_MAX_COST, ClipReport, RealClip, calibrate_template, clips_table,
+    cmu_subject, real_clip, real_cycles, real_segments, shipped_calibration_clips,
 };
 
 /// Number of virtual subjects; the last [`TEST_SUBJECTS`] are the test split.
 pub const SUBJECTS: u64 = 500;
 /// Held-out subjects.
 pub const TEST_SUBJECTS: u64 = 50;
+
+/// Where segments come from, for evaluations that take part of a split.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Origin {
+    /// Every segment.
+    #[default]
+    All,
+    /// Real cycles (retargeted BVH).
+    Real,
+    /// Generated locomotion.
+    Generated,
+}
+
+impl Origin {
+    /// Whether a segment is of this origin.
+    pub fn admits(self, m: &SegmentMeta) -> bool {
+        let real = m.source.starts_with("real");
+        match self {
+            Origin::All => true,
+            Origin::Real => real,
+            Origin::Generated => !real,
+        }
+    }
+}
+
+impl std::str::FromStr for Origin {
+    type Err = Error;
+
+    /// `all`, `real` or `generated`.
+    fn from_str(s: &str) -> Result<Self, Error> {
+        match s {
+            "all" => Ok(Origin::All),
+            "real" => Ok(Origin::Real),
+            "generated" => Ok(Origin::Generated),
+            _ => Err(Error::Usage(format!(
+                "segment origin {s:?}: expected all, real or generated"
+            ))),
+        }
+    }
+}
 
 /// One segment's metadata.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -57,7 +98,7 @@ pub struct SegmentMeta {
     pub skate_5mm: f32,
     /// In the test split.
     pub test: bool,
-    /// Virtual subject (generated) or 0.
+    /// Virtual subject (generated), or the CMU subject of a real clip (0 when not known).
     pub subject: u64,
     /// Generator controls (generated segments).
     pub params: Option<GaitParams>,
@@ -110,6 +151,14 @@ impl Dataset {
     pub fn split(&self, test: bool) -> Vec<usize> {
         (0..self.len())
             .filter(|&i| self.meta[i].test == test)
+            .collect()
+    }
+
+    /// Indices of the training or test split whose segments come from `origin`.
+    pub fn split_of(&self, test: bool, origin: Origin) -> Vec<usize> {
+        self.split(test)
+            .into_iter()
+            .filter(|&i| origin.admits(&self.meta[i]))
             .collect()
     }
 
@@ -241,7 +290,12 @@ pub struct BuildOptions {
     pub seed: u64,
     /// Real clips (BVH) for calibration and real training cycles.
     pub calibration_bvh: Vec<BvhSource>,
-    /// Augmented copies per real cycle (mirror × time scaling).
+    /// More real clips (BVH): training cycles, or test cycles for the subjects below. They do not
+    /// calibrate the generator.
+    pub real_bvh: Vec<BvhSource>,
+    /// CMU subjects whose clips in `real_bvh` are test data only (each cycle once, as captured).
+    pub test_subjects: Vec<u32>,
+    /// Augmented copies per real training cycle (mirror × time scaling).
     pub real_copies: usize,
     /// Worker threads.
     pub threads: usize,
@@ -315,55 +369,40 @@ pub fn generated_segment(
     (encode(&slots), beta, meta)
 }
 
-/// Builds a dataset.
+/// Builds a dataset; also returns the generator template and what each real clip gave.
 ///
 /// # Errors
-/// Unreadable calibration clips.
+/// Unreadable real clips, or skeletons that cannot be retargeted.
 pub fn build(
     model: &BodyModel,
     opts: &BuildOptions,
     progress: &(dyn Fn(usize) + Sync),
-) -> Result<(Dataset, GaitTemplate), Error> {
-    let reals = real_cycles(&opts.calibration_bvh, model)?;
-    let template = calibrate_template(&reals, model);
+) -> Result<(Dataset, GaitTemplate, Vec<ClipReport>), Error> {
+    let calibration = opts
+        .calibration_bvh
+        .iter()
+        .map(|c| real_clip(c, model))
+        .collect::<Result<Vec<_>, _>>()?;
+    let cycles: Vec<_> = calibration.iter().flat_map(RealClip::flat).collect();
+    let template = calibrate_template(&cycles, model);
+    let (clips, mut reports) = training_clips(calibration, opts, model)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0x4EA1);
+    let mut bodies = ChaCha8Rng::seed_from_u64(opts.seed ^ 0xB0D1E5);
     let mut chi = Vec::new();
     let mut beta = Vec::new();
     let mut meta = Vec::new();
-    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0x4EA1);
-    // Real cycles: mirrored or not, time-scaled 0.85–1.15.
-    for (name, m, c) in &reals {
-        for k in 0..opts.real_copies {
-            if chi.len() / (NUM_SLOTS * CHI_DIM) >= opts.count {
-                break;
-            }
-            let seg = m.slice(c.start, c.end + 1);
-            let seg = if k % 2 == 1 { seg.mirrored(model) } else { seg };
-            let scale = if k < 2 {
-                1.0
-            } else {
-                rng.random_range(0.85..1.15)
-            };
-            let mut scaled = seg.clone();
-            scaled.rate_hz = seg.rate_hz / scale;
-            let dur = scaled.duration_s();
-            if !(MIN_DURATION_S as f64..=MAX_DURATION_S as f64).contains(&dur) {
-                continue;
-            }
-            let slots = resample_canonical(&scaled, model, 0.0, dur);
-            chi.extend(encode(&slots));
-            beta.extend(scaled.beta);
-            meta.push(SegmentMeta {
-                source: format!("real:{name}"),
-                motion_type: "walk".into(),
-                speed_m_s: realized_speed(&scaled, model),
-                duration_s: dur as f32,
-                skate_mm: skate_mm_per_cycle(&scaled, model, 0.015, dur),
-                skate_5mm: skate_mm_per_cycle(&scaled, model, 0.005, dur),
-                test: false,
-                subject: 0,
-                params: None,
-            });
-        }
+    for (c, b, m) in real_segments(
+        &clips,
+        &mut reports,
+        opts.real_copies,
+        opts.count,
+        model,
+        &mut rng,
+        &mut bodies,
+    ) {
+        chi.extend(c);
+        beta.extend(b);
+        meta.push(m);
     }
     let n_real = meta.len();
     let n_gen = opts.count.saturating_sub(n_real);
@@ -404,7 +443,58 @@ pub fn build(
     if meta.len() != n_real + n_gen {
         return Err(Error::Worker("generator"));
     }
-    Ok((Dataset { chi, beta, meta }, template))
+    Ok((Dataset { chi, beta, meta }, template, reports))
+}
+
+/// The real clips of a dataset: the calibration clips (training data), then the other real clips
+/// sorted by name, each in the test split when its CMU subject is one of `test_subjects`. A clip
+/// whose import has doubts, or whose name repeats an earlier clip's, is left out (reported).
+fn training_clips(
+    calibration: Vec<RealClip>,
+    opts: &BuildOptions,
+    model: &BodyModel,
+) -> Result<(Vec<RealClip>, Vec<ClipReport>), Error> {
+    let report = |c: &RealClip| {
+        let subject = cmu_subject(&c.name);
+        ClipReport {
+            clip: c.name.clone(),
+            subject,
+            test: subject.is_some_and(|s| opts.test_subjects.contains(&s)),
+            cycles: c.cycles.len(),
+            segments: 0,
+            skipped: Vec::new(),
+        }
+    };
+    let mut reports: Vec<ClipReport> = calibration.iter().map(report).collect();
+    let mut clips = calibration;
+    // The calibration clips stay training data whatever their subject.
+    for r in &mut reports {
+        r.test = false;
+    }
+    let mut extra = opts.real_bvh.clone();
+    extra.sort_by_key(BvhSource::name);
+    let mut left_out = Vec::new();
+    for source in &extra {
+        let c = real_clip(source, model)?;
+        let mut r = report(&c);
+        if clips.iter().any(|k| k.name == c.name) {
+            r.skipped
+                .push("the clip: its name repeats an earlier clip's".into());
+            left_out.push(r);
+        } else if !c.doubts.is_empty() {
+            r.skipped.push(format!(
+                "the clip: its import doubts it ({})",
+                c.doubts.join("; ")
+            ));
+            left_out.push(r);
+        } else {
+            reports.push(r);
+            clips.push(c);
+        }
+    }
+    reports.extend(left_out.iter().cloned());
+    // Left-out clips have no entry in `clips`; `real_segments` zips the two, so they come last.
+    Ok((clips, reports))
 }
 
 /// What [`build_to_file`] wrote.
@@ -418,6 +508,8 @@ pub struct BuildSummary {
     pub seconds: f64,
     /// Size of the tensor file (bytes).
     pub bytes: u64,
+    /// What each real clip gave (calibration clips first).
+    pub clips: Vec<ClipReport>,
 }
 
 /// Builds a dataset with the shipped body model and writes it to `out` (and the calibrated gait
@@ -433,7 +525,7 @@ pub fn build_to_file(
 ) -> Result<BuildSummary, Error> {
     let model = BodyModel::shipped()?;
     let t0 = std::time::Instant::now();
-    let (d, template) = build(&model, opts, progress)?;
+    let (d, template, clips) = build(&model, opts, progress)?;
     d.save(out)?;
     if let Some(t) = template_out {
         let text = crate::error::to_json_pretty(&template, "gait template")?;
@@ -444,6 +536,7 @@ pub fn build_to_file(
         test: d.split(true).len(),
         seconds: t0.elapsed().as_secs_f64(),
         bytes: std::fs::metadata(out).map(|m| m.len()).unwrap_or(0),
+        clips,
     })
 }
 

@@ -12,7 +12,9 @@ pub fn stats_text(d: &Dataset) -> String {
     let mut by: BTreeMap<String, (usize, usize, Vec<f64>, Vec<f64>)> = BTreeMap::new();
     for m in &d.meta {
         let real = m.source.starts_with("real");
-        let key = if real {
+        let key = if real && m.subject > 0 {
+            format!("{} (real, CMU subject {:02})", m.motion_type, m.subject)
+        } else if real {
             format!("{} ({})", m.motion_type, m.source)
         } else {
             m.motion_type.clone()

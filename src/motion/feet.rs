@@ -50,6 +50,37 @@ pub fn plant_feet(model: &BodyModel, motion: &mut Motion, stance: &[[bool; 2]], 
     }
 }
 
+/// Height (m) under which a real foot's lowest sole point may be in stance.
+const CONTACT_M: f32 = 0.03;
+
+/// Horizontal speed (m/s) of a foot's lowest sole point under which it may be in stance (a
+/// sliding stance foot of a retargeted clip moves at a few tenths; a swing foot at 2–5 m/s).
+const CONTACT_SPEED_M_S: f32 = 0.8;
+
+/// Stance phases read from a motion's own feet (for captured, retargeted motion, whose feet slide
+/// and float by centimetres): a foot is in stance where its lowest sole point is within
+/// [`CONTACT_M`] of the floor (z = 0) and moves slower than [`CONTACT_SPEED_M_S`].
+pub fn stance_of(model: &BodyModel, motion: &Motion) -> Vec<[bool; 2]> {
+    let pts = SolePoints::of(model).track(model, motion);
+    let n = pts.len();
+    let dt = 1.0 / motion.rate_hz.max(1e-6) as f32;
+    (0..n)
+        .map(|s| {
+            std::array::from_fn(|f| {
+                let k = if pts[s][2 * f].z <= pts[s][2 * f + 1].z {
+                    2 * f
+                } else {
+                    2 * f + 1
+                };
+                let (a, b) = (pts[s.saturating_sub(1)][k], pts[(s + 1).min(n - 1)][k]);
+                let span = ((s + 1).min(n - 1) - s.saturating_sub(1)).max(1) as f32 * dt;
+                let speed = ((b.x - a.x).powi(2) + (b.y - a.y).powi(2)).sqrt() / span;
+                pts[s][k].z < CONTACT_M && speed < CONTACT_SPEED_M_S
+            })
+        })
+        .collect()
+}
+
 /// Per-frame ankle displacement for foot `f` (see the module text).
 fn foot_offsets(
     pts: &[[Vec3; 4]],
