@@ -161,20 +161,26 @@ impl Motion {
         for (t, s) in out.translation.iter_mut().zip(&self.translation) {
             *t = (old[0] + s) * ratio - new[0];
         }
+        out.put_soles_on_floor(model);
+        out
+    }
+
+    /// Moves the motion vertically so that the 10th percentile over frames of its lowest sole
+    /// point is at z = 0 (the floor of a captured clip, whose feet float and sink a little).
+    pub fn put_soles_on_floor(&mut self, model: &BodyModel) {
         let mut lows: Vec<f32> = SolePoints::of(model)
-            .track(model, &out)
+            .track(model, self)
             .iter()
             .map(|s| s.iter().map(|p| p.z).fold(f32::MAX, f32::min))
             .collect();
         if lows.is_empty() {
-            return out;
+            return;
         }
         lows.sort_by(f32::total_cmp);
         let floor = lows[lows.len() / 10];
-        for t in &mut out.translation {
+        for t in &mut self.translation {
             t.z -= floor;
         }
-        out
     }
 
     /// Rotates the whole motion about the vertical axis through the world origin and shifts it.

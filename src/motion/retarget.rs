@@ -293,17 +293,7 @@ pub fn retarget(
         translation,
     };
     level_feet(model, &mut motion);
-    // Put the soles on the floor.
-    let soles = SolePoints::of(model).track(model, &motion);
-    let mut lows: Vec<f32> = soles
-        .iter()
-        .map(|s| s.iter().map(|p| p.z).fold(f32::MAX, f32::min))
-        .collect();
-    lows.sort_by(f32::total_cmp);
-    let floor = lows[lows.len() / 10];
-    for t in motion.translation.iter_mut() {
-        t.z -= floor;
-    }
+    motion.put_soles_on_floor(model);
     let warnings = doubts(&motion, model, bvh.frame_time_s, opts.rate_hz.is_some());
     Ok(Retargeted {
         motion,
