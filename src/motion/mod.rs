@@ -9,6 +9,7 @@ pub mod chi;
 pub mod chi_pose;
 pub mod clip;
 pub mod dataset;
+pub mod dataset_build;
 mod dataset_stats;
 pub mod feet;
 pub mod gait;
