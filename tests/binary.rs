@@ -248,3 +248,32 @@ fn markers_fitted_c3d_fills_the_markers_at_the_input_frames() {
     assert_eq!(other.points.frame_rate, data.rate_hz as f32);
     assert_eq!(other.points.first_frame as u32, fitted.first_frame);
 }
+
+#[test]
+fn a_missing_capture_or_marker_set_is_refused_before_any_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    bin()
+        .args(["fit"])
+        .arg(dir.path().join("nowhere.c3d"))
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains(
+            "nowhere.c3d: no such file or folder",
+        ));
+    // A marker set that is neither shipped nor a file: one usage error, not one per segment.
+    bin()
+        .args(["fit"])
+        .arg(fixture("c3d/admarche2.c3d"))
+        .args(["--marker-set", "no_such_set.toml", "-o"])
+        .arg(&out)
+        .assert()
+        .code(2)
+        .stderr(
+            predicates::str::contains("--marker-set: no_such_set.toml: not a shipped marker set")
+                .and(predicates::str::contains("seg01").not()),
+        );
+    assert!(!out.exists());
+}

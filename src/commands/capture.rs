@@ -131,6 +131,16 @@ fn cli_marker_set(v: String) -> String {
     }
 }
 
+/// A `--marker-set` value, checked before any fitting (a shipped name, or a file that parses as a
+/// marker set; its vertices are checked by the fit against the body model), then as
+/// [`cli_marker_set`].
+fn checked_marker_set(v: String) -> anyhow::Result<String> {
+    complete4d::body::MarkerSet::resolve(&v, std::path::Path::new("."), usize::MAX)
+        .map_err(complete4d::Error::from)
+        .context("--marker-set")?;
+    Ok(cli_marker_set(v))
+}
+
 pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
     use complete4d::capture::resample::DataSelection;
     use complete4d::pipeline::{FitJob, run_fit};
@@ -161,7 +171,7 @@ pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
             }
             Some(cli_marker_set(p.display().to_string()))
         }
-        None => a.marker_set.map(cli_marker_set),
+        None => a.marker_set.map(checked_marker_set).transpose()?,
     };
     let base = FitOptions {
         marker_set,
@@ -263,7 +273,7 @@ pub fn subject(a: cli::SubjectArgs) -> anyhow::Result<()> {
     use complete4d::fit::subject::{SubjectJob, calibrate};
     let segments = cli_segments(&a.segment)?;
     let base = FitOptions {
-        marker_set: a.marker_set.map(cli_marker_set),
+        marker_set: a.marker_set.map(checked_marker_set).transpose()?,
         attach: !a.no_attach,
         seed: a.seed,
         ..Default::default()
