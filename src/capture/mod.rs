@@ -106,21 +106,14 @@ impl Capture {
         {
             return Self::load_c3d(root, opts);
         }
-        if !root.exists() {
-            return Err(CaptureError::format(
-                root,
-                "",
-                "no such file or folder (a capture is a folder or a .c3d file)",
-            )
-            .into());
-        }
         if !root.is_dir() {
-            return Err(CaptureError::format(
-                root,
-                "",
-                "not a folder (a capture is a folder or a .c3d file)",
-            )
-            .into());
+            let what = if root.exists() {
+                "not a folder"
+            } else {
+                "no such file or folder"
+            };
+            let why = format!("{what} (a capture is a folder or a .c3d file)");
+            return Err(CaptureError::format(root, "", why).into());
         }
         let calib_path = root.join("calib.toml");
         if !calib_path.is_file() {

@@ -223,8 +223,8 @@ impl std::str::FromStr for DecoderSpec {
 }
 
 /// `eval recon`: the PCA baseline (72 components, true β), every decoder, and the temporal basis
-/// alone on the first `max` test segments of a dataset of the given origin; `progress(done)` while it runs. Returns
-/// the rows and the number of segments.
+/// alone on the first `max` test segments of a dataset of the given origin; `progress(done)`
+/// while it runs. Returns the rows and the number of segments.
 ///
 /// # Errors
 /// An unreadable dataset or decoder.
@@ -237,13 +237,7 @@ pub fn recon(
 ) -> Result<(Vec<ReconRow>, usize), Error> {
     let device = crate::backend::device();
     let d = Dataset::load(dataset)?;
-    let mut test = d.split_of(true, origin);
-    if test.is_empty() {
-        return Err(Error::Usage(format!(
-            "{}: no test segments of that origin",
-            dataset.display()
-        )));
-    }
+    let mut test = d.test_of(origin, dataset)?;
     if let Some(m) = max {
         test.truncate(m);
     }

@@ -202,13 +202,7 @@ pub fn run(
 ) -> Result<Vec<CellResult>, Error> {
     let (dataset, count) = (set.dataset, set.count);
     let d = Dataset::load(dataset)?;
-    let test = d.split_of(true, set.origin);
-    if test.is_empty() {
-        return Err(crate::error::Error::Usage(format!(
-            "{}: no test segments of that origin",
-            dataset.display()
-        )));
-    }
+    let test = d.test_of(set.origin, dataset)?;
     let model = BodyModel::shipped()?;
     let mut out = Vec::new();
     let total = count.min(test.len()) * grid.len();

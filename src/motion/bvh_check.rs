@@ -6,7 +6,7 @@ use serde::Serialize;
 use crate::body::model::BodyModel;
 use crate::io::bvh::Bvh;
 use crate::math::{Vec3, median};
-use crate::motion::clip::Motion;
+use crate::motion::clip::{Motion, leg_length, rest_leg_length};
 use crate::motion::gait::realized_speed;
 use crate::motion::retarget::Retargeted;
 use crate::motion::segment::{SegmentOptions, find_cycles, hip_signals};
@@ -115,8 +115,7 @@ pub fn doubts(
             motion.rate_hz
         ));
     }
-    let (_, rest) = model.rest(&motion.beta);
-    let leg = leg_length(&rest.iter().map(|p| Vec3::from(*p)).collect::<Vec<_>>());
+    let leg = rest_leg_length(model, &motion.beta);
     let legs_per_stride = realized_speed(motion, model) as f64 * stride / leg.max(1e-6) as f64;
     if (lo..=hi).contains(&stride)
         && !(0.3..=6.0).contains(&legs_per_stride)
@@ -127,12 +126,6 @@ pub fn doubts(
         ));
     }
     out
-}
-
-/// Mean hip-to-ankle length of the two legs (joints in the body model's order).
-pub(crate) fn leg_length(j: &[Vec3]) -> f32 {
-    ((j[1] - j[4]).norm() + (j[4] - j[7]).norm() + (j[2] - j[5]).norm() + (j[5] - j[8]).norm())
-        / 2.0
 }
 
 /// What an import kept, per clip.

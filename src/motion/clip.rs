@@ -6,6 +6,18 @@ use crate::body::model::{
 };
 use crate::math::{Mat3, Vec3, na};
 
+/// Mean hip-to-ankle length of the two legs (joints in the body model's order).
+pub fn leg_length(j: &[Vec3]) -> f32 {
+    ((j[1] - j[4]).norm() + (j[4] - j[7]).norm() + (j[2] - j[5]).norm() + (j[5] - j[8]).norm())
+        / 2.0
+}
+
+/// [`leg_length`] of the body model's rest skeleton for a shape.
+pub fn rest_leg_length(model: &BodyModel, beta: &[f32; NUM_BETAS]) -> f32 {
+    let (_, j) = model.rest(beta);
+    leg_length(&j.iter().map(|p| Vec3::from(*p)).collect::<Vec<_>>())
+}
+
 /// Joint pairs swapped by a left/right mirror.
 const MIRROR_PAIRS: [(usize, usize); 8] = [
     (1, 2),
@@ -150,16 +162,13 @@ impl Motion {
     /// of the two bodies' leg lengths (about the world origin, so strides scale with the legs), and
     /// the soles put back on the floor (the lowest sole point's 10th percentile at z = 0).
     pub fn on_body(&self, model: &BodyModel, beta: [f32; NUM_BETAS]) -> Motion {
-        let rest = |b: &[f32; NUM_BETAS]| -> Vec<Vec3> {
-            model.rest(b).1.iter().map(|p| Vec3::from(*p)).collect()
-        };
-        let (old, new) = (rest(&self.beta), rest(&beta));
-        let leg = |j: &[Vec3]| crate::motion::bvh_check::leg_length(j).max(1e-6);
-        let ratio = leg(&new) / leg(&old);
+        let root = |b: &[f32; NUM_BETAS]| Vec3::from(model.rest(b).1[0]);
+        let (old, new) = (root(&self.beta), root(&beta));
+        let ratio = rest_leg_length(model, &beta) / rest_leg_length(model, &self.beta).max(1e-6);
         let mut out = self.clone();
         out.beta = beta;
         for (t, s) in out.translation.iter_mut().zip(&self.translation) {
-            *t = (old[0] + s) * ratio - new[0];
+            *t = (old + s) * ratio - new;
         }
         out.put_soles_on_floor(model);
         out

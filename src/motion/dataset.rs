@@ -51,11 +51,19 @@ pub enum Origin {
 impl Origin {
     /// Whether a segment is of this origin.
     pub fn admits(self, m: &SegmentMeta) -> bool {
-        let real = m.source.starts_with("real");
         match self {
             Origin::All => true,
-            Origin::Real => real,
-            Origin::Generated => !real,
+            Origin::Real => m.is_real(),
+            Origin::Generated => !m.is_real(),
+        }
+    }
+
+    /// The name `--origin` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Origin::All => "all",
+            Origin::Real => "real",
+            Origin::Generated => "generated",
         }
     }
 }
@@ -100,6 +108,13 @@ pub struct SegmentMeta {
     pub subject: u64,
     /// Generator controls (generated segments).
     pub params: Option<GaitParams>,
+}
+
+impl SegmentMeta {
+    /// A real cycle (retargeted BVH), not a generated one.
+    pub fn is_real(&self) -> bool {
+        self.source.starts_with("real")
+    }
 }
 
 fn not_measured() -> f32 {
@@ -158,6 +173,22 @@ impl Dataset {
             .into_iter()
             .filter(|&i| origin.admits(&self.meta[i]))
             .collect()
+    }
+
+    /// The test segments of `origin`, for an evaluation of the dataset at `path`.
+    ///
+    /// # Errors
+    /// None of that origin.
+    pub fn test_of(&self, origin: Origin, path: &Path) -> Result<Vec<usize>, Error> {
+        let test = self.split_of(true, origin);
+        if test.is_empty() {
+            return Err(Error::Usage(format!(
+                "{}: no test segments of origin {}",
+                path.display(),
+                origin.name()
+            )));
+        }
+        Ok(test)
     }
 
     /// Writes `path` (safetensors) and `path.json`.

@@ -124,15 +124,14 @@ pub fn build(
         .collect::<Result<Vec<_>, _>>()?;
     let cycles: Vec<_> = calibration.iter().flat_map(RealClip::flat).collect();
     let template = calibrate_template(&cycles, model);
-    let (clips, mut reports) = training_clips(calibration, opts, model)?;
+    let (mut clips, left_out) = training_clips(calibration, opts, model)?;
     let mut rng = ChaCha8Rng::seed_from_u64(opts.seed ^ 0x4EA1);
     let mut bodies = ChaCha8Rng::seed_from_u64(opts.seed ^ 0xB0D1E5);
     let mut chi = Vec::new();
     let mut beta = Vec::new();
     let mut meta = Vec::new();
     for (c, b, m) in real_segments(
-        &clips,
-        &mut reports,
+        &mut clips,
         opts.real_copies,
         opts.count,
         model,
@@ -143,6 +142,7 @@ pub fn build(
         beta.extend(b);
         meta.push(m);
     }
+    let reports: Vec<ClipReport> = clips.into_iter().map(|(_, r)| r).chain(left_out).collect();
     let n_real = meta.len();
     let n_gen = opts.count.saturating_sub(n_real);
     let threads = opts.threads.max(1);
@@ -185,14 +185,17 @@ pub fn build(
     Ok((Dataset { chi, beta, meta }, template, reports))
 }
 
-/// The real clips of a dataset: the calibration clips (training data), then the other real clips
-/// sorted by name, each in the test split when its CMU subject is one of `test_subjects`. A clip
-/// whose import has doubts, or whose name repeats an earlier clip's, is left out (reported).
+/// The real clips of a dataset with their reports: the calibration clips (training data), then the
+/// other real clips sorted by name, each in the test split when its CMU subject is one of
+/// `test_subjects`. A clip whose import has doubts, or whose name repeats an earlier clip's, is
+/// left out: its report comes second.
+type ClipsAndLeftOut = (Vec<(RealClip, ClipReport)>, Vec<ClipReport>);
+
 fn training_clips(
     calibration: Vec<RealClip>,
     opts: &BuildOptions,
     model: &BodyModel,
-) -> Result<(Vec<RealClip>, Vec<ClipReport>), Error> {
+) -> Result<ClipsAndLeftOut, Error> {
     let report = |c: &RealClip| {
         let subject = cmu_subject(&c.name);
         ClipReport {
@@ -204,19 +207,24 @@ fn training_clips(
             skipped: Vec::new(),
         }
     };
-    let mut reports: Vec<ClipReport> = calibration.iter().map(report).collect();
-    let mut clips = calibration;
     // The calibration clips stay training data whatever their subject.
-    for r in &mut reports {
-        r.test = false;
-    }
+    let mut clips: Vec<(RealClip, ClipReport)> = calibration
+        .into_iter()
+        .map(|c| {
+            let r = ClipReport {
+                test: false,
+                ..report(&c)
+            };
+            (c, r)
+        })
+        .collect();
     let mut extra = opts.real_bvh.clone();
     extra.sort_by_key(BvhSource::name);
     let mut left_out = Vec::new();
     for source in &extra {
         let c = real_clip(source, model)?;
         let mut r = report(&c);
-        if clips.iter().any(|k| k.name == c.name) {
+        if clips.iter().any(|(k, _)| k.name == c.name) {
             r.skipped
                 .push("the clip: its name repeats an earlier clip's".into());
             left_out.push(r);
@@ -227,13 +235,10 @@ fn training_clips(
             ));
             left_out.push(r);
         } else {
-            reports.push(r);
-            clips.push(c);
+            clips.push((c, r));
         }
     }
-    reports.extend(left_out.iter().cloned());
-    // Left-out clips have no entry in `clips`; `real_segments` zips the two, so they come last.
-    Ok((clips, reports))
+    Ok((clips, left_out))
 }
 
 /// What [`build_to_file`] wrote.

@@ -11,7 +11,7 @@ pub fn stats_text(d: &Dataset) -> String {
     let _ = writeln!(s, "{} segments: {train} train, {test} test", d.len());
     let mut by: BTreeMap<String, (usize, usize, Vec<f64>, Vec<f64>)> = BTreeMap::new();
     for m in &d.meta {
-        let real = m.source.starts_with("real");
+        let real = m.is_real();
         let key = if real && m.subject > 0 {
             format!("{} (real, CMU subject {:02})", m.motion_type, m.subject)
         } else if real {

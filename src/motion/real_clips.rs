@@ -12,7 +12,7 @@ use crate::body::model::{BodyModel, NUM_BETAS};
 use crate::error::Error;
 use crate::io::bvh::{parse_bvh, read_bvh};
 use crate::motion::chi::{MAX_DURATION_S, MIN_DURATION_S, encode, resample_canonical};
-use crate::motion::clip::Motion;
+use crate::motion::clip::{Motion, rest_leg_length};
 use crate::motion::dataset::SegmentMeta;
 use crate::motion::feet::{plant_feet, stance_of};
 use crate::motion::gait::{GaitTemplate, realized_speed, skate_mm_per_cycle};
@@ -165,9 +165,7 @@ pub const RUN_FROUDE: f32 = 0.6;
 /// Walk or run, from the cycle's mean speed and the body's leg length (the Froude number; flight
 /// phases cannot be told from retargeted feet, which float and sink by centimetres).
 pub fn gait_kind_of(motion: &Motion, model: &BodyModel) -> &'static str {
-    let (_, rest) = model.rest(&motion.beta);
-    let joints: Vec<_> = rest.iter().map(|p| crate::math::Vec3::from(*p)).collect();
-    let leg = crate::motion::bvh_check::leg_length(&joints).max(1e-3);
+    let leg = rest_leg_length(model, &motion.beta).max(1e-3);
     let v = realized_speed(motion, model);
     if v * v / (9.81 * leg) >= RUN_FROUDE {
         "run"
@@ -209,11 +207,11 @@ pub type Segment = (Vec<f32>, [f32; NUM_BETAS], SegmentMeta);
 /// Real segments from clips: each cycle of a training clip in `copies` copies (as captured,
 /// mirrored, then time-scaled 0.85–1.15 and alternately mirrored), each cycle of a test clip
 /// (`report.test`) once, as captured; at most `max` segments in all. Every copy is put on its own
-/// body, β drawn from the prior N(0, I) (clamped to ±2.5) by `bodies` ([`Motion::on_body`]). Cycles whose (scaled)
-/// duration leaves the decoder's range, and what `max` cut, are written into the reports.
+/// body, β drawn from the prior N(0, I) (clamped to ±2.5) by `bodies` ([`Motion::on_body`]), and
+/// its feet planted. Cycles whose (scaled) duration leaves the decoder's range, and what `max`
+/// cut, are written into each clip's report.
 pub fn real_segments(
-    clips: &[RealClip],
-    reports: &mut [ClipReport],
+    clips: &mut [(RealClip, ClipReport)],
     copies: usize,
     max: usize,
     model: &BodyModel,
@@ -221,17 +219,18 @@ pub fn real_segments(
     bodies: &mut ChaCha8Rng,
 ) -> Vec<Segment> {
     let mut out: Vec<Segment> = Vec::new();
-    for (clip, report) in clips.iter().zip(reports.iter_mut()) {
+    for (clip, report) in clips.iter_mut() {
         let copies = if report.test { 1 } else { copies };
         let mut cut = 0usize;
-        let (mut out_of_range, mut first_out) = (Vec::new(), String::new());
+        let (mut out_of_range, mut first_out) = (0usize, String::new());
         if clip.cycles.is_empty() {
             report
                 .skipped
                 .push("the clip: no gait cycle was found in it".into());
         }
         for (ci, c) in clip.cycles.iter().enumerate() {
-            let kind = gait_kind_of(&clip.motion.slice(c.start, c.end + 1), model);
+            let cycle = clip.motion.slice(c.start, c.end + 1);
+            let kind = gait_kind_of(&cycle, model);
             for k in 0..copies {
                 if out.len() >= max {
                     cut += copies - k;
@@ -244,7 +243,7 @@ pub fn real_segments(
                     let x: f32 = StandardNormal.sample(&mut *bodies);
                     x.clamp(-2.5, 2.5)
                 });
-                let mut seg = clip.motion.slice(c.start, c.end + 1).on_body(model, body);
+                let mut seg = cycle.on_body(model, body);
                 // Retargeted feet slide (another skeleton's proportions, the source's own
                 // slide): stance feet planted and swing feet lifted as for generated motion.
                 let stance = stance_of(model, &seg);
@@ -260,7 +259,7 @@ pub fn real_segments(
                 scaled.rate_hz = seg.rate_hz / scale;
                 let dur = scaled.duration_s();
                 if !(MIN_DURATION_S as f64..=MAX_DURATION_S as f64).contains(&dur) {
-                    if out_of_range.is_empty() {
+                    if out_of_range == 0 {
                         first_out = format!(
                             "cycle {} (frames {}–{}) {dur:.2} s",
                             ci + 1,
@@ -268,7 +267,7 @@ pub fn real_segments(
                             c.end + 1
                         );
                     }
-                    out_of_range.push(k);
+                    out_of_range += 1;
                     continue;
                 }
                 let slots = resample_canonical(&scaled, model, 0.0, dur);
@@ -287,10 +286,9 @@ pub fn real_segments(
                 report.segments += 1;
             }
         }
-        if !out_of_range.is_empty() {
+        if out_of_range > 0 {
             report.skipped.push(format!(
-                "{} copies of cycles whose duration is outside {MIN_DURATION_S}–{MAX_DURATION_S} s (first: {first_out})",
-                out_of_range.len()
+                "{out_of_range} copies of cycles whose duration is outside {MIN_DURATION_S}–{MAX_DURATION_S} s (first: {first_out})"
             ));
         }
         if cut > 0 {

@@ -28,7 +28,7 @@ use crate::motion::bvh_check::doubts;
 pub use crate::motion::bvh_frame::{BvhUnits, CMU_UNIT_M};
 use crate::motion::bvh_frame::{reference, unit_of};
 use crate::motion::bvh_map::{JointMap, JointOverrides, map_joints};
-use crate::motion::clip::{Motion, SolePoints};
+use crate::motion::clip::{Motion, SolePoints, leg_length};
 
 /// The MotionBuilder names of our joints (the names BVH output uses).
 pub const MOTIONBUILDER_NAMES: [&str; NUM_JOINTS] = [
@@ -256,11 +256,8 @@ pub fn retarget(
         }
     }
     // Leg ratio: hip to ankle, model / source.
-    let leg = |f: &dyn Fn(usize) -> Vec3| {
-        ((f(1) - f(4)).norm() + (f(4) - f(7)).norm() + (f(2) - f(5)).norm() + (f(5) - f(8)).norm())
-            / 2.0
-    };
-    let leg_ratio = leg(&rj) / leg(&rs).max(1e-6);
+    let model_rest: Vec<Vec3> = (0..NUM_JOINTS).map(rj).collect();
+    let leg_ratio = leg_length(&model_rest) / leg_length(&rest_src).max(1e-6);
     let j0 = rj(0);
     let first_frame = usize::from(leading_rest_frame(bvh));
     let mut notes = Vec::new();
