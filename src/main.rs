@@ -38,6 +38,23 @@ fn exit_code(e: &anyhow::Error) -> u8 {
     1
 }
 
+/// The error and its causes, joined by ": ", leaving out a cause whose text its wrapper already
+/// shows (the library's file errors print their I/O cause themselves).
+fn message(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
+}
+
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
     progress::init_logging(cli.log.verbose, cli.log.quiet);
@@ -46,7 +63,7 @@ fn main() -> ExitCode {
         Err(e) => {
             let code = exit_code(&e);
             if code != 0 {
-                eprintln!("error: {e:#}");
+                eprintln!("error: {}", message(&e));
             }
             ExitCode::from(code)
         }

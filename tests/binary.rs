@@ -277,3 +277,13 @@ fn a_missing_capture_or_marker_set_is_refused_before_any_fit() {
         );
     assert!(!out.exists());
 }
+
+#[test]
+fn an_unreadable_file_names_its_cause_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("nowhere.ply");
+    let out = bin().arg("inspect").arg(&missing).assert().code(2);
+    let stderr = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
+    assert!(stderr.contains("nowhere.ply"), "{stderr}");
+    assert_eq!(stderr.matches("(os error 2)").count(), 1, "{stderr}");
+}

@@ -37,7 +37,8 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             json,
             tuning,
         } => {
-            use complete4d::eval::completion::{TestSet, run, table};
+            use complete4d::eval::completion::{TestSet, run};
+            use complete4d::eval::completion_table::{outliers, table};
             let (base, dec) = seeded(&tuning, seed, decoder.as_deref())?;
             let bar = Bar::new("fits", quiet);
             let set = TestSet {
@@ -49,7 +50,7 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
                 bar.set(i as u64, n as u64, "")
             })?;
             drop(bar);
-            print!("{}", table(&results));
+            print!("{}{}", table(&results), outliers(&results));
             write_json(json, &results, "completion results")?;
         }
         EvalCmd::Real {

@@ -5,7 +5,6 @@
 //! with the truth meshes at the slot times: mean per-vertex error (the meshes share their
 //! topology) and mean Chamfer distance (unsquared, both directions), in mm.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
@@ -55,6 +54,10 @@ pub struct CellResult {
     pub body_s: f64,
     /// Wall time per stage (s; the starts of the first stage summed), in the fit's order.
     pub stage_s: Vec<(String, f64)>,
+    /// How far the fitted body is turned about the vertical from the truth: the median over the
+    /// slots of the angle that best turns the truth mesh onto the fitted one, both centred
+    /// (degrees, 0–180; near 180 is a fit facing backwards).
+    pub heading_deg: f64,
 }
 
 /// Stage wall times summed by stage name (a first stage's starts together), in the fit's order.
@@ -175,6 +178,43 @@ pub fn errors_vs_truth(
     )
 }
 
+/// The angle (degrees, 0–180) about the vertical (+z, the simulated capture's up) that best turns
+/// `truth` onto `fit`, both centred in the horizontal plane (least squares).
+pub fn heading_between_deg(fit: &[[f32; 3]], truth: &[[f32; 3]]) -> f64 {
+    let n = fit.len().min(truth.len()).max(1) as f64;
+    let centre = |m: &[[f32; 3]]| {
+        let (x, y) = m.iter().fold((0.0f64, 0.0f64), |(x, y), p| {
+            (x + p[0] as f64, y + p[1] as f64)
+        });
+        (x / n, y / n)
+    };
+    let (fc, tc) = (centre(fit), centre(truth));
+    let (mut cross, mut dot) = (0.0f64, 0.0f64);
+    for (a, b) in fit.iter().zip(truth) {
+        let (ax, ay) = (a[0] as f64 - fc.0, a[1] as f64 - fc.1);
+        let (bx, by) = (b[0] as f64 - tc.0, b[1] as f64 - tc.1);
+        cross += bx * ay - by * ax;
+        dot += bx * ax + by * ay;
+    }
+    cross.atan2(dot).to_degrees().abs()
+}
+
+/// The median over the slots of [`heading_between_deg`] between the fit and the truth.
+pub fn heading_vs_truth_deg(
+    fit: &SegmentFit,
+    rendered: &Rendered,
+    truth: &crate::synth::SynthTruth,
+) -> f64 {
+    let mut a: Vec<f64> = (0..NUM_SLOTS)
+        .map(|k| {
+            let t = fit.segment.start_s + fit.times_s[k] as f64;
+            heading_between_deg(&rendered.meshes[k], &truth.mesh_at(t))
+        })
+        .collect();
+    a.sort_by(f64::total_cmp);
+    a[a.len() / 2]
+}
+
 /// The test segments an evaluation takes: the first `count` of the test split of `dataset` whose
 /// origin is `origin`.
 #[derive(Debug, Clone, Copy)]
@@ -246,7 +286,8 @@ pub fn run(
             let t0 = std::time::Instant::now();
             let fit = fit_segment(&cap, &seg, &opts, decoder, &model, &mut w)?;
             let seconds = t0.elapsed().as_secs_f64();
-            let (vertex_mm, chamfer_mm) = errors_vs_truth(&fit, &fit.render(&model), &truth);
+            let rendered = fit.render(&model);
+            let (vertex_mm, chamfer_mm) = errors_vs_truth(&fit, &rendered, &truth);
             out.push(CellResult {
                 config: *cfg,
                 segment: idx,
@@ -261,6 +302,7 @@ pub fn run(
                     .map(|s| s.model_s - s.chamfer_s - s.decoder_s)
                     .sum(),
                 stage_s: stage_times(&fit.stages),
+                heading_deg: heading_vs_truth_deg(&fit, &rendered, &truth),
             });
             done += 1;
             progress(done, total);
@@ -268,114 +310,6 @@ pub fn run(
         let _ = std::fs::remove_dir_all(&cap_dir);
     }
     Ok(out)
-}
-
-/// The Table-1-style summary (means over segments).
-pub fn table(results: &[CellResult]) -> String {
-    use std::fmt::Write as _;
-    let mut by: BTreeMap<Config, Vec<&CellResult>> = BTreeMap::new();
-    for r in results {
-        by.entry(r.config).or_default().push(r);
-    }
-    let segments = results
-        .iter()
-        .map(|r| r.segment)
-        .collect::<std::collections::BTreeSet<_>>()
-        .len();
-    let mean = |v: &[&CellResult], f: &dyn Fn(&CellResult) -> f64| {
-        v.iter().map(|r| f(r)).sum::<f64>() / v.len().max(1) as f64
-    };
-    let mut s = format!(
-        "completion error over {segments} simulated test segments (mm, mean over segments); cells: with markers / without\n"
-    );
-    for (title, f) in [
-        (
-            "per-vertex error",
-            &(|r: &CellResult| r.vertex_mm) as &dyn Fn(&CellResult) -> f64,
-        ),
-        ("Chamfer distance", &|r: &CellResult| r.chamfer_mm),
-        ("fit wall time (s)", &|r: &CellResult| r.seconds),
-    ] {
-        let _ = writeln!(s, "\n{title}");
-        let _ = writeln!(
-            s,
-            "{:>10} {:>17} {:>17} {:>17}",
-            "points \\ frames", 5, 20, 100
-        );
-        for points in [0usize, 50, 1000, 10_000] {
-            let mut row = format!("{points:>15}");
-            for frames in [5usize, 20, 100] {
-                let cell = |markers: bool| {
-                    by.get(&Config {
-                        points,
-                        frames,
-                        markers,
-                    })
-                    .map_or("—".to_string(), |v| format!("{:.1}", mean(v, f)))
-                };
-                let _ = write!(row, " {:>17}", format!("{} / {}", cell(true), cell(false)));
-            }
-            let _ = writeln!(s, "{row}");
-        }
-    }
-    let _ = writeln!(
-        s,
-        "\nfit wall time split (s, mean over segments)\n{:>6} {:>6} {:>8} {:>8} {:>8} {:>8} {:>8} {:>12}",
-        "points", "frames", "markers", "total", "decoder", "body", "Chamfer", "load+L-BFGS"
-    );
-    for (c, v) in &by {
-        let total = mean(v, &|r| r.seconds);
-        let decoder = mean(v, &|r| r.decoder_s);
-        let body = mean(v, &|r| r.body_s);
-        let chamfer = mean(v, &|r| r.chamfer_s);
-        let _ = writeln!(
-            s,
-            "{:>6} {:>6} {:>8} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>12.2}",
-            c.points,
-            c.frames,
-            if c.markers { "yes" } else { "no" },
-            total,
-            decoder,
-            body,
-            chamfer,
-            total - decoder - body - chamfer
-        );
-    }
-    let _ = writeln!(
-        s,
-        "\nfit wall time per stage (s, mean over segments; a first stage's starts summed)"
-    );
-    for (c, v) in &by {
-        let mut names: Vec<String> = Vec::new();
-        for r in v.iter() {
-            for (n, _) in &r.stage_s {
-                if !names.contains(n) {
-                    names.push(n.clone());
-                }
-            }
-        }
-        let parts: Vec<String> = names
-            .iter()
-            .map(|n| {
-                let t = mean(v, &|r| {
-                    r.stage_s
-                        .iter()
-                        .find(|(m, _)| m == n)
-                        .map_or(0.0, |(_, t)| *t)
-                });
-                format!("{n} {t:.2}")
-            })
-            .collect();
-        let _ = writeln!(
-            s,
-            "{:>6} {:>6} {:>8}  {}",
-            c.points,
-            c.frames,
-            if c.markers { "yes" } else { "no" },
-            parts.join(", ")
-        );
-    }
-    s
 }
 
 #[cfg(test)]
@@ -404,6 +338,29 @@ mod tests {
         );
         for bad in ["50:1:m", "50:5", "x:5:m", "0:5:n", "50:5:q"] {
             assert!(bad.parse::<Grid>().is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn the_heading_between_two_meshes_is_the_turn_about_the_vertical() {
+        let truth: Vec<[f32; 3]> = (0..50)
+            .map(|i| {
+                let t = i as f32 * 0.7;
+                [
+                    0.3 * t.cos() + 0.1 * (i % 3) as f32,
+                    0.2 * t.sin(),
+                    0.02 * i as f32,
+                ]
+            })
+            .collect();
+        for deg in [0.0f32, 30.0, -75.0, 179.0] {
+            let (s, c) = deg.to_radians().sin_cos();
+            let fit: Vec<[f32; 3]> = truth
+                .iter()
+                .map(|p| [c * p[0] - s * p[1] + 2.0, s * p[0] + c * p[1] - 1.0, p[2]])
+                .collect();
+            let got = heading_between_deg(&fit, &truth);
+            assert!((got - deg.abs() as f64).abs() < 0.01, "{deg}: {got}");
         }
     }
 }

@@ -4,6 +4,7 @@
 
 pub mod bvh;
 pub mod completion;
+pub mod completion_table;
 pub mod events;
 pub mod real;
 pub mod trial;

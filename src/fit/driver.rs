@@ -12,11 +12,10 @@ use argmin::core::observers::{Observe, ObserverMode};
 use argmin::core::{
     Error as ArgminError, Executor, KV, State, TerminationReason, TerminationStatus,
 };
-use argmin::solver::linesearch::MoreThuenteLineSearch;
-use argmin::solver::quasinewton::LBFGS;
 use serde::Serialize;
 
 use crate::fit::FitError;
+use crate::fit::lbfgs::Lbfgs;
 use crate::fit::objective::{EvalState, Objective, Terms};
 use crate::fit::problem::FitProblem;
 use crate::fit::stall::{Stall, Stalling};
@@ -178,10 +177,7 @@ pub fn run_rounds(
             obj: obj.clone(),
             state: state.clone(),
         };
-        let lbfgs = LBFGS::new(MoreThuenteLineSearch::new(), plan.memory.max(1))
-            .with_tolerance_grad(1e-7)
-            .and_then(|s| s.with_tolerance_cost(plan.tol_cost))
-            .map_err(|e| FitError::Optimiser(e.to_string()))?;
+        let lbfgs = Lbfgs::new(plan.memory, 1e-7, plan.tol_cost);
         let never = Stall {
             window: 0,
             rel: 0.0,

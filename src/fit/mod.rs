@@ -11,7 +11,8 @@
 //! - [`layout`]: the typed parameter vector (latent size from the decoder);
 //! - [`builder`], [`objective`] and the terms `loss_dense`, `loss_markers`, `loss_time`,
 //!   `loss_priors`; [`weights`] balances them; [`problem`] adapts the objective to argmin;
-//! - [`driver`]: one stage run (rounds of pair refresh + L-BFGS), its log;
+//! - [`driver`]: one stage run (rounds of pair refresh + L-BFGS), its log; [`lbfgs`]: the
+//!   solver (argmin's line search), [`stall`]: its stop rule over a window;
 //! - [`starts`]: the starts of the first stage; [`placement`]; [`refine`];
 //! - [`result`]: the fitted segment and its rendering;
 //! - [`chamfer`]: nearest neighbours and the robust Chamfer.
@@ -22,6 +23,7 @@ pub mod chamfer;
 pub mod data;
 pub mod driver;
 pub mod layout;
+pub mod lbfgs;
 mod loss_dense;
 mod loss_markers;
 mod loss_priors;

@@ -2,14 +2,18 @@
 //! the body model at χ — forward kinematics, skinning, the data terms and their backward to χ (the
 //! pull), β, the rigid correction and the placement.
 
-use crate::body::fk_grad::{M3, Rigid, kinematics, kinematics_backward, skinning_transforms};
+use rayon::prelude::*;
+
+use crate::body::fk_grad::{
+    Kinematics, KinematicsGrad, M3, Rigid, kinematics, kinematics_backward, skinning_transforms,
+};
 use crate::body::model::{NUM_BETAS, NUM_JOINTS};
 use crate::fit::FitError;
 use crate::fit::layout::Params;
 use crate::fit::loss_dense::Dense;
 use crate::fit::loss_markers::Markers;
 use crate::fit::objective::{BodyGrad, BodyTerm, EvalState, Objective, Posed, Terms};
-use crate::motion::chi::NUM_SLOTS;
+use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
 use crate::motion::chi_pose::{pose_from_chi, pose_from_chi_backward};
 
 /// The body side's output: the pull on χ (∂L/∂χ of the data terms) and the other gradients.
@@ -19,6 +23,16 @@ pub(crate) struct BodySide {
     pub(crate) yaw: f64,
     pub(crate) dt: [f64; 3],
     pub(crate) delta: Vec<[f32; 3]>,
+}
+
+/// Slots per chunk of the body side's forward kinematics and its backward.
+const SLOT_CHUNK: usize = 25;
+
+/// One chunk's forward pass, kept for its backward.
+struct Chunk {
+    local: Vec<M3>,
+    kin: Kinematics,
+    transforms: Vec<crate::body::skin_grad::Affine>,
 }
 
 /// Rows of `n` values as arrays.
@@ -84,16 +98,33 @@ impl Objective {
         st: &mut EvalState,
         terms: &mut Terms,
     ) -> Result<BodySide, FitError> {
-        let (local, translation) = pose_from_chi(chi_v);
         let beta: [f32; NUM_BETAS] = std::array::from_fn(|k| v.beta()[k] as f32);
         let rest_joints = self.joints.shape(&beta);
-        let kin = kinematics(&rest_joints, &local, &translation);
         let rigid = self.rigid(v.dyaw(), v.dt());
+        // Slots in fixed chunks over the threads; each chunk's pose, kinematics and transforms
+        // depend on its own slots only, and the chunks' sums are added in chunk order (the same
+        // value whatever the number of threads).
+        let chunks: Vec<Chunk> = chi_v
+            .par_chunks(SLOT_CHUNK * CHI_DIM)
+            .map(|c| {
+                let (local, translation) = pose_from_chi(c);
+                let kin = kinematics(&rest_joints, &local, &translation);
+                let transforms = skinning_transforms(&kin, &rest_joints, &rigid);
+                Chunk {
+                    local,
+                    kin,
+                    transforms,
+                }
+            })
+            .collect();
         let posed = Posed {
             beta,
             delta: (!v.placement().is_empty())
                 .then(|| rows(&v.placement().iter().map(|x| *x as f32).collect::<Vec<_>>())),
-            transforms: skinning_transforms(&kin, &rest_joints, &rigid),
+            transforms: chunks
+                .iter()
+                .flat_map(|c| c.transforms.iter().copied())
+                .collect(),
         };
         let mut grad = BodyGrad {
             transforms: vec![[0.0; 12]; NUM_SLOTS * NUM_JOINTS],
@@ -104,11 +135,32 @@ impl Objective {
         for term in body_terms {
             term.add(self, &posed, st, terms, &mut grad)?;
         }
-        let kg = kinematics_backward(&kin, &rest_joints, &local, &rigid, &grad.transforms);
-        self.joints.backward(&kg.rest_joints, &mut grad.beta);
-        let (yaw, dt) = self.rigid_backward(v.dyaw(), &kg.rotation, &kg.rigid_translation);
+        let backward: Vec<(KinematicsGrad, Vec<f32>)> = chunks
+            .par_iter()
+            .zip(grad.transforms.par_chunks(SLOT_CHUNK * NUM_JOINTS))
+            .zip(chi_v.par_chunks(SLOT_CHUNK * CHI_DIM))
+            .map(|((c, d_transforms), chi)| {
+                let kg = kinematics_backward(&c.kin, &rest_joints, &c.local, &rigid, d_transforms);
+                let pull = pose_from_chi_backward(chi, &kg.local, &kg.translation);
+                (kg, pull)
+            })
+            .collect();
+        let mut d_rest = vec![[0.0f32; 3]; NUM_JOINTS];
+        let mut d_rot = [0.0f32; 9];
+        let mut d_trans = [0.0f32; 3];
+        let mut pull = Vec::with_capacity(chi_v.len());
+        for (kg, p) in backward {
+            for (a, b) in d_rest.iter_mut().zip(&kg.rest_joints) {
+                (0..3).for_each(|k| a[k] += b[k]);
+            }
+            (0..9).for_each(|k| d_rot[k] += kg.rotation[k]);
+            (0..3).for_each(|k| d_trans[k] += kg.rigid_translation[k]);
+            pull.extend(p);
+        }
+        self.joints.backward(&d_rest, &mut grad.beta);
+        let (yaw, dt) = self.rigid_backward(v.dyaw(), &d_rot, &d_trans);
         Ok(BodySide {
-            pull: pose_from_chi_backward(chi_v, &kg.local, &kg.translation),
+            pull,
             beta: grad.beta,
             yaw,
             dt,

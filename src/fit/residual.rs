@@ -20,30 +20,28 @@ pub struct ResidualBasis {
 }
 
 impl ResidualBasis {
-    /// χ = χ₀ + B C for coefficients `c` (`K × 124`).
+    /// χ = χ₀ + B C for coefficients `c` (`K × 124`), in f32 (χ's precision), slot by slot.
     pub fn chi(&self, c: &[f64]) -> Vec<f32> {
+        let c: Vec<f32> = c.iter().map(|x| *x as f32).collect();
         let mut out = self.anchor.clone();
-        for i in 0..self.k {
-            let ci = &c[i * CHI_DIM..(i + 1) * CHI_DIM];
-            for t in 0..NUM_SLOTS {
-                let b = self.basis[i * NUM_SLOTS + t] as f64;
-                let row = &mut out[t * CHI_DIM..(t + 1) * CHI_DIM];
+        for (t, row) in out.chunks_exact_mut(CHI_DIM).enumerate() {
+            for (i, ci) in c.chunks_exact(CHI_DIM).take(self.k).enumerate() {
+                let b = self.basis[i * NUM_SLOTS + t];
                 for (o, x) in row.iter_mut().zip(ci) {
-                    *o += (b * x) as f32;
+                    *o += b * x;
                 }
             }
         }
         out
     }
 
-    /// ∂L/∂C = Bᵀ ∂L/∂χ.
+    /// ∂L/∂C = Bᵀ ∂L/∂χ (slot by slot: each row of ∂L/∂χ is read once).
     pub fn backward(&self, g_chi: &[f64]) -> Vec<f64> {
         let mut g = vec![0.0; self.k * CHI_DIM];
-        for i in 0..self.k {
-            let gi = &mut g[i * CHI_DIM..(i + 1) * CHI_DIM];
-            for t in 0..NUM_SLOTS {
+        for (t, row) in g_chi.chunks_exact(CHI_DIM).enumerate().take(NUM_SLOTS) {
+            for (i, gi) in g.chunks_exact_mut(CHI_DIM).enumerate() {
                 let b = self.basis[i * NUM_SLOTS + t] as f64;
-                for (o, x) in gi.iter_mut().zip(&g_chi[t * CHI_DIM..(t + 1) * CHI_DIM]) {
+                for (o, x) in gi.iter_mut().zip(row) {
                     *o += b * x;
                 }
             }

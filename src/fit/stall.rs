@@ -5,11 +5,10 @@
 //! for over a thousand iterations on real motion.
 
 use argmin::core::{
-    Error as ArgminError, IterState, KV, Problem, Solver, TerminationReason, TerminationStatus,
+    Error as ArgminError, KV, Problem, Solver, TerminationReason, TerminationStatus,
 };
 
-/// The state of the fit's runs.
-type FitState = IterState<Vec<f64>, Vec<f64>, (), (), (), f64>;
+use crate::fit::lbfgs::FitState;
 
 /// A stall rule: stop when the best cost fell by less than `rel` of itself over `window`
 /// iterations.
