@@ -160,7 +160,8 @@ fn from_parts(
     Ok((model, card))
 }
 
-/// Loads `dir/decoder.safetensors` + `dir/decoder.json`.
+/// Loads `dir/decoder.safetensors` + `dir/decoder.json`, trainable (for resuming training;
+/// fitting takes [`load_or_shipped`]).
 ///
 /// # Errors
 /// Missing files, a card for another architecture or χ, tensors that do not fit.
@@ -177,29 +178,32 @@ const SHIPPED_CARD: &str = include_str!("../../models/decoder/decoder.json");
 /// The shipped decoder's reference output (see [`reference_output`]).
 pub const SHIPPED_REFERENCE: &str = include_str!("../../models/decoder/reference.json");
 
-/// The shipped decoder (embedded in the binary from `models/decoder/`).
+/// The shipped decoder (embedded in the binary from `models/decoder/`), frozen
+/// ([`Cvae::frozen`]).
 ///
 /// # Errors
 /// Only if the embedded files are corrupt.
 pub fn shipped(device: &Device) -> Result<(Cvae, DecoderCard), Error> {
-    from_parts(
+    let (model, card) = from_parts(
         SHIPPED_WEIGHTS.to_vec(),
         SHIPPED_CARD,
         Path::new("models/decoder (embedded)"),
         device,
-    )
+    )?;
+    Ok((model.frozen(), card))
 }
 
 /// The network type, for callers that train.
 pub type Net = MotionVae;
 
-/// The decoder of `dir`, or the shipped one.
+/// The decoder of `dir`, or the shipped one, frozen for fitting and evaluation
+/// ([`Cvae::frozen`]).
 ///
 /// # Errors
 /// As [`load`] and [`shipped`].
 pub fn load_or_shipped(dir: Option<&Path>, device: &Device) -> Result<Cvae, Error> {
     Ok(match dir {
-        Some(d) => load(d, device)?.0,
+        Some(d) => load(d, device)?.0.frozen(),
         None => shipped(device)?.0,
     })
 }

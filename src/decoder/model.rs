@@ -229,6 +229,19 @@ impl Cvae {
         (w, w2)
     }
 
+    /// The same model with its weights out of autodiff: a decode then builds a graph only from
+    /// tracked inputs (the fit's z and β), and a decode of plain inputs builds none. Fitting and
+    /// evaluation use this; a long process would otherwise keep every decode's graph alive as
+    /// an orphan that autodiff's cleanup scans after each backward (it grew until one fit took
+    /// minutes). Training loads the trainable model instead.
+    pub fn frozen(self) -> Self {
+        use burn::module::Module;
+        Self {
+            net: self.net.no_grad(),
+            ..self
+        }
+    }
+
     /// The basis `[K, 100]`.
     pub fn basis(&self) -> Tensor<2> {
         self.basis.clone()
@@ -238,6 +251,43 @@ impl Cvae {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_frozen_decoder_builds_no_graph_from_plain_inputs_and_keeps_the_gradient_to_z() {
+        let device = crate::backend::autodiff_device();
+        let c = DecoderConfig {
+            latent: 8,
+            hidden: [32, 16],
+            basis: 6,
+        };
+        let m = Cvae::new(&c, &device);
+        let z = || Tensor::<2>::random([1, 8], Distribution::Normal(0.0, 1.0), &device);
+        let beta = || Tensor::<2>::zeros([1, NUM_BETAS], &device);
+        let z0 = z();
+        // Trainable: every decode joins the weights' graph, even of plain inputs.
+        assert!(m.decode(z0.clone(), beta()).is_tracked());
+        let grad_of = |m: &Cvae| {
+            let zt = z0.clone().require_grad();
+            let g = m
+                .decode(zt.clone(), beta())
+                .powf_scalar(2.0)
+                .sum()
+                .backward();
+            zt.grad(&g)
+                .unwrap()
+                .into_data()
+                .try_to_vec::<f32>()
+                .unwrap()
+        };
+        let trainable = grad_of(&m);
+        let f = m.frozen();
+        assert!(!f.decode(z0.clone(), beta()).is_tracked());
+        let frozen = grad_of(&f);
+        assert_eq!(trainable.len(), 8);
+        for (a, b) in trainable.iter().zip(&frozen) {
+            assert!((a - b).abs() <= 1e-5 * (1.0 + a.abs()), "{a} vs {b}");
+        }
+    }
 
     #[test]
     fn basis_is_orthonormal_and_shapes_hold() {
