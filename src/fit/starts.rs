@@ -78,6 +78,8 @@ pub struct Start {
     pub cost: f64,
     /// Index of the alignment.
     pub alignment: usize,
+    /// Index of the latent code in [`start_codes`]'s list.
+    pub code: usize,
     /// Parameters (latent layout).
     pub params: Vec<f64>,
 }
@@ -97,7 +99,7 @@ pub fn rank_starts(
     let mut starts = Vec::new();
     for (ai, a) in alignments.iter().enumerate() {
         let obj = builder.objective(first, a, weights, layout);
-        for z in codes {
+        for (ci, z) in codes.iter().enumerate() {
             let mut p = layout.start(z);
             for (x, b) in p[layout.beta_range()].iter_mut().zip(builder.beta_mean) {
                 *x = b;
@@ -107,6 +109,7 @@ pub fn rank_starts(
             starts.push(Start {
                 cost,
                 alignment: ai,
+                code: ci,
                 params: p,
             });
         }
@@ -151,6 +154,13 @@ pub fn run_starts(
             0..screen,
             &name,
         )?;
+        tracing::debug!(
+            "{name}: heading {:.0}°, code {}, cost {:.4e} → {:.4e} after {screen} rounds",
+            alignments[s.alignment].yaw.to_degrees(),
+            s.code,
+            s.cost,
+            log.end.total
+        );
         screened.push((log.end.total, k, s.alignment, p));
         logs.push(log);
     }
@@ -165,6 +175,7 @@ pub fn run_starts(
             let name = format!("{} (start {}, continued)", first.kind.name(), k + 1);
             let (q, log) = run_rounds(objective(alignment), p, first.plan, screen..rounds, &name)?;
             let c = log.end.total;
+            tracing::debug!("{name}: cost {c:.4e}");
             logs.push(log);
             (c, q)
         } else {
