@@ -305,7 +305,15 @@ fn fit_matched(
         opts.prior_z,
         opts.prior_beta,
     )?;
+    let t_rank = Instant::now();
     let starts = rank_starts(&builder, first, &aligns, &codes, weights, plain)?;
+    tracing::debug!(
+        "{}: {} starts ranked in {:.2} s ({:.2} s since the fit began)",
+        seg.name,
+        starts.len(),
+        t_rank.elapsed().as_secs_f64(),
+        t_opt.elapsed().as_secs_f64()
+    );
     let mut logs: Vec<StageLog> = Vec::new();
     let best = run_starts(
         &builder,

@@ -361,8 +361,15 @@ pub fn run_with_truth(job: &SynthJob) -> Result<(SynthSummary, Warnings, SynthTr
     write_bytes_atomic(&out.join("calib.toml"), calib.as_bytes())?;
     let mut seg = String::from("# Gait cycles of the simulated motion, capture clock.\n");
     let mut nseg = 0;
-    for (a, b) in &cycles {
-        if *b <= duration + 1e-9 && *a >= 0.0 && b - a >= 0.3 {
+    for &(a, b) in &cycles {
+        // A cycle that ends with the motion may end a rounding error after the capture (the
+        // motion's length from its frame rate): it ends with the capture then.
+        let b = if b > duration && b <= duration + 1e-6 {
+            duration
+        } else {
+            b
+        };
+        if b <= duration && a >= 0.0 && b - a >= 0.3 {
             nseg += 1;
             let _ = write!(
                 seg,
