@@ -4,7 +4,8 @@
 //! +Z to the rig's up axis. The estimate comes from the pelvis markers when there are some (their
 //! centre; the heading from the left-right ASIS axis), else from the scans' or markers' centroid
 //! and the direction of travel; when the heading is not known from anatomy, several hypotheses are
-//! returned (forward, backward, sideways), and the fit keeps the one that explains the data best.
+//! returned (along the travel and against it; eight compass headings for a body that stays in
+//! place), and the fit keeps the one that explains the data best.
 
 use crate::capture::resample::SlotData;
 use crate::math::{Mat3, Vec3, na};
@@ -92,13 +93,10 @@ pub fn initial_alignments(data: &SlotData, up: Vec3) -> Vec<Alignment> {
         _ => {
             let moving = (travel.x * travel.x + travel.y * travel.y).sqrt() > 0.15;
             let base = if moving { travel_yaw } else { 0.0 };
+            // Moving: facing the travel or its opposite; a body that travels sideways is a
+            // side-step code of the start library at one of these two.
             let steps: &[f32] = if moving {
-                &[
-                    0.0,
-                    std::f32::consts::PI,
-                    0.5 * std::f32::consts::PI,
-                    -0.5 * std::f32::consts::PI,
-                ]
+                &[0.0, std::f32::consts::PI]
             } else {
                 const Q: f32 = std::f32::consts::FRAC_PI_4;
                 &[0.0, Q, 2.0 * Q, 3.0 * Q, 4.0 * Q, -3.0 * Q, -2.0 * Q, -Q]

@@ -294,7 +294,7 @@ fn fit_matched(
     let no_start = || FitError::NoStart(seg.name.clone());
     let first = stages.first().ok_or_else(no_start)?;
     let plain = builder.layout(false);
-    let codes = start_codes(decoder, opts)?;
+    let codes = start_codes(decoder, opts, first.kind != StageKind::Markers)?;
     let p_zero = plain.start(&vec![0.0; plain.motion_len()]);
     let mut probe = builder.objective(first, &aligns[0], Weights::ZERO, plain);
     let weights = balanced(

@@ -1,5 +1,6 @@
 //! The start library: χ of 14 typical gaits (walks at 0.8/1.4/2.0 m/s, backward, side steps,
-//! runs at 2.6/3.6 m/s, walks on a handrail or carrying on the head or in front), whose codes
+//! runs at 2.6/3.6 m/s, walks on a handrail or carrying on the head or in front), each also
+//! mirrored (left and right swapped: a capture's cycle may begin on either foot), whose codes
 //! under the decoder seed the fit ([`crate::fit::starts`]). They depend on the body model and
 //! the gait template only, not on the decoder, so they are computed once and shipped in
 //! `models/motion/start_library.safetensors` (embedded; a test checks that it matches what
@@ -49,16 +50,39 @@ pub fn gaits() -> Vec<GaitParams> {
     ]
 }
 
-/// χ (`[100 × 124]` each) of the library's gaits on `model`, computed.
+/// Entries of the library: every gait of [`gaits`] as generated, then mirrored.
+pub fn len() -> usize {
+    2 * gaits().len()
+}
+
+/// Whether entry `i` of the library is a mirror image (the other foot leads).
+pub fn is_mirrored(i: usize) -> bool {
+    i % 2 == 1
+}
+
+/// χ (`[100 × 124]` each) of the library's gaits on `model`, computed: each gait of [`gaits`]
+/// followed by its mirror image.
 ///
 /// # Errors
 /// The shipped gait template does not load.
 pub fn build(model: &BodyModel) -> Result<Vec<Vec<f32>>, Error> {
+    use crate::motion::chi::{decode, encode, resample_canonical};
     let template = crate::motion::gait::shipped_template()?;
-    Ok(gaits()
-        .iter()
-        .map(|p| crate::motion::dataset::generated_chi(&template, model, p))
-        .collect())
+    let mut out = Vec::with_capacity(len());
+    for p in gaits() {
+        let chi = crate::motion::dataset::generated_chi(&template, model, &p);
+        let slots = decode(&chi);
+        let mirrored = slots.to_motion([0.0; 8]).mirrored(model);
+        let back = encode(&resample_canonical(
+            &mirrored,
+            model,
+            0.0,
+            slots.duration_s() as f64,
+        ));
+        out.push(chi);
+        out.push(back);
+    }
+    Ok(out)
 }
 
 /// The library as a safetensors file (one array `chi`, `[n, 100, 124]`).
@@ -84,9 +108,9 @@ pub fn to_bytes(library: &[Vec<f32>]) -> Result<Vec<u8>, Error> {
 /// Parses a library file.
 ///
 /// # Errors
-/// A file that is not a library of [`gaits`]' length.
+/// A file that is not a library of [`len`] entries.
 pub fn parse(bytes: &[u8], path: &Path) -> Result<Vec<Vec<f32>>, Error> {
-    let n = gaits().len();
+    let n = len();
     let t = TensorFile::parse(bytes, path)?;
     let chi = t.f32s("chi", &[n, NUM_SLOTS, CHI_DIM])?;
     Ok(chi
@@ -132,5 +156,39 @@ mod tests {
         }
         let back = parse(&to_bytes(&built).unwrap(), Path::new("memory")).unwrap();
         assert_eq!(back, built);
+    }
+
+    #[test]
+    fn every_gait_is_followed_by_its_mirror_image() {
+        use crate::motion::chi::{decode, encode, resample_canonical};
+        let model = BodyModel::shipped().unwrap();
+        let library = shipped().unwrap();
+        assert_eq!(library.len(), 2 * gaits().len());
+        for (k, pair) in library.chunks_exact(2).enumerate() {
+            assert!(!is_mirrored(2 * k) && is_mirrored(2 * k + 1));
+            let (a, b) = (decode(&pair[0]), decode(&pair[1]));
+            // Left and right hips swap (joints 1 and 2), up to the mirror's sign on x.
+            let differ = (a.rotations[30][1] - a.rotations[30][2]).norm();
+            assert!(differ > 0.05, "gait {k}: the hips move alike");
+            let m = crate::math::Mat3::from_diagonal(&crate::math::Vec3::new(-1.0, 1.0, 1.0));
+            let swapped = (m * b.rotations[30][2] * m - a.rotations[30][1]).norm();
+            assert!(
+                swapped < 1e-3,
+                "gait {k}: mirrored left hip off by {swapped}"
+            );
+            // Mirroring the mirror gives the gait back.
+            let twice = encode(&resample_canonical(
+                &b.to_motion([0.0; 8]).mirrored(&model),
+                &model,
+                0.0,
+                b.duration_s() as f64,
+            ));
+            let worst = twice
+                .iter()
+                .zip(&pair[0])
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, f32::max);
+            assert!(worst < 5e-3, "gait {k}: mirrored twice differs by {worst}");
+        }
     }
 }

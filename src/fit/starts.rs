@@ -1,7 +1,7 @@
 //! Starts of the first stage: for every alignment hypothesis, z = 0, the codes of 14 typical
 //! gaits (walks at 0.8/1.4/2.0 m/s, backward, side steps, runs at 2.6/3.6 m/s, walks on a
-//! handrail or carrying on the head or in front) and a few prior samples, ranked by their
-//! initial cost. One start is run when the heading is known (one alignment); the six best when
+//! handrail or carrying on the head or in front; without markers also their mirror images) and
+//! a few prior samples, ranked by their initial cost. One start is run when the heading is known (one alignment); the six best when
 //! there are several. Measured on 8 dense-only test captures (10,000 points, 100 frames), mean
 //! per-vertex error: 69.4 mm with 2 starts and no gait library; 43.7 mm with 4 starts and 8
 //! swinging-arm gaits (53.2 mm keeping one best start per heading instead); 29.7 mm with the arm
@@ -45,16 +45,31 @@ pub fn starts_to_run(alignments: usize) -> usize {
     if alignments > 1 { STARTS_AMBIGUOUS } else { 1 }
 }
 
-/// The latent codes tried: zero, the gait library's (when the options ask) and prior samples.
+/// The latent codes tried: zero, the gait library's (when the options ask; its mirror images
+/// only when `mirrored`) and prior samples.
+///
+/// Mirrored gaits are for captures without markers: there the first stage cannot tell which
+/// foot leads, and a library that begins every cycle on one foot leaves the other phase out of
+/// reach (on real cycles of held-out subjects, dense only: 16 cycles 100.1 → 43.8 mm mean).
+/// With markers the phase is in the data, and the mirror codes only crowd the ranking (the
+/// 6 real cycles' markers-only 11.0 → 11.2 mm, 10k + markers 9.4 → 9.7 with them).
 ///
 /// # Errors
 /// The shipped start library does not load.
-pub fn start_codes(decoder: &Cvae, opts: &FitOptions) -> Result<Vec<Vec<f64>>, Error> {
+pub fn start_codes(
+    decoder: &Cvae,
+    opts: &FitOptions,
+    mirrored: bool,
+) -> Result<Vec<Vec<f64>>, Error> {
     let latent = decoder.config.latent;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ 0x2A);
     let mut zs: Vec<Vec<f64>> = vec![vec![0.0; latent]];
     if opts.library_starts {
-        for chi in crate::fit::start_library::shipped()? {
+        let library = crate::fit::start_library::shipped()?;
+        for (i, chi) in library.iter().enumerate() {
+            if crate::fit::start_library::is_mirrored(i) && !mirrored {
+                continue;
+            }
             let z = encode_mean(decoder, chi);
             zs.push(z.iter().map(|x| *x as f64).collect());
         }
