@@ -261,9 +261,8 @@ mod tests {
             basis: 6,
         };
         let m = Cvae::new(&c, &device);
-        let z = || Tensor::<2>::random([1, 8], Distribution::Normal(0.0, 1.0), &device);
         let beta = || Tensor::<2>::zeros([1, NUM_BETAS], &device);
-        let z0 = z();
+        let z0 = Tensor::<2>::random([1, 8], Distribution::Normal(0.0, 1.0), &device);
         // Trainable: every decode joins the weights' graph, even of plain inputs.
         assert!(m.decode(z0.clone(), beta()).is_tracked());
         let grad_of = |m: &Cvae| {

@@ -66,23 +66,28 @@ pub fn is_mirrored(i: usize) -> bool {
 /// # Errors
 /// The shipped gait template does not load.
 pub fn build(model: &BodyModel) -> Result<Vec<Vec<f32>>, Error> {
-    use crate::motion::chi::{decode, encode, resample_canonical};
     let template = crate::motion::gait::shipped_template()?;
     let mut out = Vec::with_capacity(len());
     for p in gaits() {
         let chi = crate::motion::dataset::generated_chi(&template, model, &p);
-        let slots = decode(&chi);
-        let mirrored = slots.to_motion([0.0; 8]).mirrored(model);
-        let back = encode(&resample_canonical(
-            &mirrored,
-            model,
-            0.0,
-            slots.duration_s() as f64,
-        ));
+        let mirrored = mirror(&chi, model);
         out.push(chi);
-        out.push(back);
+        out.push(mirrored);
     }
     Ok(out)
+}
+
+/// χ of the mirror image of the motion `chi` (left and right swapped), on the mean body.
+fn mirror(chi: &[f32], model: &BodyModel) -> Vec<f32> {
+    use crate::motion::chi::{decode, encode, resample_canonical};
+    let slots = decode(chi);
+    let mirrored = slots.to_motion([0.0; 8]).mirrored(model);
+    encode(&resample_canonical(
+        &mirrored,
+        model,
+        0.0,
+        slots.duration_s() as f64,
+    ))
 }
 
 /// The library as a safetensors file (one array `chi`, `[n, 100, 124]`).
@@ -160,7 +165,7 @@ mod tests {
 
     #[test]
     fn every_gait_is_followed_by_its_mirror_image() {
-        use crate::motion::chi::{decode, encode, resample_canonical};
+        use crate::motion::chi::decode;
         let model = BodyModel::shipped().unwrap();
         let library = shipped().unwrap();
         assert_eq!(library.len(), 2 * gaits().len());
@@ -177,13 +182,7 @@ mod tests {
                 "gait {k}: mirrored left hip off by {swapped}"
             );
             // Mirroring the mirror gives the gait back.
-            let twice = encode(&resample_canonical(
-                &b.to_motion([0.0; 8]).mirrored(&model),
-                &model,
-                0.0,
-                b.duration_s() as f64,
-            ));
-            let worst = twice
+            let worst = mirror(&pair[1], &model)
                 .iter()
                 .zip(&pair[0])
                 .map(|(x, y)| (x - y).abs())
