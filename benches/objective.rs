@@ -91,6 +91,7 @@ fn bench_objective(c: &mut Criterion) {
         g.bench_function(stage.kind.name(), |b| {
             b.iter(|| black_box(obj.evaluate(&p, &mut st).expect("evaluate")))
         });
+        split(stage.kind.name(), &st);
     }
     if let Some(coarse) = stages.iter().find(|s| s.kind == StageKind::Coarse) {
         // The refinement's layouts: the default cosine residual (plain Rust) and χ free per slot
@@ -112,9 +113,26 @@ fn bench_objective(c: &mut Criterion) {
             g.bench_function(name, |b| {
                 b.iter(|| black_box(obj.evaluate(&q, &mut st).expect("evaluate")))
             });
+            split(name, &st);
         }
     }
     g.finish();
+}
+
+/// Mean milliseconds per evaluation over everything `st` has seen: the burn half (decoder, time
+/// term, priors), the dense term (skinning at the scan slots, Chamfer, and the skinning's backward)
+/// and the rest of the body side (pose, kinematics, the markers, and their backward).
+fn split(name: &str, st: &EvalState) {
+    let n = st.evaluations().max(1) as f64;
+    let ms = |s: f64| 1e3 * s / n;
+    println!(
+        "{name}: per evaluation {:.2} ms = burn {:.2} + dense {:.2} + body {:.2} ({} evaluations)",
+        ms(st.model_s),
+        ms(st.decoder_s),
+        ms(st.dense_s),
+        ms(st.model_s - st.decoder_s - st.dense_s),
+        st.evaluations()
+    );
 }
 
 criterion_group!(benches, bench_objective);

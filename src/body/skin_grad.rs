@@ -4,8 +4,9 @@
 //! A posed point is `v_f,i = Σ_j w_ij A_f,j [p_i; 1]` with `A_f,j` the 3×4 skinning transform of
 //! joint `j` at frame `f` (the capture's rigid transform folded in, see [`crate::body::fk_grad`])
 //! and `p_i = p̄_i + S_i β` the shaped rest point. Only the (joint, weight) pairs a point has are
-//! visited (four per vertex in the shipped model), so skinning costs ≈ 57 multiply-adds per point
-//! and frame, its backward ≈ 105.
+//! visited (one to four per vertex in the shipped model, 2.1 on average), so skinning costs ≈ 37
+//! multiply-adds per point and frame, its backward ≈ 65 (the blended rotation again, the rest
+//! point's gradient, and the transforms' outer products).
 //!
 //! The backward pass runs over fixed chunks of points (not per thread), and the chunks' sums are
 //! added in chunk order, so that the gradient does not depend on the number of threads.
@@ -105,12 +106,13 @@ impl ShapeBasis {
     }
 }
 
-/// Sparse skin weights of a set of points: the (joint, weight) pairs of each point, in rows of
-/// one width (the most pairs a point has; shorter rows are padded with zero weights).
+/// Sparse skin weights of a set of points: the (joint, weight) pairs of each point, zeros
+/// dropped, in rows of their own length (the shipped model's vertices have 2.1 pairs on average
+/// and at most four).
 #[derive(Debug, Clone, Default)]
 pub struct SkinTable {
-    width: usize,
-    points: usize,
+    /// Row `i` is `start[i]..start[i + 1]` of `joint` and `weight`.
+    start: Vec<u32>,
     joint: Vec<u8>,
     weight: Vec<f32>,
 }
@@ -118,32 +120,18 @@ pub struct SkinTable {
 impl SkinTable {
     /// The table of rows of dense `[P, 22]` weights (zeros dropped).
     pub fn from_dense(dense: &[f32]) -> Self {
-        let rows: Vec<&[f32]> = dense.chunks_exact(NUM_JOINTS).collect();
-        let width = rows
-            .iter()
-            .map(|r| r.iter().filter(|w| **w != 0.0).count())
-            .max()
-            .unwrap_or(0)
-            .max(1);
         let mut t = Self {
-            width,
-            points: rows.len(),
-            joint: Vec::with_capacity(rows.len() * width),
-            weight: Vec::with_capacity(rows.len() * width),
+            start: vec![0],
+            ..Self::default()
         };
-        for row in rows {
-            let mut n = 0;
+        for row in dense.chunks_exact(NUM_JOINTS) {
             for (j, &w) in row.iter().enumerate() {
                 if w != 0.0 {
                     t.joint.push(j as u8);
                     t.weight.push(w);
-                    n += 1;
                 }
             }
-            for _ in n..width {
-                t.joint.push(0);
-                t.weight.push(0.0);
-            }
+            t.start.push(t.joint.len() as u32);
         }
         t
     }
@@ -163,18 +151,18 @@ impl SkinTable {
 
     /// Number of points.
     pub fn len(&self) -> usize {
-        self.points
+        self.start.len().saturating_sub(1)
     }
 
     /// True when there are none.
     pub fn is_empty(&self) -> bool {
-        self.points == 0
+        self.len() == 0
     }
 
-    /// The (joint, weight) pairs of point `i` (padding included).
+    /// The (joint, weight) pairs of point `i`.
     #[inline]
     fn row(&self, i: usize) -> (&[u8], &[f32]) {
-        let r = i * self.width..(i + 1) * self.width;
+        let r = self.start[i] as usize..self.start[i + 1] as usize;
         (&self.joint[r.clone()], &self.weight[r])
     }
 
@@ -290,6 +278,61 @@ fn apply(t: &Affine, p: &[f32; 3]) -> [f32; 3] {
     })
 }
 
+/// One frame's posed points into `out` (`[P]`), from that frame's transforms `a` (`[22]`).
+#[inline]
+pub fn skin_frame(rest: &[[f32; 3]], table: &SkinTable, a: &[Affine], out: &mut [[f32; 3]]) {
+    debug_assert_eq!(table.len(), rest.len());
+    for (i, (o, x)) in out.iter_mut().zip(rest).enumerate() {
+        *o = apply(&table.blend(i, a), x);
+    }
+}
+
+/// The backward pass of [`skin_frame`] over points `range`: from `grad` (the gradient with
+/// respect to the posed points of `range`) adds the gradient with respect to the frame's
+/// transforms to `d_a` (`[22]`) and the one with respect to the rest points of `range` to
+/// `d_rest`.
+#[inline]
+pub fn skin_frame_backward(
+    rest: &[[f32; 3]],
+    table: &SkinTable,
+    a: &[Affine],
+    range: std::ops::Range<usize>,
+    grad: &[[f32; 3]],
+    d_a: &mut [Affine],
+    d_rest: &mut [[f32; 3]],
+) {
+    for ((i, g), dr) in range.zip(grad).zip(d_rest.iter_mut()) {
+        if *g == [0.0; 3] {
+            continue;
+        }
+        // The blended rotation only: the translation column has no gradient to the rest point.
+        let (joints, weights) = table.row(i);
+        let mut t = [0.0f32; 9];
+        for (&j, &w) in joints.iter().zip(weights) {
+            let aj = &a[j as usize];
+            for r in 0..3 {
+                for c in 0..3 {
+                    t[3 * r + c] += w * aj[4 * r + c];
+                }
+            }
+        }
+        for b in 0..3 {
+            dr[b] += t[b] * g[0] + t[3 + b] * g[1] + t[6 + b] * g[2];
+        }
+        let x = rest[i];
+        let gp: Affine = std::array::from_fn(|c| {
+            let xb = if c % 4 == 3 { 1.0 } else { x[c % 4] };
+            g[c / 4] * xb
+        });
+        for (&j, &w) in joints.iter().zip(weights) {
+            let dj = &mut d_a[j as usize];
+            for c in 0..12 {
+                dj[c] += w * gp[c];
+            }
+        }
+    }
+}
+
 /// Posed points `[frames.len(), P]` (frame-major) of rest points `rest` with skin `table`, at
 /// the listed frames of `transforms` (`[F, 22]`, frame-major).
 pub fn skin(
@@ -307,10 +350,12 @@ pub fn skin(
     out.par_chunks_mut(p)
         .zip(frames.par_iter())
         .for_each(|(row, &f)| {
-            let a = &transforms[f * NUM_JOINTS..(f + 1) * NUM_JOINTS];
-            for (i, (o, x)) in row.iter_mut().zip(rest).enumerate() {
-                *o = apply(&table.blend(i, a), x);
-            }
+            skin_frame(
+                rest,
+                table,
+                &transforms[f * NUM_JOINTS..(f + 1) * NUM_JOINTS],
+                row,
+            )
         });
     out
 }
@@ -339,31 +384,15 @@ pub fn skin_backward(
             let mut d_a = vec![[0.0f32; 12]; frames.len() * NUM_JOINTS];
             let mut d_rest = vec![[0.0f32; 3]; hi - lo];
             for (r, &f) in frames.iter().enumerate() {
-                let a = &transforms[f * NUM_JOINTS..(f + 1) * NUM_JOINTS];
-                let da = &mut d_a[r * NUM_JOINTS..(r + 1) * NUM_JOINTS];
-                for i in lo..hi {
-                    let g = grad[r * p + i];
-                    if g == [0.0; 3] {
-                        continue;
-                    }
-                    let t = table.blend(i, a);
-                    let dr = &mut d_rest[i - lo];
-                    for b in 0..3 {
-                        dr[b] += t[b] * g[0] + t[4 + b] * g[1] + t[8 + b] * g[2];
-                    }
-                    let x = rest[i];
-                    let gp: Affine = std::array::from_fn(|c| {
-                        let xb = if c % 4 == 3 { 1.0 } else { x[c % 4] };
-                        g[c / 4] * xb
-                    });
-                    let (joints, weights) = table.row(i);
-                    for (&j, &w) in joints.iter().zip(weights) {
-                        let dj = &mut da[j as usize];
-                        for c in 0..12 {
-                            dj[c] += w * gp[c];
-                        }
-                    }
-                }
+                skin_frame_backward(
+                    rest,
+                    table,
+                    &transforms[f * NUM_JOINTS..(f + 1) * NUM_JOINTS],
+                    lo..hi,
+                    &grad[r * p + lo..r * p + hi],
+                    &mut d_a[r * NUM_JOINTS..(r + 1) * NUM_JOINTS],
+                    &mut d_rest,
+                );
             }
             (d_a, d_rest)
         })

@@ -46,11 +46,13 @@ pub struct CellResult {
     pub chamfer_mm: f64,
     /// Fit wall time (s).
     pub seconds: f64,
-    /// Of which nearest neighbours and Chamfer (s).
-    pub chamfer_s: f64,
+    /// Of which the dense term: skinning at the scan slots, nearest neighbours, Chamfer and the
+    /// skinning's backward (s).
+    pub dense_s: f64,
     /// Of which the decoder side in burn: decoder, time term, priors and their backward (s).
     pub decoder_s: f64,
-    /// Of which the body side: shape, kinematics, skinning and their backward (s).
+    /// Of which the rest of the body side: shape, kinematics, the marker term's skinning and
+    /// their backward (s).
     pub body_s: f64,
     /// Wall time per stage (s; the starts of the first stage summed), in the fit's order.
     pub stage_s: Vec<(String, f64)>,
@@ -294,12 +296,12 @@ pub fn run(
                 vertex_mm,
                 chamfer_mm,
                 seconds,
-                chamfer_s: fit.stages.iter().map(|s| s.chamfer_s).sum(),
+                dense_s: fit.stages.iter().map(|s| s.dense_s).sum(),
                 decoder_s: fit.stages.iter().map(|s| s.decoder_s).sum(),
                 body_s: fit
                     .stages
                     .iter()
-                    .map(|s| s.model_s - s.chamfer_s - s.decoder_s)
+                    .map(|s| s.model_s - s.dense_s - s.decoder_s)
                     .sum(),
                 stage_s: stage_times(&fit.stages),
                 heading_deg: heading_vs_truth_deg(&fit, &rendered, &truth),

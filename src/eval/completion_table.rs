@@ -58,13 +58,13 @@ pub fn table(results: &[CellResult]) -> String {
     let _ = writeln!(
         s,
         "\nfit wall time split (s, mean over segments)\n{:>6} {:>6} {:>8} {:>8} {:>8} {:>8} {:>8} {:>12}",
-        "points", "frames", "markers", "total", "decoder", "body", "Chamfer", "load+L-BFGS"
+        "points", "frames", "markers", "total", "decoder", "body", "dense", "load+L-BFGS"
     );
     for (c, v) in &by {
         let total = mean(v, &|r| r.seconds);
         let decoder = mean(v, &|r| r.decoder_s);
         let body = mean(v, &|r| r.body_s);
-        let chamfer = mean(v, &|r| r.chamfer_s);
+        let dense = mean(v, &|r| r.dense_s);
         let _ = writeln!(
             s,
             "{:>6} {:>6} {:>8} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>12.2}",
@@ -74,8 +74,8 @@ pub fn table(results: &[CellResult]) -> String {
             total,
             decoder,
             body,
-            chamfer,
-            total - decoder - body - chamfer
+            dense,
+            total - decoder - body - dense
         );
     }
     let _ = writeln!(

@@ -67,8 +67,8 @@ pub fn rho(x: f32, robust_m: Option<f32>) -> (f32, f32) {
         None => (x, 1.0),
         Some(c) => {
             let c2 = c * c;
-            let d = c2 + x;
-            (c2 * x / d, c2 * c2 / (d * d))
+            let q = c2 / (c2 + x);
+            (q * x, q * q)
         }
     }
 }
@@ -124,32 +124,36 @@ pub fn chamfer_with_pairs(
     {
         return (0.0, grad);
     }
-    let ns = scan.points.len() as f32;
-    let nv = verts.len() as f32;
+    // Reciprocals once (a division per pair cost more than the rest of the pair's arithmetic).
+    let (ks, kv) = (2.0 / scan.points.len() as f32, 2.0 / verts.len() as f32);
     let planes = (p.normals.len() == verts.len()).then_some(p.normals.as_slice());
-    let mut value = 0.0f64;
+    let mut sum_s = 0.0f64;
     for (s, &vi) in scan.points.iter().zip(&p.scan_to_model) {
         let v = verts[vi as usize];
         let d = offset(&v, s, planes.map(|n| &n[vi as usize]));
         let (r, dr) = rho(d[0] * d[0] + d[1] * d[1] + d[2] * d[2], robust_m);
-        value += (r / ns) as f64;
-        let k = 2.0 * dr / ns;
+        sum_s += r as f64;
+        let k = ks * dr;
         let gv = &mut grad[vi as usize];
         gv[0] += k * d[0];
         gv[1] += k * d[1];
         gv[2] += k * d[2];
     }
-    for (i, (v, &si)) in verts.iter().zip(&p.model_to_scan).enumerate() {
+    let mut sum_v = 0.0f64;
+    for ((v, &si), gv) in verts.iter().zip(&p.model_to_scan).zip(grad.iter_mut()) {
         let s = scan.points[si as usize];
         let d = [v[0] - s[0], v[1] - s[1], v[2] - s[2]];
         let (r, dr) = rho(d[0] * d[0] + d[1] * d[1] + d[2] * d[2], robust_m);
-        value += (r / nv) as f64;
-        let k = 2.0 * dr / nv;
-        grad[i][0] += k * d[0];
-        grad[i][1] += k * d[1];
-        grad[i][2] += k * d[2];
+        sum_v += r as f64;
+        let k = kv * dr;
+        gv[0] += k * d[0];
+        gv[1] += k * d[1];
+        gv[2] += k * d[2];
     }
-    (value, grad)
+    (
+        sum_s / scan.points.len() as f64 + sum_v / verts.len() as f64,
+        grad,
+    )
 }
 
 /// The pair's offset v − s, or its component along the unit normal `n` (whose squared length is

@@ -77,9 +77,10 @@ pub struct StageLog {
     pub end: Terms,
     /// Wall time (s).
     pub seconds: f64,
-    /// Of which nearest neighbours and Chamfer (s).
-    pub chamfer_s: f64,
-    /// Of which decoder, body model and backward (s), Chamfer included.
+    /// Of which the dense term: skinning at the scan slots, nearest neighbours, Chamfer and the
+    /// skinning's backward (s).
+    pub dense_s: f64,
+    /// Of which decoder, body model and backward (s), the dense term included.
     pub model_s: f64,
     /// Of `model_s`, the decoder side in burn (decoder, time term, priors, their backward) (s).
     pub decoder_s: f64,
@@ -239,7 +240,7 @@ pub fn run_rounds(
             .min_by(|a, b| a.total.total_cmp(&b.total))
             .unwrap_or_default(),
         seconds: t0.elapsed().as_secs_f64(),
-        chamfer_s: st.chamfer_s,
+        dense_s: st.dense_s,
         model_s: st.model_s,
         decoder_s: st.decoder_s,
         history: st.history.iter().map(|t| t.total).collect(),

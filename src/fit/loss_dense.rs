@@ -3,17 +3,27 @@
 //! stage's vertices are skinned at those slots only; the per-vertex gradient is formed from the
 //! nearest-neighbour pairs, which stay fixed during an L-BFGS run (a smooth objective for the line
 //! search) and are recomputed between runs (an ICP-style outer loop), and goes back through the
-//! skinning analytically. The slots are shared by as many threads as the current thread pool has
-//! (the results are summed in slot order, so the value does not depend on the thread count).
+//! skinning analytically.
+//!
+//! Each slot's pass is fused — skin, Chamfer, and the skinning's backward — so that the slot's
+//! vertices and their gradient stay in cache; the slots go over the thread pool in fixed groups
+//! and the groups' sums are added in slot order (the value and gradient do not depend on the
+//! thread count).
 
-use crate::body::skin_grad::{skin, skin_backward};
+use rayon::prelude::*;
+
+use crate::body::model::NUM_JOINTS;
+use crate::body::skin_grad::{Affine, skin_frame, skin_frame_backward};
 use crate::fit::FitError;
 use crate::fit::chamfer::{Pairs, chamfer_with_pairs, pairs};
 use crate::fit::objective::{BodyGrad, BodyTerm, EvalState, Objective, Posed, Terms};
 use crate::motion::chi::NUM_SLOTS;
 
-/// One slot's Chamfer: row, value, per-vertex gradient, refreshed pairs.
-type SlotChamfer = (usize, f64, Vec<[f32; 3]>, Option<Pairs>);
+/// Scan slots per group of the fused pass.
+const GROUP: usize = 4;
+
+/// One slot's result: slot, Chamfer value, gradient of its transforms, refreshed pairs.
+type SlotOut = (usize, f64, [Affine; NUM_JOINTS], Option<Pairs>);
 
 /// The dense term.
 pub(crate) struct Dense;
@@ -34,9 +44,8 @@ impl BodyTerm for Dense {
             return Ok(0.0);
         }
         let rest = obj.body.shape.shape(&posed.beta);
-        let verts = skin(&rest, &obj.body.skin, &posed.transforms, &scan_slots);
         let n = obj.body.len();
-        let t_ch = std::time::Instant::now();
+        let t_dense = std::time::Instant::now();
         if st.pairs.len() != NUM_SLOTS {
             st.pairs = vec![None; NUM_SLOTS];
         }
@@ -44,70 +53,63 @@ impl BodyTerm for Dense {
         let robust = obj.robust_m.map(|c| st.robust_override.unwrap_or(c));
         st.refresh_next = false;
         let old = &st.pairs;
-        let workers = rayon::current_num_threads().clamp(1, scan_slots.len());
-        let results: Vec<Vec<SlotChamfer>> = std::thread::scope(|s| {
-            let handles: Vec<_> = (0..workers)
-                .map(|w| {
-                    let rows: Vec<usize> = (0..scan_slots.len()).skip(w).step_by(workers).collect();
-                    let (verts, scan_slots) = (&verts, &scan_slots);
-                    s.spawn(move || {
-                        let mut out = Vec::with_capacity(rows.len());
-                        for r in rows {
-                            let k = scan_slots[r];
-                            let Some(scan) = obj.scans[k].as_ref() else {
-                                continue;
-                            };
-                            let vs = &verts[r * n..(r + 1) * n];
-                            let fresh = (refresh || old[k].is_none()).then(|| {
-                                let mut p = pairs(scan, vs);
-                                p.normals = obj.body.posed_normals(&posed.transforms, k);
-                                p
-                            });
-                            let Some(pr) = fresh.as_ref().or(old[k].as_ref()) else {
-                                continue;
-                            };
-                            let (val, g) = chamfer_with_pairs(scan, vs, pr, robust);
-                            out.push((r, val, g, fresh));
-                        }
-                        out
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| h.join().map_err(|_| FitError::Worker("Chamfer")))
-                .collect::<Result<Vec<_>, _>>()
-        })?;
+        let scale = (obj.weights.dense / scan_slots.len() as f64) as f32;
+        let groups: Vec<(Vec<SlotOut>, Vec<[f32; 3]>)> = scan_slots
+            .par_chunks(GROUP)
+            .map(|slots| {
+                let mut verts = vec![[0.0f32; 3]; n];
+                let mut d_rest = vec![[0.0f32; 3]; n];
+                let mut out = Vec::with_capacity(slots.len());
+                for &k in slots {
+                    let Some(scan) = obj.scans[k].as_ref() else {
+                        continue;
+                    };
+                    let a = &posed.transforms[k * NUM_JOINTS..(k + 1) * NUM_JOINTS];
+                    skin_frame(&rest, &obj.body.skin, a, &mut verts);
+                    let fresh = (refresh || old[k].is_none()).then(|| {
+                        let mut p = pairs(scan, &verts);
+                        p.normals = obj.body.posed_normals(&posed.transforms, k);
+                        p
+                    });
+                    let Some(pr) = fresh.as_ref().or(old[k].as_ref()) else {
+                        continue;
+                    };
+                    let (val, mut g) = chamfer_with_pairs(scan, &verts, pr, robust);
+                    g.iter_mut().for_each(|x| *x = x.map(|c| c * scale));
+                    let mut d_a = [[0.0f32; 12]; NUM_JOINTS];
+                    skin_frame_backward(&rest, &obj.body.skin, a, 0..n, &g, &mut d_a, &mut d_rest);
+                    out.push((k, val, d_a, fresh));
+                }
+                (out, d_rest)
+            })
+            .collect();
         let ns = scan_slots.len() as f64;
-        let scale = (obj.weights.dense / ns) as f32;
-        let mut g_verts = vec![[0.0f32; 3]; scan_slots.len() * n];
         let mut dense = 0.0f64;
         let mut done = 0;
-        let mut results: Vec<SlotChamfer> = results.into_iter().flatten().collect();
-        results.sort_by_key(|r| r.0);
-        for (r, val, g, fresh) in results {
-            dense += val / ns;
-            for (dst, gi) in g_verts[r * n..(r + 1) * n].iter_mut().zip(&g) {
-                *dst = gi.map(|x| x * scale);
+        let mut d_rest = vec![[0.0f32; 3]; n];
+        for (slots, dr) in groups {
+            for (k, val, d_a, fresh) in slots {
+                dense += val / ns;
+                for (dst, src) in grad.transforms[k * NUM_JOINTS..(k + 1) * NUM_JOINTS]
+                    .iter_mut()
+                    .zip(&d_a)
+                {
+                    (0..12).for_each(|c| dst[c] += src[c]);
+                }
+                if let Some(p) = fresh {
+                    st.pairs[k] = Some(p);
+                }
+                done += 1;
             }
-            if let Some(p) = fresh {
-                st.pairs[scan_slots[r]] = Some(p);
+            for (a, b) in d_rest.iter_mut().zip(&dr) {
+                (0..3).for_each(|c| a[c] += b[c]);
             }
-            done += 1;
         }
         if done != scan_slots.len() {
             return Err(FitError::Worker("Chamfer (a slot without pairs)"));
         }
-        st.chamfer_s += t_ch.elapsed().as_secs_f64();
+        st.dense_s += t_dense.elapsed().as_secs_f64();
         terms.dense = dense;
-        let d_rest = skin_backward(
-            &rest,
-            &obj.body.skin,
-            &posed.transforms,
-            &scan_slots,
-            &g_verts,
-            &mut grad.transforms,
-        );
         obj.body.shape.backward(&d_rest, &mut grad.beta);
         Ok(obj.weights.dense * dense)
     }

@@ -115,8 +115,9 @@ pub struct EvalState {
     pub best: Option<(Vec<f64>, f64)>,
     /// Cost of every evaluation.
     pub history: Vec<Terms>,
-    /// Seconds spent in nearest neighbours and Chamfer.
-    pub chamfer_s: f64,
+    /// Seconds in the dense term: skinning at the scan slots, nearest neighbours, Chamfer and
+    /// the skinning's backward.
+    pub dense_s: f64,
     /// Seconds spent in the decoder, body model and backward passes.
     pub model_s: f64,
     /// Of `model_s`, seconds in the burn half (decoder, time term, priors, and their backward).

@@ -166,7 +166,7 @@ fn join(mut a: StageLog, b: StageLog) -> StageLog {
         a.end = b.end;
     }
     a.seconds += b.seconds;
-    a.chamfer_s += b.chamfer_s;
+    a.dense_s += b.dense_s;
     a.model_s += b.model_s;
     a.decoder_s += b.decoder_s;
     a.history.extend(b.history);
