@@ -62,7 +62,7 @@ use crate::fit::data::{MarkerObs, MatchedMarkers, match_markers};
 use crate::fit::driver::{StageLog, Stop, run_stage};
 use crate::fit::objective::values;
 use crate::fit::stages::StageKind;
-use crate::fit::starts::{rank_starts, run_starts, start_codes, starts_to_run};
+use crate::fit::starts::{SPARSE_SLOTS, rank_starts, run_starts, start_codes, starts_to_run};
 use crate::fit::weights::{Weights, balanced};
 use crate::motion::chi::NUM_SLOTS;
 use crate::warnings::Warnings;
@@ -315,12 +315,18 @@ fn fit_matched(
         t_opt.elapsed().as_secs_f64()
     );
     let mut logs: Vec<StageLog> = Vec::new();
+    let filled_slots = (0..NUM_SLOTS)
+        .filter(|&k| data.scans[k].is_some() || data.markers[k].is_some())
+        .count();
     let best = run_starts(
         &builder,
         first,
         &aligns,
         starts,
-        starts_to_run(aligns.len()),
+        starts_to_run(
+            aligns.len(),
+            first.kind == StageKind::Markers && filled_slots < SPARSE_SLOTS,
+        ),
         weights,
         plain,
         &mut logs,
@@ -336,9 +342,6 @@ fn fit_matched(
         p = q;
         logs.push(log);
     }
-    let filled_slots = (0..NUM_SLOTS)
-        .filter(|&k| data.scans[k].is_some() || data.markers[k].is_some())
-        .count();
     if opts.refine_iters > 0 && filled_slots < opts.refine_min_slots {
         tracing::info!(
             "{}: refinement skipped: {filled_slots} slots carry data (fewer than {})",

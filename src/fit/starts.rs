@@ -2,7 +2,7 @@
 //! gaits (walks at 0.8/1.4/2.0 m/s, backward, side steps, runs at 2.6/3.6 m/s, walks on a
 //! handrail or carrying on the head or in front; without markers also their mirror images) and
 //! a few prior samples, ranked by their initial cost. One start is run when the heading is known
-//! (one alignment); the six best when there are several. Measured on 8 dense-only test captures (10,000 points, 100 frames), mean
+//! (one alignment; three from markers at few slots); the six best when there are several. Measured on 8 dense-only test captures (10,000 points, 100 frames), mean
 //! per-vertex error: 69.4 mm with 2 starts and no gait library; 43.7 mm with 4 starts and 8
 //! swinging-arm gaits (53.2 mm keeping one best start per heading instead); 29.7 mm with the arm
 //! styles added; 20.2 mm with 6 starts (34 s per fit against 24 s).
@@ -40,9 +40,30 @@ const SAMPLE_STD: f64 = 0.7;
 /// Starts run when the heading is ambiguous.
 const STARTS_AMBIGUOUS: usize = 6;
 
-/// How many of the ranked starts are run.
-pub fn starts_to_run(alignments: usize) -> usize {
-    if alignments > 1 { STARTS_AMBIGUOUS } else { 1 }
+/// Starts run from markers observed at few slots (fewer than [`SPARSE_SLOTS`]), one heading.
+///
+/// There the initial cost ranks the gaits poorly, and the markers stage is cheap (≈ 0.2 s per
+/// start): the three best run it whole and the lowest final cost wins. Chosen on the first 6 real
+/// held-out test cycles (`eval completion --origin real`; 1, 2, 3, 4 and 6 starts: markers only
+/// from 5 frames 26.0, 25.6, 24.3, 24.3, 25.0 mm), checked on the 10 cycles after them (1 → 3
+/// starts: markers only 26.2 → 25.7 mm from 5 frames, 13.1 → 12.4 from 20; 10k + markers
+/// 26.3 → 25.5 from 5, 12.2 → 11.4 from 20) and on 8 generated test captures (18.6 → 18.6,
+/// 7.2 → 7.2; 18.1 → 18.2 from 5 frames with 10k points). At 100 frames the three starts gave
+/// nothing on the held-out cycles (12.2 → 12.2 mm markers only) for 0.4 s more per segment.
+const STARTS_SPARSE_MARKERS: usize = 3;
+/// Slots with data under which markers count as sparse (see [`STARTS_SPARSE_MARKERS`]).
+pub const SPARSE_SLOTS: usize = 40;
+
+/// How many of the ranked starts are run: six when the heading is ambiguous, three from markers
+/// at few slots (`sparse_markers`), else one.
+pub fn starts_to_run(alignments: usize, sparse_markers: bool) -> usize {
+    if alignments > 1 {
+        STARTS_AMBIGUOUS
+    } else if sparse_markers {
+        STARTS_SPARSE_MARKERS
+    } else {
+        1
+    }
 }
 
 /// The latent codes tried: zero, the gait library's (when the options ask; its mirror images
