@@ -511,7 +511,8 @@ fn units_and_up_axis_come_from_the_skeleton() {
         retarget(&bvh, path, &model, &BvhImport::default()).unwrap()
     };
     // (scale, axes, expected metres per unit, expected up)
-    let cases: [(f32, fn([f32; 3]) -> [f32; 3], f32, &str); 4] = [
+    type Case = (f32, fn([f32; 3]) -> [f32; 3], f32, &'static str);
+    let cases: [Case; 4] = [
         (0.01, y_up, 1.0, "+Y"),
         (10.0, y_up, 0.001, "+Y"),
         (1.0 / 2.54, y_up, 0.0254, "+Y"),

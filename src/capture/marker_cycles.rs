@@ -69,7 +69,7 @@ pub fn cycles_from_markers(cap: &Capture) -> Result<Vec<Segment>, Error> {
         .filter(|w| (0.6..2.0).contains(&(w[1] - w[0])))
         .enumerate()
         .map(|(i, w)| {
-            Segment::new(&format!("cycle{}", i + 1), w[0], w[1])
+            Segment::new(format!("cycle{}", i + 1), w[0], w[1])
                 .map_err(|e| CaptureError::format(&cap.root, "gait cycle", e).into())
         })
         .collect::<Result<_, Error>>()?;

@@ -29,7 +29,7 @@ pub fn period_frames(sig: &[f32]) -> Option<(f64, f64)> {
     let mean = sig.iter().sum::<f32>() / n as f32;
     let s: Vec<f64> = sig.iter().map(|v| (v - mean) as f64).collect();
     let var = s.iter().map(|v| v * v).sum::<f64>() / n as f64;
-    if !(var > 1e-12) {
+    if var.is_nan() || var <= 1e-12 {
         return None;
     }
     let r = |lag: usize| {

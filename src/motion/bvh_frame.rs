@@ -52,7 +52,7 @@ fn upright(p: &[Vec3; NUM_JOINTS]) -> Option<(Vec3, Vec3)> {
     let feet = (p[7] + p[8]) * 0.5;
     let up = p[15] - feet;
     let h = up.norm();
-    if !(h > 1e-6) {
+    if h.is_nan() || h <= 1e-6 {
         return None;
     }
     let u = up / h;

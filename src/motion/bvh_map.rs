@@ -178,24 +178,24 @@ pub fn map_joints(
             .min_by_key(|&i| (depth[i], i))
     });
     // The pelvis: where the legs meet.
-    if found[0].is_none() {
-        if let (Some(l), Some(r)) = (found[1], found[2]) {
-            let al = ancestors(l);
-            let meet = ancestors(r).into_iter().skip(1).find(|a| al.contains(a));
-            // Rigs that hang the legs off the first spine joint (3ds Max Biped) have the pelvis
-            // above it.
-            let pelvis_word = |i: &usize| {
-                parsed[*i].side.is_none()
-                    && ["pelvis", "hips", "hip"].contains(&parsed[*i].part.as_str())
-            };
-            found[0] = meet.map(|m| {
-                if pelvis_word(&m) {
-                    m
-                } else {
-                    ancestors(m).into_iter().find(pelvis_word).unwrap_or(m)
-                }
-            });
-        }
+    if found[0].is_none()
+        && let (Some(l), Some(r)) = (found[1], found[2])
+    {
+        let al = ancestors(l);
+        let meet = ancestors(r).into_iter().skip(1).find(|a| al.contains(a));
+        // Rigs that hang the legs off the first spine joint (3ds Max Biped) have the pelvis
+        // above it.
+        let pelvis_word = |i: &usize| {
+            parsed[*i].side.is_none()
+                && ["pelvis", "hips", "hip"].contains(&parsed[*i].part.as_str())
+        };
+        found[0] = meet.map(|m| {
+            if pelvis_word(&m) {
+                m
+            } else {
+                ancestors(m).into_iter().find(pelvis_word).unwrap_or(m)
+            }
+        });
     }
     // What cannot be made up must be there.
     const NEEDED: [usize; 14] = [0, 1, 2, 4, 5, 7, 8, 15, 16, 17, 18, 19, 20, 21];
