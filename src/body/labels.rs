@@ -243,10 +243,22 @@ mod tests {
             ("CV7", "C7", Side::Mid),
             ("RHEA", "RHEA", Side::Mid),
             ("SXS", "STRN", Side::Mid),
+            ("LFWT", "ASI", Side::Left),
+            ("RBWT", "PSI", Side::Right),
+            ("LSHN", "TIB", Side::Left),
+            ("RBAC", "RBAK", Side::Mid),
         ] {
             let (lm, s) = lookup(label).unwrap_or_else(|| panic!("{label} not found"));
             assert_eq!((lm.code, s), (code, side), "{label}");
         }
+        // The CMU 41-marker set, every label.
+        let cmu41 = "LFHD RFHD LBHD RBHD C7 T10 CLAV STRN RBAC LSHO LUPA LELB LFRM LWRA LWRB LFIN \
+                     RSHO RUPA RELB RFRM RWRA RWRB RFIN LFWT RFWT LBWT RBWT LTHI LKNE LSHN LANK \
+                     LHEE LTOE LMT5 RTHI RKNE RSHN RANK RHEE RTOE RMT5";
+        let labels: Vec<&str> = cmu41.split_whitespace().collect();
+        assert_eq!(labels.len(), 41);
+        let unknown: Vec<&&str> = labels.iter().filter(|l| lookup(l).is_none()).collect();
+        assert!(unknown.is_empty(), "CMU 41 labels unknown: {unknown:?}");
         for unknown in [
             "R_THIGH_1",
             "LTH1",
