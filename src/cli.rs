@@ -102,6 +102,10 @@ pub enum EvalCmd {
         /// Which test segments: all, real (retargeted BVH cycles) or generated.
         #[arg(long, default_value = "all")]
         origin: complete4d::motion::dataset::Origin,
+        /// The simulated subjects' own marker placement: each marker moved over the skin from
+        /// where the set puts it, standard deviation per tangent axis (mm; default 0: on the set).
+        #[arg(long, default_value_t = 0.0)]
+        placement_error: f32,
         /// Also write every result as JSON.
         #[arg(long)]
         json: Option<PathBuf>,

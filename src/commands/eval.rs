@@ -34,6 +34,7 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             work,
             seed,
             origin,
+            placement_error,
             json,
             tuning,
         } => {
@@ -45,6 +46,7 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
                 dataset: &dataset,
                 count,
                 origin,
+                placement_error_mm: placement_error,
             };
             let results = run(&set, &grid.0, &dec, &work, &base, &|i, n| {
                 bar.set(i as u64, n as u64, "")

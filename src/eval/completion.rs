@@ -19,6 +19,7 @@ use crate::fit::chamfer::chamfer_distance_m;
 use crate::fit::{FitOptions, Rendered, SegmentFit, fit_segment};
 use crate::motion::chi::NUM_SLOTS;
 use crate::motion::dataset::Dataset;
+use crate::synth::rig::MocapSimToml;
 use crate::synth::{MotionSource, RigToml, SynthBody, SynthJob, run_with_truth};
 use crate::warnings::Warnings;
 
@@ -227,6 +228,8 @@ pub struct TestSet<'a> {
     pub count: usize,
     /// Real, generated or all.
     pub origin: crate::motion::dataset::Origin,
+    /// The simulated subjects' own marker placement (mm per tangent axis; 0: on the set).
+    pub placement_error_mm: f32,
 }
 
 /// Runs the evaluation on the test segments of `set`, fitting with `base` (its data
@@ -255,7 +258,13 @@ pub fn run(
         let job = SynthJob {
             motion: MotionSource::Segment(dataset.to_path_buf(), idx),
             body: SynthBody::Phenotype(Phenotype::random_adult((seed + n as u64) ^ 0xE7A1)),
-            rig: RigToml::default(),
+            rig: RigToml {
+                mocap: MocapSimToml {
+                    placement_error_mm: set.placement_error_mm,
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
             seed: seed + n as u64,
             duration_s: d.meta[idx].duration_s as f64,
             markers: true,

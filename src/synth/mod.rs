@@ -10,6 +10,7 @@
 //! mocap rate on the mocap clock, with jitter and runs of missing samples, written in the mocap
 //! frame (`capture_from_mocap` goes into calib.toml as a real calibration would).
 
+pub mod placement;
 pub mod raster;
 pub mod rig;
 mod source;
@@ -269,6 +270,17 @@ pub fn run_with_truth(job: &SynthJob) -> Result<(SynthSummary, Warnings, SynthTr
     }
     // Markers.
     let set = MarkerSet::resolve(&rig.mocap.marker_set, Path::new("."), model.num_vertices())?;
+    let set = if rig.mocap.placement_error_mm > 0.0 {
+        placement::misplace(
+            &set,
+            &rest_v,
+            &truth.faces,
+            rig.mocap.placement_error_mm * 1e-3,
+            job.seed,
+        )
+    } else {
+        set
+    };
     let mocap_iso =
         rig.mocap.capture_from_mocap.to_iso().map_err(|e| {
             ConfigError::format(Path::new("RIG.toml"), "mocap.capture_from_mocap", e)

@@ -80,6 +80,10 @@ pub struct MocapSimToml {
     pub rate_hz: f64,
     /// Marker jitter (mm, standard deviation per axis).
     pub jitter_mm: f32,
+    /// The subject's own placement (mm, standard deviation per tangent axis): each marker moved
+    /// over the skin from where the set puts it (0: on the set's points). The calib still names
+    /// the set.
+    pub placement_error_mm: f32,
     /// Fraction of missing samples per marker.
     pub dropout_rate: f32,
     /// Mean length of a gap (samples).
@@ -96,6 +100,7 @@ impl Default for MocapSimToml {
             marker_set: "qualisys16".into(),
             rate_hz: 100.0,
             jitter_mm: 1.0,
+            placement_error_mm: 0.0,
             dropout_rate: 0.03,
             mean_gap_samples: 8.0,
             time_offset_s: -0.0125,
@@ -211,6 +216,9 @@ impl RigToml {
                 "mocap",
                 "jitter_mm in [0, 100), mean_gap_samples ≥ 1, finite time_offset_s",
             );
+        }
+        if !(0.0..=100.0).contains(&m.placement_error_mm) {
+            return bad("mocap.placement_error_mm", "must be in [0, 100] mm");
         }
         m.capture_from_mocap
             .to_iso()
