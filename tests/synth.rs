@@ -210,6 +210,49 @@ fn markers_are_truth_plus_offset_with_the_configured_gaps() {
 }
 
 #[test]
+fn a_placement_error_moves_the_markers_and_none_keeps_them() {
+    // The same capture three times: on the set, on the set again, and with a 15 mm placement
+    // error; the truth markers (capture frame) compared frame by frame.
+    let markers = |placement_mm: f32| {
+        let d = tempfile::tempdir().unwrap();
+        let mut j = job(d.path(), 2.0, false);
+        j.truth_meshes = false;
+        j.rig.scanner.points_per_frame = 200;
+        j.rig.mocap.placement_error_mm = placement_mm;
+        run(&j).unwrap();
+        let truth: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(d.path().join("truth/truth.json")).unwrap(),
+        )
+        .unwrap();
+        truth["markers_truth_capture_m"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| std::array::from_fn(|a| p[a].as_f64().unwrap()))
+            .collect::<Vec<[f64; 3]>>()
+    };
+    let (a, b, c) = (markers(0.0), markers(0.0), markers(15.0));
+    assert_eq!(a, b);
+    assert_eq!(a.len(), c.len());
+    let d: Vec<f64> = a
+        .iter()
+        .zip(&c)
+        .map(|(p, q)| (0..3).map(|k| (p[k] - q[k]).powi(2)).sum::<f64>().sqrt())
+        .collect();
+    let mean = d.iter().sum::<f64>() / d.len() as f64;
+    assert!(
+        (0.010..0.030).contains(&mean),
+        "mean marker displacement {mean} m"
+    );
+    // A placement error out of range is refused, naming the field.
+    let d = tempfile::tempdir().unwrap();
+    let mut j = job(d.path(), 2.0, false);
+    j.rig.mocap.placement_error_mm = 150.0;
+    let e = run(&j).unwrap_err().to_string();
+    assert!(e.contains("mocap.placement_error_mm"), "{e}");
+}
+
+#[test]
 fn same_seed_same_bytes_and_inspect_reports_the_rig() {
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     for d in [&a, &b] {

@@ -40,6 +40,9 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
         } => {
             use complete4d::eval::completion::{TestSet, run};
             use complete4d::eval::completion_table::{outliers, table};
+            if !(0.0..=100.0).contains(&placement_error) {
+                anyhow::bail!("--placement-error {placement_error}: must be in [0, 100] mm");
+            }
             let (base, dec) = seeded(&tuning, seed, decoder.as_deref())?;
             let bar = Bar::new("fits", quiet);
             let set = TestSet {
