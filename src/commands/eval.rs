@@ -41,7 +41,10 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             use complete4d::eval::completion::{TestSet, run};
             use complete4d::eval::completion_table::{outliers, table};
             if !(0.0..=100.0).contains(&placement_error) {
-                anyhow::bail!("--placement-error {placement_error}: must be in [0, 100] mm");
+                return Err(super::UsageError(format!(
+                    "--placement-error {placement_error}: must be in [0, 100] mm"
+                ))
+                .into());
             }
             let (base, dec) = seeded(&tuning, seed, decoder.as_deref())?;
             let bar = Bar::new("fits", quiet);
