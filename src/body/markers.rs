@@ -33,6 +33,22 @@ pub struct Marker {
     pub offset_m: f32,
 }
 
+impl Marker {
+    /// The marker's point on the skin of a mesh (`rest`) and that triangle's unit outward normal
+    /// (zero for a degenerate triangle).
+    pub fn skin_point(&self, rest: &[[f32; 3]]) -> (Vec3, Vec3) {
+        let [a, b, c] = self.vertices.map(|v| Vec3::from(rest[v as usize]));
+        let p = a * self.weights[0] + b * self.weights[1] + c * self.weights[2];
+        let n = (b - a).cross(&(c - a));
+        let n = if n.norm() > 0.0 {
+            n.normalize()
+        } else {
+            Vec3::zeros()
+        };
+        (p, n)
+    }
+}
+
 /// A named marker set.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -227,14 +243,7 @@ impl MarkerSet {
         self.markers
             .iter()
             .map(|m| {
-                let [a, b, c] = m.vertices.map(|v| Vec3::from(rest[v as usize]));
-                let p = a * m.weights[0] + b * m.weights[1] + c * m.weights[2];
-                let n = (b - a).cross(&(c - a));
-                let n = if n.norm() > 0.0 {
-                    n.normalize()
-                } else {
-                    Vec3::zeros()
-                };
+                let (p, n) = m.skin_point(rest);
                 let q = p + n * m.offset_m;
                 [q.x, q.y, q.z]
             })

@@ -2,7 +2,8 @@
 //! gaits (walks at 0.8/1.4/2.0 m/s, backward, side steps, runs at 2.6/3.6 m/s, walks on a
 //! handrail or carrying on the head or in front; without markers also their mirror images) and
 //! a few prior samples, ranked by their initial cost. One start is run when the heading is known
-//! (one alignment; three from markers at few slots); the six best when there are several. Measured on 8 dense-only test captures (10,000 points, 100 frames), mean
+//! (one alignment; three from markers at few slots); the six best when there are several.
+//! Measured on 8 dense-only test captures (10,000 points, 100 frames), mean
 //! per-vertex error: 69.4 mm with 2 starts and no gait library; 43.7 mm with 4 starts and 8
 //! swinging-arm gaits (53.2 mm keeping one best start per heading instead); 29.7 mm with the arm
 //! styles added; 20.2 mm with 6 starts (34 s per fit against 24 s).

@@ -24,17 +24,14 @@ pub fn misplace(
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x91AC_E5E7);
     let mut out = set.clone();
     for m in &mut out.markers {
-        let [a, b, c] = m.vertices.map(|v| Vec3::from(rest[v as usize]));
-        let p = a * m.weights[0] + b * m.weights[1] + c * m.weights[2];
-        let n = (b - a).cross(&(c - a));
+        let (p, n) = m.skin_point(rest);
         let (g1, g2): (f32, f32) = (
             StandardNormal.sample(&mut rng),
             StandardNormal.sample(&mut rng),
         );
-        if n.norm() == 0.0 {
+        if n == Vec3::zeros() {
             continue;
         }
-        let n = n.normalize();
         // Any unit vector across the normal, then the second tangent.
         let seed_axis = if n.x.abs() < 0.9 {
             Vec3::x()
