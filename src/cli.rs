@@ -296,7 +296,7 @@ pub struct SubjectArgs {
     /// Decoder folder; default: the shipped decoder.
     #[arg(long)]
     pub decoder: Option<PathBuf>,
-    /// Fit tuning (placement defaults to 0.05 here).
+    /// Fit tuning (the placement prior defaults to 0.05 here).
     #[command(flatten)]
     pub tuning: TuningArgs,
     /// Seed.
@@ -313,8 +313,10 @@ pub struct TuningArgs {
     /// Weight of the shape prior ‖β‖² (default: the fit's).
     #[arg(long)]
     pub prior_beta: Option<f64>,
-    /// Estimate the subject's marker placement (a displacement per marker) with this prior weight
-    /// relative to the marker term (e.g. 0.05; larger keeps markers nearer the set's placement).
+    /// Marker placement (a displacement per marker) estimated with this prior weight relative to
+    /// the marker term: default 0.2 in a fit with markers, 0.05 in a subject calibration (and in
+    /// `eval real`'s calibration cycle, whose test fits take this value); 0 uses the set as placed;
+    /// larger keeps markers nearer the set's placement.
     #[arg(long)]
     pub placement: Option<f64>,
     /// After the prior fit, refine the motion for at most this many L-BFGS iterations on the

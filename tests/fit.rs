@@ -80,6 +80,61 @@ fn a_fit_recovers_the_simulated_truth() {
 }
 
 #[test]
+fn the_default_placement_follows_a_subjects_own_marker_placement() {
+    // A simulated subject whose markers sit 15 mm per tangent axis from where the set puts them,
+    // fitted from its markers with the default placement estimate and with the set as placed.
+    let dir = tempfile::tempdir().unwrap();
+    let mut rig = RigToml::default();
+    rig.mocap.placement_error_mm = 15.0;
+    let job = SynthJob {
+        motion: MotionSource::parse("gen:speed=1.3").unwrap(),
+        body: SynthBody::Beta([0.4, -0.3, 0.2, 0.0, 0.1, 0.0, -0.2, 0.0]),
+        rig,
+        seed: 7,
+        duration_s: 1.2,
+        markers: true,
+        truth_meshes: false,
+        out: dir.path().to_path_buf(),
+    };
+    let truth = run_with_truth(&job).unwrap().2;
+    let cap = Capture::load(
+        dir.path(),
+        &CaptureOptions {
+            skip_scans: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let seg = cap.segments[0].clone();
+    let device = complete4d::backend::autodiff_device();
+    let (decoder, _) = complete4d::decoder::load::shipped(&device).unwrap();
+    let model = BodyModel::shipped().unwrap();
+    let mut w = Warnings::new();
+    let placed = FitOptions {
+        selection: DataSelection {
+            scans: false,
+            markers: true,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    assert_eq!(placed.placement, Some(complete4d::fit::FIT_PLACEMENT));
+    let as_set = placed.clone().with_placement(0.0).unwrap();
+    let error = |o: &FitOptions, w: &mut Warnings| {
+        let f = fit_segment(&cap, &seg, o, &decoder, &model, w).unwrap();
+        errors_vs_truth(&f, &f.render(&model), &truth).0
+    };
+    let (v_placed, v_set) = (error(&placed, &mut w), error(&as_set, &mut w));
+    eprintln!(
+        "per-vertex error: placement estimated {v_placed:.1} mm, set as placed {v_set:.1} mm"
+    );
+    assert!(
+        v_placed < 0.85 * v_set,
+        "placement {v_placed:.1} mm, without {v_set:.1} mm"
+    );
+}
+
+#[test]
 fn fit_writes_the_report_folders_and_the_run_is_deterministic() {
     let out = tempfile::tempdir().unwrap();
     let run = |o: &Path| {

@@ -270,7 +270,7 @@ pub fn batch(a: cli::BatchArgs, quiet: bool) -> anyhow::Result<()> {
 }
 
 pub fn subject(a: cli::SubjectArgs) -> anyhow::Result<()> {
-    use complete4d::fit::subject::{SubjectJob, calibrate};
+    use complete4d::fit::subject::{CALIBRATION_PLACEMENT, SubjectJob, calibrate};
     let segments = cli_segments(&a.segment)?;
     let base = FitOptions {
         marker_set: a.marker_set.map(checked_marker_set).transpose()?,
@@ -288,6 +288,7 @@ pub fn subject(a: cli::SubjectArgs) -> anyhow::Result<()> {
         segments,
         cycles: a.cycles,
         options: tuned(&a.tuning, base)?,
+        placement: a.tuning.placement.unwrap_or(CALIBRATION_PLACEMENT),
         name,
     };
     let device = complete4d::backend::autodiff_device();

@@ -25,7 +25,7 @@ pub use crate::capture::marker_cycles::{cycle_from_markers, cycles_from_markers}
 use crate::capture::{Capture, CaptureOptions};
 use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
-use crate::fit::subject::calibrated_set;
+use crate::fit::subject::{CALIBRATION_PLACEMENT, calibrated_set};
 use crate::fit::{FitOptions, SegmentFit, fit_segment};
 use crate::io::atomic::write_bytes_atomic;
 use crate::report::markers_fitted::fitted_markers;
@@ -33,9 +33,6 @@ use crate::warnings::Warnings;
 
 /// Observed slots of the temporal hold-out (b).
 pub const TEMPORAL_SLOTS: [usize; 2] = [20, 5];
-
-/// Placement prior of the calibration cycle, when the options give none.
-pub const CALIBRATION_PLACEMENT: f64 = 0.05;
 
 /// One trial's result.
 #[derive(Debug, Clone, Serialize)]
@@ -239,7 +236,8 @@ pub fn run_trial(
     let mut opts = base.clone();
     opts.selection.scans = false;
     opts.marker_set = trial.marker_set.clone();
-    opts.placement = opts.placement.or(Some(CALIBRATION_PLACEMENT));
+    // The calibration's own prior; the options' placement is that of the test cycle's fits.
+    opts.placement = Some(CALIBRATION_PLACEMENT);
     let mut w = Warnings::new();
     let t0 = std::time::Instant::now();
     // (a) Calibration cycle: all markers, attachment, placement.

@@ -83,12 +83,14 @@ impl LossTerm for Priors {
             }
             (Motion::FreeChi | Motion::Residual(_), None) => return Err(FitError::MissingAnchor),
         }
-        if let (Some(dl), Some(w)) = (&f.delta, obj.placement) {
-            let m = obj.layout.placed_markers.max(1);
-            let l = (dl.clone() * dl.clone()).sum().div_scalar(m as f32);
-            terms.placement = scalar(l.clone())?;
-            total = total + l.mul_scalar(w as f32);
-        }
         Ok(Some(total))
     }
+}
+
+/// The placement prior of displacements `delta` (3 per marker, m) over `m` markers: its value,
+/// the mean squared displacement length, and the gradient of `w ×` it.
+pub(crate) fn placement_prior(delta: &[f64], m: usize, w: f64) -> (f64, Vec<f64>) {
+    let m = m.max(1) as f64;
+    let value = delta.iter().map(|x| x * x).sum::<f64>() / m;
+    (value, delta.iter().map(|x| w * 2.0 * x / m).collect())
 }

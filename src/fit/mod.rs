@@ -69,7 +69,7 @@ use crate::warnings::Warnings;
 
 pub use driver::Stop as StageStop;
 pub use loss_priors::FreeChi;
-pub use options::FitOptions;
+pub use options::{FIT_PLACEMENT, FitOptions};
 pub use result::{Rendered, SegmentFit};
 
 /// A fit that could not be set up or run.

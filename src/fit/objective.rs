@@ -31,7 +31,7 @@ use crate::fit::FitError;
 use crate::fit::chamfer::{Pairs, ScanSlot};
 use crate::fit::data::MarkerObs;
 use crate::fit::layout::{Layout, Motion};
-use crate::fit::loss_priors::{FreeChi, Priors};
+use crate::fit::loss_priors::{FreeChi, Priors, placement_prior};
 use crate::fit::loss_time::Time;
 use crate::fit::weights::Weights;
 use crate::math::Mat3;
@@ -147,8 +147,6 @@ pub(crate) struct Forward {
     pub motion: Tensor<1>,
     /// β, tracked.
     pub beta: Tensor<1>,
-    /// Placement displacements, tracked, when estimated.
-    pub delta: Option<Tensor<1>>,
     /// χ `[1, 100, 124]`.
     pub chi: Tensor<3>,
 }
@@ -296,8 +294,6 @@ impl Objective {
         // Decoder side, forward.
         let motion = t1(v.motion(), d).require_grad();
         let beta_t = t1(v.beta(), d).require_grad();
-        let delta_t = (!v.placement().is_empty() && self.placement.is_some())
-            .then(|| t1(v.placement(), d).require_grad());
         let chi = match self.layout.motion {
             Motion::FreeChi => motion.clone().reshape([1, NUM_SLOTS, CHI_DIM]),
             // Evaluated without burn above.
@@ -317,7 +313,6 @@ impl Objective {
         let f = Forward {
             motion: motion.clone(),
             beta: beta_t.clone(),
-            delta: delta_t.clone(),
             chi,
         };
         let decoder_terms: [&dyn LossTerm; 2] = [&Time, &Priors];
@@ -344,11 +339,15 @@ impl Objective {
         g.push(body.yaw);
         g.extend(body.dt);
         let n_delta = v.placement().len();
-        block(
-            &mut g,
-            delta_t.as_ref().and_then(|x| x.grad(&grads)),
-            n_delta,
-        )?;
+        let prior = match self.placement {
+            Some(w) if n_delta > 0 => {
+                let (value, g) = placement_prior(v.placement(), self.layout.placed_markers, w);
+                terms.placement = value;
+                g
+            }
+            _ => vec![0.0; n_delta],
+        };
+        g.extend(prior);
         let off = g.len() - n_delta;
         for (i, dl) in body.delta.iter().enumerate() {
             for a in 0..3 {

@@ -51,7 +51,8 @@ pub struct FitOptions {
     pub prior_beta: f64,
     /// Estimate the subject's marker placement (a displacement per marker, rest frame) after the
     /// first markers stage: weight of its Gaussian prior relative to the marker term, per m² of
-    /// mean squared displacement (`None`: use the marker set as placed).
+    /// mean squared displacement (`None`: use the marker set as placed). Default
+    /// [`FIT_PLACEMENT`]; it does nothing without markers.
     pub placement: Option<f64>,
     /// Refinement after the prior fit: the most L-BFGS iterations on the markers (0: off); it stops
     /// earlier when the last [`REFINE_BLOCK`] iterations lowered the cost by less than
@@ -82,6 +83,17 @@ pub struct FitOptions {
 /// Refinement iterations between two checks of the stop rule (and, with scans, pair refreshes).
 pub const REFINE_BLOCK: u64 = 25;
 
+/// Default placement prior of a fit with markers. Hand-placed markers are never where a set's
+/// rule puts them: on the 10 tuned-on real trials of `eval real` the test cycle's fits (markers
+/// calibrated on another cycle) followed the data better with it (every marker from 20 / 5 slots:
+/// 6.1 / 29.8 mm without, 5.8 / 29.0 at 0.2; rule-placed held-out markers 46.3 → 39.3 mm), and so
+/// did simulated subjects with markers moved 15 mm per tangent axis (6 real test cycles, markers
+/// only at 100 frames: 26.1 → 18.3 mm). It costs where the markers sit exactly on the rule (the
+/// same cycles: 11.0 → 14.1 mm). 0.05 cost more there (16.1) for no gain on the real trials; 0.5
+/// cost less (13.0), gained a little less on the moved markers (18.6) and on rule-placed real
+/// markers (42.7 mm), and kept calibrated ones nearer (8.3 mm against 9.7 at 0.2 and 10.1 without).
+pub const FIT_PLACEMENT: f64 = 0.2;
+
 impl Default for FitOptions {
     fn default() -> Self {
         Self {
@@ -107,7 +119,7 @@ impl Default for FitOptions {
             robust_m: 0.05,
             prior_z: 2e-4,
             prior_beta: 2e-4,
-            placement: None,
+            placement: Some(FIT_PLACEMENT),
             refine_iters: 1000,
             refine_iters_dense: 200,
             refine_basis: 24,

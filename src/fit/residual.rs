@@ -4,7 +4,7 @@
 //! the gradient leaves as ∂L/∂C = Bᵀ ∂L/∂χ. The same terms as `loss_time` and `loss_priors`, which
 //! the FD gradient test checks through the objective.
 
-use crate::fit::loss_priors::FreeChi;
+use crate::fit::loss_priors::{FreeChi, placement_prior};
 use crate::fit::objective::{Objective, Terms};
 use crate::motion::chi::{CHI_DIM, MAX_DURATION_S, NUM_SLOTS};
 
@@ -118,12 +118,12 @@ pub fn motion_side(
         .iter()
         .map(|b| obj.weights.prior_beta * 2.0 * b)
         .collect();
-    // Placement prior: mean squared displacement length per marker.
+    // Placement prior.
     let g_delta = match obj.placement {
         Some(w) if !delta.is_empty() => {
-            let m = obj.layout.placed_markers.max(1) as f64;
-            terms.placement = delta.iter().map(|x| x * x).sum::<f64>() / m;
-            delta.iter().map(|x| w * 2.0 * x / m).collect()
+            let (v, g) = placement_prior(delta, obj.layout.placed_markers, w);
+            terms.placement = v;
+            g
         }
         _ => vec![0.0; delta.len()],
     };

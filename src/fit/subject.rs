@@ -22,8 +22,11 @@ use crate::fit::{FitOptions, Rendered, SegmentFit, fit_segment};
 use crate::math::Vec3;
 use crate::warnings::Warnings;
 
-/// Placement prior of a calibration, when the options give none.
-pub const DEFAULT_PLACEMENT: f64 = 0.05;
+/// Placement prior of a calibration: weaker than a fit's ([`crate::fit::FIT_PLACEMENT`]), since
+/// placing the markers is what a calibration is for. On the 10 tuned-on real trials of `eval real`
+/// the calibrated markers of a later cycle were 11.1 mm from the held-out data at 0.05 and 12.5 at
+/// 0.1 (the test fits at the same weight), 14.5 at 0.2; weaker than 0.05 overfits (README).
+pub const CALIBRATION_PLACEMENT: f64 = 0.05;
 /// Fewest markers a calibration accepts per segment.
 pub const MIN_MARKERS: usize = 4;
 
@@ -110,8 +113,10 @@ pub struct SubjectJob {
     pub segments: Vec<Segment>,
     /// Gait cycles per capture when segments are found from the markers.
     pub cycles: usize,
-    /// Fit options (markers only is forced; placement defaults to [`DEFAULT_PLACEMENT`]).
+    /// Fit options (markers only is forced; their placement is replaced by `placement`).
     pub options: FitOptions,
+    /// The placement prior weight ([`CALIBRATION_PLACEMENT`] by default; 0: the set as placed).
+    pub placement: f64,
     /// Name of the subject (the set's name).
     pub name: String,
 }
@@ -130,7 +135,7 @@ pub fn calibrate(
     let mut opts = job.options.clone();
     opts.selection.scans = false;
     opts.selection.markers = true;
-    opts.placement = opts.placement.or(Some(DEFAULT_PLACEMENT));
+    opts.placement = Some(job.placement).filter(|w| *w > 0.0);
     let mut fits: Vec<(String, SegmentFit)> = Vec::new();
     for path in &job.captures {
         let cap = Capture::load(
