@@ -43,7 +43,7 @@ pub struct EntrySettings {
     pub observe_first_s: Option<f64>,
     /// Refinement iterations (0: off).
     pub refine: Option<u64>,
-    /// Marker placement prior weight (0: off).
+    /// Marker placement prior weight (0: off; default the fit's, 0.2).
     pub placement: Option<f64>,
     /// Seed.
     pub seed: Option<u64>,
