@@ -13,13 +13,18 @@ use complete4d::synth::{MotionSource, RigToml, SynthBody, SynthJob, run_with_tru
 use complete4d::warnings::Warnings;
 use complete4d::{Capture, CaptureOptions};
 
-use crate::common::{bin, fixture};
+use crate::common::{bin, fixture, markers_only};
 
 /// A short simulated capture like the shipped sample: 13 scans at 10 fps, 300 points each.
 fn simulated(out: &Path, seed: u64) -> complete4d::synth::SynthTruth {
     let mut rig = RigToml::default();
     rig.scanner.rate_hz = 10.0;
     rig.scanner.points_per_frame = 300;
+    simulated_with(out, seed, rig)
+}
+
+/// A 1.2 s walk of one body, simulated with `rig`.
+fn simulated_with(out: &Path, seed: u64, rig: RigToml) -> complete4d::synth::SynthTruth {
     let job = SynthJob {
         motion: MotionSource::parse("gen:speed=1.3").unwrap(),
         body: SynthBody::Beta([0.4, -0.3, 0.2, 0.0, 0.1, 0.0, -0.2, 0.0]),
@@ -46,20 +51,13 @@ fn a_fit_recovers_the_simulated_truth() {
     // Dense + markers, and markers only.
     let both = fit_segment(&cap, &seg, &FitOptions::default(), &decoder, &model, &mut w).unwrap();
     let (v_both, c_both) = errors_vs_truth(&both, &both.render(&model), &truth);
-    let markers_only = FitOptions {
-        selection: DataSelection {
-            scans: false,
-            markers: true,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
-    let mk = fit_segment(&cap, &seg, &markers_only, &decoder, &model, &mut w).unwrap();
+    let mk = fit_segment(&cap, &seg, &markers_only(), &decoder, &model, &mut w).unwrap();
     let (v_mk, _) = errors_vs_truth(&mk, &mk.render(&model), &truth);
     eprintln!(
         "dense+markers: vertex {v_both:.1} mm, chamfer {c_both:.1} mm; markers only: vertex {v_mk:.1} mm"
     );
-    // Measured: 5.1 mm, 4.5 mm and 4.0 mm; the bounds leave room for other platforms' rounding.
+    // Measured: 4.1 mm, 3.9 mm and 2.5 mm (placement on); the bounds leave room for other
+    // platforms' rounding.
     assert!(
         v_both < 12.0,
         "dense+markers per-vertex error {v_both:.1} mm"
@@ -86,17 +84,7 @@ fn the_default_placement_follows_a_subjects_own_marker_placement() {
     let dir = tempfile::tempdir().unwrap();
     let mut rig = RigToml::default();
     rig.mocap.placement_error_mm = 15.0;
-    let job = SynthJob {
-        motion: MotionSource::parse("gen:speed=1.3").unwrap(),
-        body: SynthBody::Beta([0.4, -0.3, 0.2, 0.0, 0.1, 0.0, -0.2, 0.0]),
-        rig,
-        seed: 7,
-        duration_s: 1.2,
-        markers: true,
-        truth_meshes: false,
-        out: dir.path().to_path_buf(),
-    };
-    let truth = run_with_truth(&job).unwrap().2;
+    let truth = simulated_with(dir.path(), 7, rig);
     let cap = Capture::load(
         dir.path(),
         &CaptureOptions {
@@ -110,14 +98,7 @@ fn the_default_placement_follows_a_subjects_own_marker_placement() {
     let (decoder, _) = complete4d::decoder::load::shipped(&device).unwrap();
     let model = BodyModel::shipped().unwrap();
     let mut w = Warnings::new();
-    let placed = FitOptions {
-        selection: DataSelection {
-            scans: false,
-            markers: true,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
+    let placed = markers_only();
     assert_eq!(placed.placement, Some(complete4d::fit::FIT_PLACEMENT));
     let as_set = placed.clone().with_placement(0.0).unwrap();
     let error = |o: &FitOptions, w: &mut Warnings| {

@@ -6,7 +6,6 @@ use std::path::Path;
 use complete4d::body::BodyModel;
 use complete4d::body::markers::MarkerSet;
 use complete4d::body::surface::closest_point;
-use complete4d::capture::resample::DataSelection;
 use complete4d::fit::subject::calibrated_set;
 use complete4d::fit::{FitOptions, SegmentFit, fit_segment};
 use complete4d::math::Vec3;
@@ -16,7 +15,7 @@ use complete4d::{Capture, CaptureOptions};
 
 use predicates::prelude::*;
 
-use crate::common::{bin, fixture};
+use crate::common::{bin, fixture, markers_only};
 
 /// The sample capture copied to `dir` with `extra` appended to its calib.toml (the `[mocap]`
 /// table is its last).
@@ -27,17 +26,6 @@ fn sample_with(dir: &Path, extra: &str) {
     }
     let calib = std::fs::read_to_string(src.join("calib.toml")).unwrap();
     std::fs::write(dir.join("calib.toml"), format!("{calib}{extra}\n")).unwrap();
-}
-
-fn markers_only() -> FitOptions {
-    FitOptions {
-        selection: DataSelection {
-            scans: false,
-            markers: true,
-            ..Default::default()
-        },
-        ..Default::default()
-    }
 }
 
 fn fit_first(dir: &Path, opts: &FitOptions) -> Result<SegmentFit, complete4d::Error> {

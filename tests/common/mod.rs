@@ -15,3 +15,15 @@ pub fn bin() -> assert_cmd::Command {
     c.env_remove("COMPLETE4D_LOG");
     c
 }
+
+/// The default fit options on the markers alone.
+pub fn markers_only() -> complete4d::fit::FitOptions {
+    complete4d::fit::FitOptions {
+        selection: complete4d::capture::resample::DataSelection {
+            scans: false,
+            markers: true,
+            ..Default::default()
+        },
+        ..Default::default()
+    }
+}
