@@ -106,6 +106,13 @@ pub enum EvalCmd {
         /// where the set puts it, standard deviation per tangent axis (mm; default 0: on the set).
         #[arg(long, default_value_t = 0.0)]
         placement_error: f32,
+        /// Only this test segment of the first `--count` (its dataset index, as the tables name
+        /// it; repeatable): the same simulated capture and seed as in the whole run.
+        #[arg(long = "segment", value_name = "INDEX")]
+        segments: Vec<usize>,
+        /// Keep the simulated captures in the work folder (to rerun `fit` on them).
+        #[arg(long)]
+        keep: bool,
         /// Also write every result as JSON.
         #[arg(long)]
         json: Option<PathBuf>,

@@ -50,9 +50,9 @@ fn a_fit_recovers_the_simulated_truth() {
     let mut w = Warnings::new();
     // Dense + markers, and markers only.
     let both = fit_segment(&cap, &seg, &FitOptions::default(), &decoder, &model, &mut w).unwrap();
-    let (v_both, c_both) = errors_vs_truth(&both, &both.render(&model), &truth);
+    let (v_both, c_both, _) = errors_vs_truth(&both, &both.render(&model), &truth);
     let mk = fit_segment(&cap, &seg, &markers_only(), &decoder, &model, &mut w).unwrap();
-    let (v_mk, _) = errors_vs_truth(&mk, &mk.render(&model), &truth);
+    let (v_mk, _, _) = errors_vs_truth(&mk, &mk.render(&model), &truth);
     eprintln!(
         "dense+markers: vertex {v_both:.1} mm, chamfer {c_both:.1} mm; markers only: vertex {v_mk:.1} mm"
     );
@@ -70,7 +70,7 @@ fn a_fit_recovers_the_simulated_truth() {
         .chi
         .clone();
     zero.beta = [0.0; 8];
-    let (v_zero, _) = errors_vs_truth(&zero, &zero.render(&model), &truth);
+    let (v_zero, _, _) = errors_vs_truth(&zero, &zero.render(&model), &truth);
     assert!(
         v_zero > v_both + 10.0,
         "z = 0 gives {v_zero:.1} mm, the fit {v_both:.1} mm"

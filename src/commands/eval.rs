@@ -35,6 +35,8 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             seed,
             origin,
             placement_error,
+            segments,
+            keep,
             json,
             tuning,
         } => {
@@ -53,6 +55,8 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
                 count,
                 origin,
                 placement_error_mm: placement_error,
+                only: &segments,
+                keep,
             };
             let results = run(&set, &grid.0, &dec, &work, &base, &|i, n| {
                 bar.set(i as u64, n as u64, "")

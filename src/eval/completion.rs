@@ -43,6 +43,9 @@ pub struct CellResult {
     pub segment: usize,
     /// Mean per-vertex error (mm).
     pub vertex_mm: f64,
+    /// Mean per-vertex error over the slots that carried data (mm): against `vertex_mm`, what the
+    /// fit misses where it saw the body and what it interpolates between.
+    pub observed_vertex_mm: f64,
     /// Mean Chamfer distance (mm).
     pub chamfer_mm: f64,
     /// Fit wall time (s).
@@ -152,14 +155,16 @@ impl std::str::FromStr for Grid {
     }
 }
 
-/// Errors of a fit against the truth meshes at the slot times.
+/// Errors of a fit against the truth meshes at the slot times: mean per-vertex error, mean
+/// Chamfer distance and mean per-vertex error over the slots that carried data (mm).
 pub fn errors_vs_truth(
     fit: &SegmentFit,
     rendered: &Rendered,
     truth: &crate::synth::SynthTruth,
-) -> (f64, f64) {
+) -> (f64, f64, f64) {
     let meshes = &rendered.meshes;
     let (mut v_sum, mut c_sum) = (0.0f64, 0.0f64);
+    let (mut o_sum, mut o_n) = (0.0f64, 0usize);
     for k in 0..NUM_SLOTS {
         let t = fit.segment.start_s + fit.times_s[k] as f64;
         let truth_mesh = truth.mesh_at(t);
@@ -173,11 +178,16 @@ pub fn errors_vs_truth(
             .sum::<f64>()
             / truth_mesh.len() as f64;
         v_sum += d;
+        if fit.data.scans[k].is_some() || fit.data.markers[k].is_some() {
+            o_sum += d;
+            o_n += 1;
+        }
         c_sum += chamfer_distance_m(&meshes[k], &truth_mesh);
     }
     (
         1000.0 * v_sum / NUM_SLOTS as f64,
         1000.0 * c_sum / NUM_SLOTS as f64,
+        1000.0 * o_sum / o_n.max(1) as f64,
     )
 }
 
@@ -219,7 +229,7 @@ pub fn heading_vs_truth_deg(
 }
 
 /// The test segments an evaluation takes: the first `count` of the test split of `dataset` whose
-/// origin is `origin`.
+/// origin is `origin` (only those listed in `only`, when it is not empty).
 #[derive(Debug, Clone, Copy)]
 pub struct TestSet<'a> {
     /// The dataset file.
@@ -230,6 +240,10 @@ pub struct TestSet<'a> {
     pub origin: crate::motion::dataset::Origin,
     /// The simulated subjects' own marker placement (mm per tangent axis; 0: on the set).
     pub placement_error_mm: f32,
+    /// Dataset indices to run of those (empty: all); each keeps its seed and subject.
+    pub only: &'a [usize],
+    /// Keep the simulated captures under the work folder.
+    pub keep: bool,
 }
 
 /// Runs the evaluation on the test segments of `set`, fitting with `base` (its data
@@ -248,12 +262,32 @@ pub fn run(
     let (dataset, count) = (set.dataset, set.count);
     let d = Dataset::load(dataset)?;
     let test = d.test_of(set.origin, dataset)?;
+    let test = &test[..count.min(test.len())];
+    if let Some(missing) = set.only.iter().find(|i| !test.contains(i)) {
+        return Err(crate::error::CaptureError::format(
+            dataset,
+            "test split",
+            format!(
+                "segment {missing} is not among the first {} test segments of this origin ({})",
+                test.len(),
+                test.iter()
+                    .map(ToString::to_string)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        )
+        .into());
+    }
     let model = BodyModel::shipped()?;
     let mut out = Vec::new();
-    let total = count.min(test.len()) * grid.len();
+    let runs = |idx: &usize| set.only.is_empty() || set.only.contains(idx);
+    let total = test.iter().filter(|i| runs(i)).count() * grid.len();
     let mut done = 0;
     let seed = base.seed;
-    for (n, &idx) in test.iter().take(count).enumerate() {
+    for (n, &idx) in test.iter().enumerate() {
+        if !runs(&idx) {
+            continue;
+        }
         let cap_dir: PathBuf = work.join(format!("segment_{idx:05}"));
         let job = SynthJob {
             motion: MotionSource::Segment(dataset.to_path_buf(), idx),
@@ -298,11 +332,13 @@ pub fn run(
             let fit = fit_segment(&cap, &seg, &opts, decoder, &model, &mut w)?;
             let seconds = t0.elapsed().as_secs_f64();
             let rendered = fit.render(&model);
-            let (vertex_mm, chamfer_mm) = errors_vs_truth(&fit, &rendered, &truth);
+            let (vertex_mm, chamfer_mm, observed_vertex_mm) =
+                errors_vs_truth(&fit, &rendered, &truth);
             out.push(CellResult {
                 config: *cfg,
                 segment: idx,
                 vertex_mm,
+                observed_vertex_mm,
                 chamfer_mm,
                 seconds,
                 dense_s: fit.stages.iter().map(|s| s.dense_s).sum(),
@@ -318,7 +354,9 @@ pub fn run(
             done += 1;
             progress(done, total);
         }
-        let _ = std::fs::remove_dir_all(&cap_dir);
+        if !set.keep {
+            let _ = std::fs::remove_dir_all(&cap_dir);
+        }
     }
     Ok(out)
 }

@@ -30,6 +30,10 @@ pub fn table(results: &[CellResult]) -> String {
             "per-vertex error",
             &(|r: &CellResult| r.vertex_mm) as &dyn Fn(&CellResult) -> f64,
         ),
+        (
+            "per-vertex error at the slots with data",
+            &|r: &CellResult| r.observed_vertex_mm,
+        ),
         ("Chamfer distance", &|r: &CellResult| r.chamfer_mm),
         ("fit wall time (s)", &|r: &CellResult| r.seconds),
     ] {

@@ -25,16 +25,21 @@ use crate::fit::objective::EvalState;
 use crate::fit::stages::Stage;
 use crate::fit::weights::Weights;
 
-/// Rounds of the first stage that every start runs before they are compared; only the best
-/// [`KEEP_STARTS`] continue with the rest of the stage's rounds. Measured on 16 dense-only test
-/// captures (10,000 points, 100 frames; mean per-vertex error, mean wall time): six complete
-/// starts 38.8 mm, 18.4 s; 2 rounds keeping 1: 54.2 mm, 9.0 s; 2 keeping 2: 41.9 mm, 11.5 s;
-/// 4 keeping 2: 41.8 mm, 12.6 s; 6 keeping 1: 42.0 mm, 10.8 s. The medians are equal (20.8 mm);
-/// with 2 kept, one capture of the 16 (34.9 → 82.4 mm) is worse than with six complete starts
-/// — its best start is behind after 6 rounds too.
-const SCREEN_ROUNDS: usize = 2;
-/// Starts that continue after the screening rounds.
-const KEEP_STARTS: usize = 2;
+/// The screening of the first stage's starts: after round `r` of each `(r, keep)`, only the
+/// `keep` best continue; the last for the rest of the stage's rounds.
+///
+/// Earlier, on 16 dense-only test captures (10,000 points, 100 frames; mean per-vertex error, mean
+/// wall time): six complete starts 38.8 mm, 18.4 s; 2 rounds keeping 1: 54.2 mm, 9.0 s; 2 keeping
+/// 2: 41.9 mm, 11.5 s; 6 keeping 1: 42.0 mm, 10.8 s. With 2 kept after 2 rounds, a real cycle of
+/// a held-out subject (dataset segment 273) was fitted facing backwards (346.9 mm): a backward
+/// walk turned round was second after 2 rounds, the right heading's best start third, and after 16
+/// rounds its cost was 0.96 against the turned one's 1.60. Keeping 3 after 2 rounds and 1 after 6
+/// (34 start-rounds against 40): the 16 real held-out cycles 43.8 → 23.1 mm mean, 21.3 → 19.8
+/// median (273: 346.9 → 14.7, the other 15 equal), 8 generated test captures 17.4 → 17.3 mm;
+/// keeping 3 to the end or 3 then 2 gave the same errors for more time. Wall time per fit equal
+/// within the machine's noise (two alternating runs on 8 cycles: 10.8 / 12.2 s before, 11.3 /
+/// 10.5 s after).
+const SCREENING: [(usize, usize); 2] = [(2, 3), (6, 1)];
 
 /// Standard deviation of the prior samples tried as starts.
 const SAMPLE_STD: f64 = 0.7;
@@ -155,10 +160,11 @@ pub fn rank_starts(
     Ok(starts)
 }
 
-/// Runs the first stage from the best `count` ranked starts: each for the stage's first
-/// [`SCREEN_ROUNDS`] rounds, then the [`KEEP_STARTS`] best of them (lowest cost) for the rest of
-/// its rounds (a single start runs the whole stage). Returns the best result's cost, alignment
-/// index and parameters, or `None` without starts; the runs' logs are appended to `logs`.
+/// Runs the first stage from the best `count` ranked starts, screening them: after each
+/// `(round, keep)` of [`SCREENING`] only the `keep` best (lowest cost) go on, the last of them
+/// for the rest of the stage's rounds (a single start runs the whole stage). Returns the best
+/// result's cost, alignment index and parameters, or `None` without starts; the runs' logs are
+/// appended to `logs`.
 ///
 /// # Errors
 /// An evaluation that fails.
@@ -173,54 +179,54 @@ pub fn run_starts(
     layout: Layout,
     logs: &mut Vec<StageLog>,
 ) -> Result<Option<(f64, usize, Vec<f64>)>, crate::fit::FitError> {
-    let run: Vec<Start> = starts.into_iter().take(count).collect();
     let rounds = first.plan.rounds.max(1);
-    let screen = if run.len() > 1 {
-        SCREEN_ROUNDS.min(rounds)
-    } else {
-        rounds
-    };
     let objective = |a: usize| Arc::new(builder.objective(first, &alignments[a], weights, layout));
-    let mut screened: Vec<(f64, usize, usize, Vec<f64>)> = Vec::new();
-    for (k, s) in run.into_iter().enumerate() {
-        let name = format!("{} (start {})", first.kind.name(), k + 1);
-        let (p, log) = run_rounds(
-            objective(s.alignment),
-            s.params,
-            first.plan,
-            0..screen,
-            &name,
-        )?;
-        tracing::debug!(
-            "{name}: heading {:.0}°, code {}, cost {:.4e} → {:.4e} after {screen} rounds",
-            alignments[s.alignment].yaw.to_degrees(),
-            s.code,
-            s.cost,
-            log.end.total
-        );
-        screened.push((log.end.total, k, s.alignment, p));
-        logs.push(log);
-    }
-    // Best first; equal costs keep the ranking's order.
-    screened.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    if screen < rounds {
-        screened.truncate(KEEP_STARTS);
-    }
-    let mut best: Option<(f64, usize, Vec<f64>)> = None;
-    for (cost, k, alignment, p) in screened {
-        let (cost, p) = if screen < rounds {
-            let name = format!("{} (start {}, continued)", first.kind.name(), k + 1);
-            let (q, log) = run_rounds(objective(alignment), p, first.plan, screen..rounds, &name)?;
-            let c = log.end.total;
-            tracing::debug!("{name}: cost {c:.4e}");
+    // (cost, rank, alignment, code, parameters, rounds done)
+    let mut live: Vec<(f64, usize, usize, usize, Vec<f64>, usize)> = starts
+        .into_iter()
+        .take(count)
+        .enumerate()
+        .map(|(k, s)| (s.cost, k, s.alignment, s.code, s.params, 0))
+        .collect();
+    let single = live.len() <= 1;
+    let steps = SCREENING
+        .iter()
+        .copied()
+        .filter(|_| !single)
+        .chain(std::iter::once((rounds, 1)));
+    for (until, keep) in steps {
+        let until = until.min(rounds);
+        for c in &mut live {
+            if c.5 >= until {
+                continue;
+            }
+            let name = if c.5 == 0 {
+                format!("{} (start {})", first.kind.name(), c.1 + 1)
+            } else {
+                format!("{} (start {}, continued)", first.kind.name(), c.1 + 1)
+            };
+            let (q, log) = run_rounds(
+                objective(c.2),
+                std::mem::take(&mut c.4),
+                first.plan,
+                c.5..until,
+                &name,
+            )?;
+            tracing::debug!(
+                "{name}: heading {:.0}°, code {}, cost {:.4e} → {:.4e} after {until} rounds",
+                alignments[c.2].yaw.to_degrees(),
+                c.3,
+                c.0,
+                log.end.total
+            );
+            c.0 = log.end.total;
+            c.4 = q;
+            c.5 = until;
             logs.push(log);
-            (c, q)
-        } else {
-            (cost, p)
-        };
-        if best.as_ref().is_none_or(|b| cost < b.0) {
-            best = Some((cost, alignment, p));
         }
+        // Best first; equal costs keep the ranking's order.
+        live.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        live.truncate(keep.max(1));
     }
-    Ok(best)
+    Ok(live.into_iter().next().map(|c| (c.0, c.2, c.4)))
 }
