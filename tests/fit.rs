@@ -356,3 +356,71 @@ fn a_low_frame_rate_selection_keeps_that_many_slots() {
     let n = d.scans.iter().filter(|s| s.is_some()).count();
     assert!((10..=14).contains(&n), "{n} slots");
 }
+
+#[test]
+fn eval_completion_reruns_one_test_segment_as_in_the_whole_run() {
+    let d = tempfile::tempdir().unwrap();
+    let set = d.path().join("d.safetensors");
+    bin()
+        .args([
+            "-q", "dataset", "build", "--count", "80", "--seed", "3", "-o",
+        ])
+        .arg(&set)
+        .assert()
+        .success();
+    let meta: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.path().join("d.safetensors.json")).unwrap(),
+    )
+    .unwrap();
+    let segments = meta["segments"].as_array().unwrap();
+    let test: Vec<usize> = (0..segments.len())
+        .filter(|&i| segments[i]["test"].as_bool() == Some(true))
+        .collect();
+    let train = (0..segments.len()).find(|i| !test.contains(i)).unwrap();
+    assert!(test.len() >= 2, "{test:?}");
+    let run = |extra: &[String], json: &Path| {
+        bin()
+            .args(["-q", "eval", "completion", "--dataset"])
+            .arg(&set)
+            .args([
+                "--count", "2", "--grid", "0:20:m", "--refine", "0", "--work",
+            ])
+            .arg(d.path().join("work"))
+            .arg("--json")
+            .arg(json)
+            .args(extra)
+            .assert()
+    };
+    let rows = |json: &Path| -> Vec<serde_json::Value> {
+        serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap()
+    };
+    let all = d.path().join("all.json");
+    run(&[], &all).success();
+    let one = d.path().join("one.json");
+    let second = test[1].to_string();
+    run(&["--segment".into(), second.clone(), "--keep".into()], &one).success();
+    let (all, one) = (rows(&all), rows(&one));
+    assert_eq!(all.len(), 2);
+    assert_eq!(one.len(), 1);
+    // The same capture and seed as the second segment of the whole run: the same error.
+    assert_eq!(one[0]["segment"], all[1]["segment"]);
+    assert_eq!(one[0]["vertex_mm"], all[1]["vertex_mm"]);
+    let observed = one[0]["observed_vertex_mm"].as_f64().unwrap();
+    assert!(observed > 0.0 && observed.is_finite(), "{observed}");
+    let kept = d
+        .path()
+        .join("work")
+        .join(format!("segment_{:05}", test[1]));
+    assert!(
+        kept.join("calib.toml").is_file(),
+        "{} not kept",
+        kept.display()
+    );
+    // A segment outside the evaluated test segments is refused, naming it.
+    run(
+        &["--segment".into(), train.to_string()],
+        &d.path().join("no.json"),
+    )
+    .failure()
+    .stderr(predicates::str::contains(format!("segment {train}")));
+}
