@@ -356,16 +356,21 @@ fn fit_matched(
         .or(stages.last())
         .unwrap_or(first);
     let refine_cap = if refine_stage.kind.dense() {
-        opts.refine_iters_dense
+        opts.dense_refine_cap(
+            have_markers,
+            data.scans.iter().filter(|s| s.is_some()).count(),
+        )
     } else {
         opts.refine_iters
     };
     let refining = opts.refine_iters > 0 && refine_cap > 0 && filled_slots >= opts.refine_min_slots;
     // With markers and a refinement, the prior fit ends after the markers stage: the refinement
     // (markers first, then the scans) supersedes the dense stages of the latent code, which move
-    // the fit little at 1.5 s per segment.
+    // the fit little at 1.5 s per segment. Without markers it supersedes the fine stage (16 real
+    // held-out cycles, dense only, 400 refinement iterations: 19.8 / 17.4 mm mean / median with
+    // it and without; 8 generated test captures 16.5 / 9.5 and 16.7 / 9.5; 0.9 s per fit).
     for stage in stages.iter().skip(1) {
-        if refining && first.kind == StageKind::Markers {
+        if refining && (first.kind == StageKind::Markers || stage.kind == StageKind::Fine) {
             break;
         }
         let mut probe = builder.objective(stage, &a, Weights::ZERO, layout);

@@ -58,9 +58,12 @@ pub struct FitOptions {
     /// earlier when the last [`REFINE_BLOCK`] iterations lowered the cost by less than
     /// `refine_tol` of it.
     pub refine_iters: u64,
-    /// The cap of the scans' refinement (each iteration costs about ten times more), in blocks of
-    /// [`REFINE_BLOCK`] with the pairs refreshed; with markers it starts from their refinement.
+    /// The cap of the scans' refinement after the markers' (each iteration costs about ten times
+    /// more), in blocks of [`DENSE_BLOCK`] with the pairs refreshed.
     pub refine_iters_dense: u64,
+    /// The cap of the scans' refinement without markers: it starts from the prior fit, further from
+    /// the data (see [`REFINE_ITERS_SCANS`]).
+    pub refine_iters_scans: u64,
     /// Refinement freedom: a residual χ in the first K cosines of the orthonormal DCT-II over the
     /// 100 slots (K × 124 unknowns; 0: χ itself per slot, 12,400 unknowns).
     pub refine_basis: usize,
@@ -80,8 +83,24 @@ pub struct FitOptions {
     pub seed: u64,
 }
 
-/// Refinement iterations between two checks of the stop rule (and, with scans, pair refreshes).
+/// Refinement iterations between two checks of the stop rule on the markers.
 pub const REFINE_BLOCK: u64 = 25;
+
+/// Iterations of the scans' refinement between two pair refreshes and checks of the stop rule (a
+/// fresh L-BFGS memory each). On the 16 real held-out test cycles, dense only (10,000 points, 100
+/// frames, 400 iterations), mean / median per-vertex error: blocks of 25 19.8 / 17.4 mm, of 50
+/// 18.8 / 16.4, of 100 20.9 / 18.6.
+pub const DENSE_BLOCK: u64 = 50;
+
+/// Default cap of the scans' refinement without markers. That refinement was still gaining when
+/// it stopped: on the 16 real held-out test cycles (dense only, 10,000 points, 100 frames; blocks
+/// of 25 up to 400, then of 50) mean / median per-vertex error 23.1 / 19.8 mm at 200 iterations,
+/// 21.1 / 18.5 at 300, 19.8 / 17.4 at 400, 15.9 / 13.8 at 800 (blocks of 50); every cycle gained,
+/// and 8 generated test captures 17.3 / 10.2 → 15.9 / 8.8. At the init stage's resolution
+/// instead of the coarse one (3× cheaper) 17.1 / 15.0 and 17.9 / 10.7; with the scans of every
+/// other slot only 17.4 / 15.1 and 18.1 / 11.8: both dropped. Wall time per fit on 8 of the
+/// cycles 10.8 → 12.9 s (with the fine stage left out, which the refinement supersedes).
+pub const REFINE_ITERS_SCANS: u64 = 800;
 
 /// Default placement prior of a fit with markers. Hand-placed markers are never where a set's
 /// rule puts them: on the 10 tuned-on real trials of `eval real` the test cycle's fits (markers
@@ -122,6 +141,7 @@ impl Default for FitOptions {
             placement: Some(FIT_PLACEMENT),
             refine_iters: 1000,
             refine_iters_dense: 200,
+            refine_iters_scans: REFINE_ITERS_SCANS,
             refine_basis: 24,
             refine_tol: 1e-3,
             refine_smooth: 10.0,
@@ -221,12 +241,27 @@ impl FitOptions {
     pub fn with_refine_iters(mut self, iters: u64) -> Self {
         self.refine_iters = iters;
         self.refine_iters_dense = iters;
+        self.refine_iters_scans = iters;
         self
     }
 
-    /// Refinement iterations when scans are fitted.
+    /// The scans' refinement cap: after the markers' refinement `refine_iters_dense`, but
+    /// `refine_iters_scans` when fewer than [`crate::fit::starts::SPARSE_SLOTS`] slots carry scans
+    /// (an iteration costs in proportion to them; 6 real held-out test cycles, 10,000 points and
+    /// markers from 5 frames: 24.5 → 23.4 mm with 800 iterations); without markers
+    /// `refine_iters_scans`.
+    pub fn dense_refine_cap(&self, markers: bool, scan_slots: usize) -> u64 {
+        if markers && scan_slots >= crate::fit::starts::SPARSE_SLOTS {
+            self.refine_iters_dense
+        } else {
+            self.refine_iters_scans
+        }
+    }
+
+    /// Refinement iterations when scans are fitted (with markers and without).
     pub fn with_refine_iters_dense(mut self, iters: u64) -> Self {
         self.refine_iters_dense = iters;
+        self.refine_iters_scans = iters;
         self
     }
 

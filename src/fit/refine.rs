@@ -16,7 +16,7 @@ use crate::fit::builder::ObjectiveBuilder;
 use crate::fit::driver::{RunPlan, StageLog, Stop, TOL_COST, run_stage};
 use crate::fit::layout::{Layout, Motion};
 use crate::fit::loss_priors::FreeChi;
-use crate::fit::options::REFINE_BLOCK;
+use crate::fit::options::{DENSE_BLOCK, REFINE_BLOCK};
 use crate::fit::stages::Stage;
 use crate::fit::stall::Stall;
 use crate::fit::weights::{Weights, balanced};
@@ -25,10 +25,10 @@ use crate::motion::chi::CHI_DIM;
 
 /// Refines from the latent-layout point `p` (of `layout`) whose decoded motion is `chi`: L-BFGS
 /// (memory [`REFINE_MEMORY`]) until the last [`REFINE_BLOCK`] iterations lowered the cost by less
-/// than `refine_tol` of it, or `refine_iters` are spent; with scans in blocks of [`REFINE_BLOCK`] iterations (pairs
-/// refreshed before each) until a block lowers the cost by less than `refine_tol` of it, at most
-/// `refine_iters_dense`. Returns the
-/// refinement-layout point, its χ and the log (the blocks' logs joined).
+/// than `refine_tol` of it, or `refine_iters` are spent; with scans in blocks of [`DENSE_BLOCK`]
+/// iterations (pairs refreshed before each) until a block lowers the cost by less than
+/// `refine_tol` of it, at most [`FitOptions::dense_refine_cap`]. Returns the refinement-layout
+/// point, its χ and the log (the blocks' logs joined).
 ///
 /// # Errors
 /// An evaluation or run that fails.
@@ -72,7 +72,10 @@ pub fn refine(
     let sparse = matches!(free_layout.motion, Motion::Residual(k) if k <= SPARSE_BASIS)
         || free_layout.placed_markers > 0;
     let cap = if dense {
-        opts.refine_iters_dense
+        opts.dense_refine_cap(
+            builder.markers.is_some(),
+            stage.scans.iter().filter(|s| s.is_some()).count(),
+        )
     } else if sparse {
         opts.refine_iters.min(SPARSE_ITERS)
     } else {
@@ -84,13 +87,13 @@ pub fn refine(
         REFINE_MEMORY
     };
     // Without scans one run under the stall rule (the L-BFGS memory kept); with scans blocks of
-    // [`REFINE_BLOCK`] iterations, each refreshing the pairs, until a block lowers the cost by less
+    // [`DENSE_BLOCK`] iterations, each refreshing the pairs, until a block lowers the cost by less
     // than `refine_tol` of it.
     let stall = (!dense).then_some(Stall {
         window: REFINE_BLOCK,
         rel: opts.refine_tol,
     });
-    let block = if dense { REFINE_BLOCK } else { cap };
+    let block = if dense { DENSE_BLOCK } else { cap };
     let mut log: Option<StageLog> = None;
     let mut spent = 0;
     while spent < cap {
