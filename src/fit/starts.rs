@@ -160,6 +160,22 @@ pub fn rank_starts(
     Ok(starts)
 }
 
+/// A start under screening.
+struct Screened {
+    /// Its cost after the rounds done (the initial cost before).
+    cost: f64,
+    /// Its place in the ranking.
+    rank: usize,
+    /// Index of the alignment.
+    alignment: usize,
+    /// Index of the latent code.
+    code: usize,
+    /// Parameters after the rounds done.
+    params: Vec<f64>,
+    /// Rounds of the first stage run.
+    rounds_done: usize,
+}
+
 /// Runs the first stage from the best `count` ranked starts, screening them: after each
 /// `(round, keep)` of [`SCREENING`] only the `keep` best (lowest cost) go on, the last of them
 /// for the rest of the stage's rounds (a single start runs the whole stage). Returns the best
@@ -181,12 +197,18 @@ pub fn run_starts(
 ) -> Result<Option<(f64, usize, Vec<f64>)>, crate::fit::FitError> {
     let rounds = first.plan.rounds.max(1);
     let objective = |a: usize| Arc::new(builder.objective(first, &alignments[a], weights, layout));
-    // (cost, rank, alignment, code, parameters, rounds done)
-    let mut live: Vec<(f64, usize, usize, usize, Vec<f64>, usize)> = starts
+    let mut live: Vec<Screened> = starts
         .into_iter()
         .take(count)
         .enumerate()
-        .map(|(k, s)| (s.cost, k, s.alignment, s.code, s.params, 0))
+        .map(|(rank, s)| Screened {
+            cost: s.cost,
+            rank,
+            alignment: s.alignment,
+            code: s.code,
+            params: s.params,
+            rounds_done: 0,
+        })
         .collect();
     let single = live.len() <= 1;
     let steps = SCREENING
@@ -197,36 +219,39 @@ pub fn run_starts(
     for (until, keep) in steps {
         let until = until.min(rounds);
         for c in &mut live {
-            if c.5 >= until {
+            if c.rounds_done >= until {
                 continue;
             }
-            let name = if c.5 == 0 {
-                format!("{} (start {})", first.kind.name(), c.1 + 1)
+            let name = if c.rounds_done == 0 {
+                format!("{} (start {})", first.kind.name(), c.rank + 1)
             } else {
-                format!("{} (start {}, continued)", first.kind.name(), c.1 + 1)
+                format!("{} (start {}, continued)", first.kind.name(), c.rank + 1)
             };
             let (q, log) = run_rounds(
-                objective(c.2),
-                std::mem::take(&mut c.4),
+                objective(c.alignment),
+                std::mem::take(&mut c.params),
                 first.plan,
-                c.5..until,
+                c.rounds_done..until,
                 &name,
             )?;
             tracing::debug!(
                 "{name}: heading {:.0}°, code {}, cost {:.4e} → {:.4e} after {until} rounds",
-                alignments[c.2].yaw.to_degrees(),
-                c.3,
-                c.0,
+                alignments[c.alignment].yaw.to_degrees(),
+                c.code,
+                c.cost,
                 log.end.total
             );
-            c.0 = log.end.total;
-            c.4 = q;
-            c.5 = until;
+            c.cost = log.end.total;
+            c.params = q;
+            c.rounds_done = until;
             logs.push(log);
         }
         // Best first; equal costs keep the ranking's order.
-        live.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        live.sort_by(|a, b| a.cost.total_cmp(&b.cost).then(a.rank.cmp(&b.rank)));
         live.truncate(keep.max(1));
     }
-    Ok(live.into_iter().next().map(|c| (c.0, c.2, c.4)))
+    Ok(live
+        .into_iter()
+        .next()
+        .map(|c| (c.cost, c.alignment, c.params)))
 }
