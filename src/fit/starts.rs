@@ -2,7 +2,7 @@
 //! gaits (walks at 0.8/1.4/2.0 m/s, backward, side steps, runs at 2.6/3.6 m/s, walks on a
 //! handrail or carrying on the head or in front; without markers also their mirror images) and
 //! a few prior samples, ranked by their initial cost. One start is run when the heading is known
-//! (one alignment; three from markers at few slots); the six best when there are several.
+//! (one alignment; three from markers at few slots); the eight best when there are several.
 //! Measured on 8 dense-only test captures (10,000 points, 100 frames), mean
 //! per-vertex error: 69.4 mm with 2 starts and no gait library; 43.7 mm with 4 starts and 8
 //! swinging-arm gaits (53.2 mm keeping one best start per heading instead); 29.7 mm with the arm
@@ -43,8 +43,12 @@ const SCREENING: [(usize, usize); 2] = [(2, 3), (6, 1)];
 
 /// Standard deviation of the prior samples tried as starts.
 const SAMPLE_STD: f64 = 0.7;
-/// Starts run when the heading is ambiguous.
-const STARTS_AMBIGUOUS: usize = 6;
+/// Starts run when the heading is ambiguous. Six before the two-step [`SCREENING`]; eight with
+/// it (16 real held-out cycles, dense only, 10,000 points, 100 frames: 15.9 → 15.4 mm mean, 13.8 →
+/// 13.5 median, none facing backwards; 8 generated test captures 15.9 → 8.5 mm mean: a handrail
+/// walk, segment 1231, 66.7 → 8.1, whose winning start was ranked seventh). Eight with the old
+/// screening (2 kept after 2 rounds) had turned 5 of the 16 real cycles backwards.
+const STARTS_AMBIGUOUS: usize = 8;
 
 /// Starts run from markers observed at few slots (fewer than [`SPARSE_SLOTS`]), one heading.
 ///
