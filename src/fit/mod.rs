@@ -358,7 +358,7 @@ fn fit_matched(
     let refine_cap = if refine_stage.kind.dense() {
         opts.dense_refine_cap(
             have_markers,
-            data.scans.iter().filter(|s| s.is_some()).count(),
+            refine_stage.scans.iter().filter(|s| s.is_some()).count(),
         )
     } else {
         opts.refine_iters
