@@ -331,7 +331,7 @@ pub struct TuningArgs {
     #[arg(long)]
     pub refine: Option<u64>,
     /// The refinement's iteration cap when scans are fitted (default 200 after the markers'
-    /// refinement, 800 without markers).
+    /// refinement, 1200 without markers or with scans at fewer than 40 slots).
     #[arg(long)]
     pub refine_dense: Option<u64>,
     /// Refinement freedom: a residual in at most this many DCT cosines over the 100 slots (default
@@ -339,7 +339,7 @@ pub struct TuningArgs {
     #[arg(long)]
     pub refine_basis: Option<usize>,
     /// Refinement stop: relative decrease of the cost over the last 25 iterations (with scans: over
-    /// a block of 25) below which it stops (default 0.001).
+    /// a block of 50) below which it stops (default 0.001).
     #[arg(long)]
     pub refine_tol: Option<f64>,
     /// Refinement: weight of the temporal smoothness (mean squared second difference of χ).

@@ -5,6 +5,11 @@
 //! recomputed at every iteration) spent about a third of the refinement's time outside the
 //! objective. Stop rules as argmin's: gradient norm below `tol_grad`, or one iteration's cost
 //! change below `tol_cost`. A pair with sᵀy ≤ 0 (not positive definite) is not stored.
+//!
+//! A run can start from an earlier run's stored pairs ([`Memory`]): the rounds of a stage and the
+//! blocks of the scans' refinement change the objective only a little between runs (refreshed
+//! nearest-neighbour pairs, a narrower robust kernel), and the curvature the pairs carry still
+//! holds, where a fresh memory starts every run with a steepest-descent step.
 
 use std::collections::VecDeque;
 
@@ -43,13 +48,33 @@ fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
     }
 }
 
+/// One stored pair (s, y, ρ = 1 / sᵀy).
+type Pair = (Vec<f64>, Vec<f64>, f64);
+
+/// The pairs an L-BFGS run stored, oldest first, for a later run over the same unknowns to go on
+/// from ([`Lbfgs::with_memory`]); empty by default (a fresh start).
+#[derive(Debug, Clone, Default)]
+pub struct Memory(VecDeque<Pair>);
+
+impl Memory {
+    /// Pairs held.
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    /// Whether it holds no pair.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
 /// L-BFGS with memory `m`.
 #[derive(Clone)]
 pub struct Lbfgs {
     search: Search,
     m: usize,
     /// Stored pairs (s, y, ρ), oldest first.
-    pairs: VecDeque<(Vec<f64>, Vec<f64>, f64)>,
+    pairs: VecDeque<Pair>,
     tol_grad: f64,
     tol_cost: f64,
 }
@@ -64,6 +89,21 @@ impl Lbfgs {
             tol_grad,
             tol_cost,
         }
+    }
+
+    /// Starts from the pairs of an earlier run (the newest `m` of them; none that do not match
+    /// the start point's size, checked when the run starts).
+    pub fn with_memory(mut self, memory: Memory) -> Self {
+        self.pairs = memory.0;
+        while self.pairs.len() > self.m {
+            self.pairs.pop_front();
+        }
+        self
+    }
+
+    /// The stored pairs, for a later run (this solver keeps none).
+    pub fn take_memory(&mut self) -> Memory {
+        Memory(std::mem::take(&mut self.pairs))
     }
 
     /// The quasi-Newton direction `−H g` of the two-loop recursion.
@@ -124,6 +164,9 @@ where
         let param = state
             .take_param()
             .ok_or_else(|| FitError::Optimiser("L-BFGS needs a start point".into()))?;
+        if self.pairs.iter().any(|(s, _, _)| s.len() != param.len()) {
+            self.pairs.clear();
+        }
         let cost = match state.get_cost() {
             c if c.is_infinite() => problem.cost(&param)?,
             c => c,
@@ -245,6 +288,47 @@ mod tests {
         for k in 0..3 {
             assert!((d[k] + x[k]).abs() < 1e-12, "{d:?}");
         }
+    }
+
+    #[test]
+    fn a_run_continued_with_the_memory_of_an_earlier_one_is_one_run() {
+        // 15 + 15 iterations on an ill-conditioned quadratic, the second run with the first's
+        // memory, end where 30 in one run end; continued with a fresh memory they do not.
+        let n = 40;
+        let c: Vec<f64> = (0..n)
+            .map(|i| 10f64.powf(3.0 * i as f64 / n as f64))
+            .collect();
+        let run = |x0: Vec<f64>, solver: Lbfgs, iters: u64| {
+            let mut r = Executor::new(Quadratic(c.clone()), solver)
+                .configure(|s| s.param(x0).max_iters(iters))
+                .run()
+                .unwrap();
+            (r.state.take_param().unwrap(), r.solver.take_memory())
+        };
+        let (whole, _) = run(vec![0.0; n], Lbfgs::new(10, 0.0, 0.0), 30);
+        let (x1, memory) = run(vec![0.0; n], Lbfgs::new(10, 0.0, 0.0), 15);
+        assert_eq!(memory.len(), 10);
+        let with = Lbfgs::new(10, 0.0, 0.0).with_memory(memory.clone());
+        let (continued, _) = run(x1.clone(), with, 15);
+        let (fresh, _) = run(x1, Lbfgs::new(10, 0.0, 0.0), 15);
+        let gap = |a: &[f64]| {
+            a.iter()
+                .zip(&whole)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f64::max)
+        };
+        assert!(gap(&continued) < 1e-12, "{}", gap(&continued));
+        assert!(gap(&fresh) > 1e-6, "{}", gap(&fresh));
+        // A memory of other unknowns is dropped when the run starts: a fresh run.
+        let mut other = memory;
+        other.0.iter_mut().for_each(|(s, _, _)| s.push(0.0));
+        let (a, _) = run(
+            vec![0.0; n],
+            Lbfgs::new(10, 0.0, 0.0).with_memory(other),
+            15,
+        );
+        let (b, _) = run(vec![0.0; n], Lbfgs::new(10, 0.0, 0.0), 15);
+        assert_eq!(a, b);
     }
 
     #[test]

@@ -61,8 +61,8 @@ pub struct FitOptions {
     /// The cap of the scans' refinement after the markers' (each iteration costs about ten times
     /// more), in blocks of [`DENSE_BLOCK`] with the pairs refreshed.
     pub refine_iters_dense: u64,
-    /// The cap of the scans' refinement without markers: it starts from the prior fit, further from
-    /// the data (see [`REFINE_ITERS_SCANS`]).
+    /// The cap of the scans' refinement without markers, and with markers at fewer than
+    /// [`crate::fit::starts::SPARSE_SLOTS`] scan slots (see [`REFINE_ITERS_SCANS`]).
     pub refine_iters_scans: u64,
     /// Refinement freedom: a residual χ in the first K cosines of the orthonormal DCT-II over the
     /// 100 slots (K × 124 unknowns; 0: χ itself per slot, 12,400 unknowns).
@@ -94,13 +94,14 @@ pub const DENSE_BLOCK: u64 = 50;
 
 /// Default cap of the scans' refinement without markers. That refinement was still gaining when
 /// it stopped: on the 16 real held-out test cycles (dense only, 10,000 points, 100 frames; blocks
-/// of 25 up to 400, then of 50) mean / median per-vertex error 23.1 / 19.8 mm at 200 iterations,
-/// 21.1 / 18.5 at 300, 19.8 / 17.4 at 400, 15.9 / 13.8 at 800 (blocks of 50); every cycle gained,
-/// and 8 generated test captures 17.3 / 10.2 → 15.9 / 8.8. At the init stage's resolution
-/// instead of the coarse one (3× cheaper) 17.1 / 15.0 and 17.9 / 10.7; with the scans of every
-/// other slot only 17.4 / 15.1 and 18.1 / 11.8: both dropped. Wall time per fit on 8 of the
-/// cycles 10.8 → 12.9 s (with the fine stage left out, which the refinement supersedes).
-pub const REFINE_ITERS_SCANS: u64 = 800;
+/// of 25 up to 400, then of 50, a fresh L-BFGS memory per block) mean / median per-vertex error
+/// 23.1 / 19.8 mm at 200 iterations, 21.1 / 18.5 at 300, 19.8 / 17.4 at 400, 15.9 / 13.8 at 800
+/// (blocks of 50; 15.4 / 13.5 with eight starts), 14.4 / 12.8 at 1200, 14.0 / 12.7 at 1600. With
+/// the L-BFGS memory carried over the blocks and the stage rounds ([`crate::fit::driver::run_rounds`])
+/// 13.6 / 12.7 at 800 and 11.9 / 11.3 at 1200 (refinement 5.5 → 8.0 s per fit on this machine);
+/// 8 generated test captures 8.5 / 8.3 at both. At the init stage's resolution instead of the
+/// coarse one (3× cheaper) and with the scans of every other slot only, worse at 800: dropped.
+pub const REFINE_ITERS_SCANS: u64 = 1200;
 
 /// Default placement prior of a fit with markers. Hand-placed markers are never where a set's
 /// rule puts them: on the 10 tuned-on real trials of `eval real` the test cycle's fits (markers

@@ -13,8 +13,9 @@ use std::sync::Arc;
 
 use crate::capture::align::Alignment;
 use crate::fit::builder::ObjectiveBuilder;
-use crate::fit::driver::{RunPlan, StageLog, Stop, TOL_COST, run_stage};
+use crate::fit::driver::{RunPlan, StageLog, Stop, TOL_COST, run_rounds};
 use crate::fit::layout::{Layout, Motion};
+use crate::fit::lbfgs::Memory;
 use crate::fit::loss_priors::FreeChi;
 use crate::fit::options::{DENSE_BLOCK, REFINE_BLOCK};
 use crate::fit::stages::Stage;
@@ -26,8 +27,9 @@ use crate::motion::chi::CHI_DIM;
 /// Refines from the latent-layout point `p` (of `layout`) whose decoded motion is `chi`: L-BFGS
 /// (memory [`REFINE_MEMORY`]) until the last [`REFINE_BLOCK`] iterations lowered the cost by less
 /// than `refine_tol` of it, or `refine_iters` are spent; with scans in blocks of [`DENSE_BLOCK`]
-/// iterations (pairs refreshed before each) until a block lowers the cost by less than
-/// `refine_tol` of it, at most [`FitOptions::dense_refine_cap`]. Returns the refinement-layout
+/// iterations (pairs refreshed before each, the L-BFGS memory carried from block to block) until
+/// a block lowers the cost by less than `refine_tol` of it, at most
+/// [`FitOptions::dense_refine_cap`]. Returns the refinement-layout
 /// point, its χ and the log (the blocks' logs joined).
 ///
 /// # Errors
@@ -96,6 +98,8 @@ pub fn refine(
     let block = if dense { DENSE_BLOCK } else { cap };
     let mut log: Option<StageLog> = None;
     let mut spent = 0;
+    // One L-BFGS memory over the blocks (see [`run_rounds`]).
+    let mut carried = Memory::default();
     while spent < cap {
         let iters = block.min(cap - spent);
         let plan = RunPlan {
@@ -106,7 +110,7 @@ pub fn refine(
             stall,
             memory,
         };
-        let (next, run) = run_stage(obj.clone(), q, plan, "refine")?;
+        let (next, run) = run_rounds(obj.clone(), q, plan, 0..1, "refine", &mut carried)?;
         q = next;
         spent += iters;
         let (before, after) = (run.start.total, run.end.total);

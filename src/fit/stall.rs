@@ -28,6 +28,11 @@ pub struct Stalling<S> {
 }
 
 impl<S> Stalling<S> {
+    /// The wrapped solver.
+    pub fn inner_mut(&mut self) -> &mut S {
+        &mut self.inner
+    }
+
     /// `inner` under `rule`.
     pub fn new(inner: S, rule: Stall) -> Self {
         Self {

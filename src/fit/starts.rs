@@ -21,6 +21,7 @@ use crate::fit::FitOptions;
 use crate::fit::builder::ObjectiveBuilder;
 use crate::fit::driver::{StageLog, run_rounds};
 use crate::fit::layout::Layout;
+use crate::fit::lbfgs::Memory;
 use crate::fit::objective::EvalState;
 use crate::fit::stages::Stage;
 use crate::fit::weights::Weights;
@@ -178,6 +179,8 @@ struct Screened {
     params: Vec<f64>,
     /// Rounds of the first stage run.
     rounds_done: usize,
+    /// The L-BFGS memory its last round left.
+    memory: Memory,
 }
 
 /// Runs the first stage from the best `count` ranked starts, screening them: after each
@@ -212,6 +215,7 @@ pub fn run_starts(
             code: s.code,
             params: s.params,
             rounds_done: 0,
+            memory: Memory::default(),
         })
         .collect();
     let single = live.len() <= 1;
@@ -237,6 +241,7 @@ pub fn run_starts(
                 first.plan,
                 c.rounds_done..until,
                 &name,
+                &mut c.memory,
             )?;
             tracing::debug!(
                 "{name}: heading {:.0}°, code {}, cost {:.4e} → {:.4e} after {until} rounds",
