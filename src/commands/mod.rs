@@ -91,7 +91,7 @@ pub(crate) fn tuned(t: &cli::TuningArgs, mut o: FitOptions) -> anyhow::Result<Fi
         o = o.with_refine_iters(v);
     }
     if let Some(v) = t.refine_dense {
-        o = o.with_refine_iters_scans(v);
+        o = o.with_refine_iters_dense(v);
     }
     if let Some(v) = t.refine_basis {
         o = o.with_refine_basis(v);

@@ -355,21 +355,11 @@ fn fit_matched(
         .find(|s| s.kind == StageKind::Coarse)
         .or(stages.last())
         .unwrap_or(first);
-    // With markers, the scans of at most REFINE_SCAN_SLOTS_WITH_MARKERS slots.
-    let thinned = (have_markers && refine_stage.kind.dense())
-        .then(|| {
-            stages::thinned(
-                refine_stage,
-                &data,
-                opts.coarse_points,
-                opts.seed,
-                stages::REFINE_SCAN_SLOTS_WITH_MARKERS,
-            )
-        })
-        .flatten();
-    let refine_stage = thinned.as_ref().unwrap_or(refine_stage);
     let refine_cap = if refine_stage.kind.dense() {
-        opts.refine_iters_scans
+        opts.dense_refine_cap(
+            have_markers,
+            refine_stage.scans.iter().filter(|s| s.is_some()).count(),
+        )
     } else {
         opts.refine_iters
     };

@@ -58,9 +58,11 @@ pub struct FitOptions {
     /// earlier when the last [`REFINE_BLOCK`] iterations lowered the cost by less than
     /// `refine_tol` of it.
     pub refine_iters: u64,
-    /// The cap of the scans' refinement, with markers and without (see [`REFINE_ITERS_SCANS`]; with
-    /// markers it fits the scans of at most
-    /// [`crate::fit::stages::REFINE_SCAN_SLOTS_WITH_MARKERS`] slots).
+    /// The cap of the scans' refinement after the markers' (each iteration costs about ten times
+    /// more), in blocks of [`DENSE_BLOCK`] with the pairs refreshed.
+    pub refine_iters_dense: u64,
+    /// The cap of the scans' refinement without markers, and with markers at fewer than
+    /// [`crate::fit::starts::SPARSE_SLOTS`] scan slots (see [`REFINE_ITERS_SCANS`]).
     pub refine_iters_scans: u64,
     /// Refinement freedom: a residual χ in the first K cosines of the orthonormal DCT-II over the
     /// 100 slots (K × 124 unknowns; 0: χ itself per slot, 12,400 unknowns).
@@ -90,9 +92,8 @@ pub const REFINE_BLOCK: u64 = 25;
 /// 18.8 / 16.4, of 100 20.9 / 18.6.
 pub const DENSE_BLOCK: u64 = 50;
 
-/// Default cap of the scans' refinement (with markers and without; with markers it fits the scans
-/// of at most [`crate::fit::stages::REFINE_SCAN_SLOTS_WITH_MARKERS`] slots, and stopped at 200
-/// iterations before that). Without markers it was still gaining when it stopped: on the 16 real held-out test cycles (dense only, 10,000 points, 100 frames; blocks
+/// Default cap of the scans' refinement without markers. That refinement was still gaining when
+/// it stopped: on the 16 real held-out test cycles (dense only, 10,000 points, 100 frames; blocks
 /// of 25 up to 400, then of 50, a fresh L-BFGS memory per block) mean / median per-vertex error
 /// 23.1 / 19.8 mm at 200 iterations, 21.1 / 18.5 at 300, 19.8 / 17.4 at 400, 15.9 / 13.8 at 800
 /// (blocks of 50; 15.4 / 13.5 with eight starts), 14.4 / 12.8 at 1200, 14.0 / 12.7 at 1600. With
@@ -140,6 +141,7 @@ impl Default for FitOptions {
             prior_beta: 2e-4,
             placement: Some(FIT_PLACEMENT),
             refine_iters: 1000,
+            refine_iters_dense: 200,
             refine_iters_scans: REFINE_ITERS_SCANS,
             refine_basis: 24,
             refine_tol: 1e-3,
@@ -239,12 +241,27 @@ impl FitOptions {
     /// Refinement iterations, with and without scans (0: off).
     pub fn with_refine_iters(mut self, iters: u64) -> Self {
         self.refine_iters = iters;
+        self.refine_iters_dense = iters;
         self.refine_iters_scans = iters;
         self
     }
 
-    /// The scans' refinement cap (with markers and without).
-    pub fn with_refine_iters_scans(mut self, iters: u64) -> Self {
+    /// The scans' refinement cap: after the markers' refinement `refine_iters_dense`, but
+    /// `refine_iters_scans` when fewer than [`crate::fit::starts::SPARSE_SLOTS`] slots carry scans
+    /// (an iteration costs in proportion to them; 6 real held-out test cycles, 10,000 points and
+    /// markers from 5 frames: 24.5 → 23.4 mm with 800 iterations); without markers
+    /// `refine_iters_scans`.
+    pub fn dense_refine_cap(&self, markers: bool, scan_slots: usize) -> u64 {
+        if markers && scan_slots >= crate::fit::starts::SPARSE_SLOTS {
+            self.refine_iters_dense
+        } else {
+            self.refine_iters_scans
+        }
+    }
+
+    /// Refinement iterations when scans are fitted (with markers and without).
+    pub fn with_refine_iters_dense(mut self, iters: u64) -> Self {
+        self.refine_iters_dense = iters;
         self.refine_iters_scans = iters;
         self
     }

@@ -74,7 +74,10 @@ pub fn refine(
     let sparse = matches!(free_layout.motion, Motion::Residual(k) if k <= SPARSE_BASIS)
         || free_layout.placed_markers > 0;
     let cap = if dense {
-        opts.refine_iters_scans
+        opts.dense_refine_cap(
+            builder.markers.is_some(),
+            stage.scans.iter().filter(|s| s.is_some()).count(),
+        )
     } else if sparse {
         opts.refine_iters.min(SPARSE_ITERS)
     } else {
