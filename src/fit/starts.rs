@@ -50,6 +50,16 @@ const SAMPLE_STD: f64 = 0.7;
 /// walk, segment 1231, 66.7 → 8.1, whose winning start was ranked seventh). Eight with the old
 /// screening (2 kept after 2 rounds) had turned 5 of the 16 real cycles backwards.
 const STARTS_AMBIGUOUS: usize = 8;
+/// With several headings, the starts run hold at least the first number of each heading's best,
+/// and after the first screening step at least the second number of each heading go on (the
+/// step keeps more than its count when it must; the last step keeps the best whatever its
+/// heading). By initial cost alone all eight starts of a generated backward walk with a turn
+/// faced one way and it was fitted turned round (segment 64 of `dataset build --count 400 --seed
+/// 2`, dense only: 343.8 → 7.9 mm). With the quota in the eight starts only ([2, 0]) real cycle
+/// 273 turned round (11.5 → 339.4 mm): two backward starts took the first step's three places
+/// from the right heading's eventual best, fourth after 2 rounds; two of each heading after that
+/// step (four go on with two headings) keep both right.
+const PER_HEADING: [usize; 2] = [2, 2];
 
 /// Starts run from markers observed at few slots (fewer than [`SPARSE_SLOTS`]), one heading.
 ///
@@ -204,9 +214,10 @@ pub fn run_starts(
 ) -> Result<Option<(f64, usize, Vec<f64>)>, crate::fit::FitError> {
     let rounds = first.plan.rounds.max(1);
     let objective = |a: usize| Arc::new(builder.objective(first, &alignments[a], weights, layout));
+    let per = |step: usize| PER_HEADING.get(step).copied().unwrap_or(0);
+    let starts = pick(starts, count, per(0), |s| s.alignment);
     let mut live: Vec<Screened> = starts
         .into_iter()
-        .take(count)
         .enumerate()
         .map(|(rank, s)| Screened {
             cost: s.cost,
@@ -224,7 +235,7 @@ pub fn run_starts(
         .copied()
         .filter(|_| !single)
         .chain(std::iter::once((rounds, 1)));
-    for (until, keep) in steps {
+    for (step, (until, keep)) in steps.enumerate() {
         let until = until.min(rounds);
         for c in &mut live {
             if c.rounds_done >= until {
@@ -257,10 +268,73 @@ pub fn run_starts(
         }
         // Best first; equal costs keep the ranking's order.
         live.sort_by(|a, b| a.cost.total_cmp(&b.cost).then(a.rank.cmp(&b.rank)));
-        live.truncate(keep.max(1));
+        let last = until >= rounds;
+        let per_heading = if last { 0 } else { per(step + 1) };
+        let headings = live
+            .iter()
+            .map(|c| c.alignment)
+            .collect::<std::collections::BTreeSet<_>>()
+            .len();
+        let keep = keep.max(per_heading * headings).max(1);
+        live = pick(live, keep, per_heading, |c| c.alignment);
     }
     Ok(live
         .into_iter()
         .next()
         .map(|c| (c.cost, c.alignment, c.params)))
+}
+
+/// The first `keep` of `items` (best first), holding at least `per` of each `group`'s best where
+/// it has them: those first, then the rest by order; the result keeps the items' order.
+fn pick<T>(items: Vec<T>, keep: usize, per: usize, group: impl Fn(&T) -> usize) -> Vec<T> {
+    let mut taken = vec![false; items.len()];
+    let mut per_group: std::collections::BTreeMap<usize, usize> = Default::default();
+    let mut n = 0;
+    for (i, it) in items.iter().enumerate() {
+        let c = per_group.entry(group(it)).or_default();
+        if *c < per && n < keep {
+            *c += 1;
+            taken[i] = true;
+            n += 1;
+        }
+    }
+    for t in taken.iter_mut() {
+        if n >= keep {
+            break;
+        }
+        if !*t {
+            *t = true;
+            n += 1;
+        }
+    }
+    items
+        .into_iter()
+        .zip(taken)
+        .filter_map(|(it, t)| t.then_some(it))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pick_holds_the_best_of_each_group_then_the_best_by_order() {
+        // Items best first, with their group: five of group 0, then two of group 1.
+        let items = [
+            (0, 'a'),
+            (0, 'b'),
+            (0, 'c'),
+            (0, 'd'),
+            (0, 'e'),
+            (1, 'f'),
+            (1, 'g'),
+        ];
+        let names = |v: Vec<(usize, char)>| v.into_iter().map(|x| x.1).collect::<String>();
+        assert_eq!(names(pick(items.to_vec(), 4, 0, |x| x.0)), "abcd");
+        assert_eq!(names(pick(items.to_vec(), 4, 1, |x| x.0)), "abcf");
+        assert_eq!(names(pick(items.to_vec(), 4, 2, |x| x.0)), "abfg");
+        assert_eq!(names(pick(items.to_vec(), 1, 2, |x| x.0)), "a");
+        assert_eq!(names(pick(items.to_vec(), 9, 2, |x| x.0)), "abcdefg");
+    }
 }
