@@ -75,7 +75,7 @@ const STARTS_SPARSE_MARKERS: usize = 3;
 /// Slots with data under which markers count as sparse (see [`STARTS_SPARSE_MARKERS`]).
 pub const SPARSE_SLOTS: usize = 40;
 
-/// How many of the ranked starts are run: six when the heading is ambiguous, three from markers
+/// How many of the ranked starts are run: eight when the heading is ambiguous, three from markers
 /// at few slots (`sparse_markers`), else one.
 pub fn starts_to_run(alignments: usize, sparse_markers: bool) -> usize {
     if alignments > 1 {
@@ -193,8 +193,9 @@ struct Screened {
     memory: Memory,
 }
 
-/// Runs the first stage from the best `count` ranked starts, screening them: after each
-/// `(round, keep)` of [`SCREENING`] only the `keep` best (lowest cost) go on, the last of them
+/// Runs the first stage from the best `count` ranked starts (with [`PER_HEADING`]'s quota of
+/// each heading), screening them: after each `(round, keep)` of [`SCREENING`] only the `keep`
+/// best (lowest cost; after the first step at least the quota of each heading) go on, the last of them
 /// for the rest of the stage's rounds (a single start runs the whole stage). Returns the best
 /// result's cost, alignment index and parameters, or `None` without starts; the runs' logs are
 /// appended to `logs`.
