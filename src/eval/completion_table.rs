@@ -119,16 +119,22 @@ pub fn table(results: &[CellResult]) -> String {
     s
 }
 
+/// A fit turned more than this about the vertical from the truth is listed by [`outliers`]
+/// (degrees): it faces backwards or sideways.
+pub const TURNED_DEG: f64 = 90.0;
+
 /// The captures whose per-vertex error is over twice their cell's median (cells of at least 3
-/// captures), with the heading error: one line each, or a line saying there are none.
+/// captures), or that are fitted turned more than [`TURNED_DEG`] from the truth whatever the
+/// median (when half a cell is turned round, the median is too), with the heading error: one
+/// line each, or a line saying there are none.
 pub fn outliers(results: &[CellResult]) -> String {
     use std::fmt::Write as _;
     let mut by: BTreeMap<Config, Vec<&CellResult>> = BTreeMap::new();
     for r in results {
         by.entry(r.config).or_default().push(r);
     }
-    let mut s = String::from(
-        "\ncaptures over twice their cell's median per-vertex error (heading: the fit's turn from the truth)\n",
+    let mut s = format!(
+        "\ncaptures over twice their cell's median per-vertex error or turned over {TURNED_DEG:.0}° (heading: the fit's turn from the truth)\n",
     );
     let mut any = false;
     for (c, v) in &by {
@@ -138,7 +144,10 @@ pub fn outliers(results: &[CellResult]) -> String {
         let mut e: Vec<f64> = v.iter().map(|r| r.vertex_mm).collect();
         e.sort_by(f64::total_cmp);
         let median = e[e.len() / 2];
-        for r in v.iter().filter(|r| r.vertex_mm > 2.0 * median) {
+        for r in v
+            .iter()
+            .filter(|r| r.vertex_mm > 2.0 * median || r.heading_deg > TURNED_DEG)
+        {
             any = true;
             let _ = writeln!(
                 s,
@@ -157,4 +166,61 @@ pub fn outliers(results: &[CellResult]) -> String {
         s.push_str("  none\n");
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result(segment: usize, vertex_mm: f64, heading_deg: f64) -> CellResult {
+        CellResult {
+            config: Config {
+                points: 10_000,
+                frames: 100,
+                markers: false,
+            },
+            segment,
+            vertex_mm,
+            observed_vertex_mm: vertex_mm,
+            chamfer_mm: 0.0,
+            seconds: 0.0,
+            dense_s: 0.0,
+            decoder_s: 0.0,
+            body_s: 0.0,
+            stage_s: Vec::new(),
+            heading_deg,
+        }
+    }
+
+    #[test]
+    fn outliers_list_captures_over_twice_the_median_and_turned_ones() {
+        // Half the cell turned round: the median is one of them, so only the heading flags them.
+        let r = [
+            result(37, 10.0, 0.2),
+            result(42, 7.1, 0.2),
+            result(64, 343.8, 177.6),
+            result(68, 265.6, 155.2),
+        ];
+        let s = outliers(&r);
+        assert!(
+            s.contains("segment    64") && s.contains("segment    68"),
+            "{s}"
+        );
+        assert!(!s.contains("segment    37") && !s.contains("none"), "{s}");
+        let s = outliers(&[
+            result(1, 10.0, 1.0),
+            result(2, 11.0, 2.0),
+            result(3, 30.0, 3.0),
+        ]);
+        assert!(
+            s.contains("segment     3") && !s.contains("segment     1"),
+            "{s}"
+        );
+        let s = outliers(&[
+            result(1, 10.0, 1.0),
+            result(2, 11.0, 2.0),
+            result(3, 12.0, 3.0),
+        ]);
+        assert!(s.contains("none"), "{s}");
+    }
 }
