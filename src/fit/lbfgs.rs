@@ -262,6 +262,13 @@ mod tests {
         }
     }
 
+    /// `n` curvatures spread evenly over `decades` powers of ten from 1.
+    fn curvatures(n: usize, decades: f64) -> Vec<f64> {
+        (0..n)
+            .map(|i| 10f64.powf(decades * i as f64 / n as f64))
+            .collect()
+    }
+
     #[test]
     fn dot_matches_the_plain_sum() {
         let a: Vec<f64> = (0..103).map(|i| (i as f64 * 0.37).sin()).collect();
@@ -295,9 +302,7 @@ mod tests {
         // 15 + 15 iterations on an ill-conditioned quadratic, the second run with the first's
         // memory, end where 30 in one run end; continued with a fresh memory they do not.
         let n = 40;
-        let c: Vec<f64> = (0..n)
-            .map(|i| 10f64.powf(3.0 * i as f64 / n as f64))
-            .collect();
+        let c = curvatures(n, 3.0);
         let run = |x0: Vec<f64>, solver: Lbfgs, iters: u64| {
             let mut r = Executor::new(Quadratic(c.clone()), solver)
                 .configure(|s| s.param(x0).max_iters(iters))
@@ -334,9 +339,7 @@ mod tests {
     #[test]
     fn it_solves_an_ill_conditioned_quadratic() {
         let n = 50;
-        let c: Vec<f64> = (0..n)
-            .map(|i| 10f64.powf(2.0 * i as f64 / n as f64))
-            .collect();
+        let c = curvatures(n, 2.0);
         let r = Executor::new(Quadratic(c), Lbfgs::new(10, 1e-10, 0.0))
             .configure(|s| s.param(vec![0.0; n]).max_iters(300))
             .run()

@@ -86,10 +86,10 @@ pub struct FitOptions {
 /// Refinement iterations between two checks of the stop rule on the markers.
 pub const REFINE_BLOCK: u64 = 25;
 
-/// Iterations of the scans' refinement between two pair refreshes and checks of the stop rule (a
-/// fresh L-BFGS memory each). On the 16 real held-out test cycles, dense only (10,000 points, 100
-/// frames, 400 iterations), mean / median per-vertex error: blocks of 25 19.8 / 17.4 mm, of 50
-/// 18.8 / 16.4, of 100 20.9 / 18.6.
+/// Iterations of the scans' refinement between two pair refreshes and checks of the stop rule (the
+/// L-BFGS memory carried from block to block). Chosen when each block started a fresh memory: on
+/// the 16 real held-out test cycles, dense only (10,000 points, 100 frames, 400 iterations), mean
+/// / median per-vertex error: blocks of 25 19.8 / 17.4 mm, of 50 18.8 / 16.4, of 100 20.9 / 18.6.
 pub const DENSE_BLOCK: u64 = 50;
 
 /// Default cap of the scans' refinement without markers. That refinement was still gaining when

@@ -50,16 +50,15 @@ const SAMPLE_STD: f64 = 0.7;
 /// walk, segment 1231, 66.7 → 8.1, whose winning start was ranked seventh). Eight with the old
 /// screening (2 kept after 2 rounds) had turned 5 of the 16 real cycles backwards.
 const STARTS_AMBIGUOUS: usize = 8;
-/// With several headings, the starts run hold at least the first number of each heading's best,
-/// and after the first screening step at least the second number of each heading go on (the
-/// step keeps more than its count when it must; the last step keeps the best whatever its
-/// heading). By initial cost alone all eight starts of a generated backward walk with a turn
-/// faced one way and it was fitted turned round (segment 64 of `dataset build --count 400 --seed
-/// 2`, dense only: 343.8 → 7.9 mm). With the quota in the eight starts only ([2, 0]) real cycle
-/// 273 turned round (11.5 → 339.4 mm): two backward starts took the first step's three places
-/// from the right heading's eventual best, fourth after 2 rounds; two of each heading after that
-/// step (four go on with two headings) keep both right.
-const PER_HEADING: [usize; 2] = [2, 2];
+/// With several headings, the starts run hold at least this many of each heading's best, and as
+/// many of each heading go on after the first screening step (four with two headings where the
+/// step keeps three; the later steps keep the best whatever its heading). By initial cost alone
+/// all eight starts of a generated backward walk with a turn faced one way and it was fitted
+/// turned round (segment 64 of `dataset build --count 400 --seed 2`, dense only: 343.8 → 7.9 mm).
+/// With the quota in the eight starts only, real cycle 273 turned round (11.5 → 339.4 mm): two
+/// backward starts took the first step's three places from the right heading's eventual best,
+/// fourth after 2 rounds; with the quota after that step too both are right.
+const PER_HEADING: usize = 2;
 
 /// Starts run from markers observed at few slots (fewer than [`SPARSE_SLOTS`]), one heading.
 ///
@@ -215,8 +214,7 @@ pub fn run_starts(
 ) -> Result<Option<(f64, usize, Vec<f64>)>, crate::fit::FitError> {
     let rounds = first.plan.rounds.max(1);
     let objective = |a: usize| Arc::new(builder.objective(first, &alignments[a], weights, layout));
-    let per = |step: usize| PER_HEADING.get(step).copied().unwrap_or(0);
-    let starts = pick(starts, count, per(0), |s| s.alignment);
+    let starts = pick(starts, count, PER_HEADING, |s| s.alignment);
     let mut live: Vec<Screened> = starts
         .into_iter()
         .enumerate()
@@ -269,8 +267,7 @@ pub fn run_starts(
         }
         // Best first; equal costs keep the ranking's order.
         live.sort_by(|a, b| a.cost.total_cmp(&b.cost).then(a.rank.cmp(&b.rank)));
-        let last = until >= rounds;
-        let per_heading = if last { 0 } else { per(step + 1) };
+        let per_heading = if step == 0 { PER_HEADING } else { 0 };
         let headings = live
             .iter()
             .map(|c| c.alignment)
