@@ -6,7 +6,7 @@ use std::path::Path;
 use complete4d::body::BodyModel;
 use complete4d::body::markers::MarkerSet;
 use complete4d::body::surface::closest_point;
-use complete4d::fit::subject::calibrated_set;
+use complete4d::fit::subject::{CALIBRATION_PASSES, CALIBRATION_PLACEMENT, calibrate_segment};
 use complete4d::fit::{FitOptions, SegmentFit, fit_segment};
 use complete4d::math::Vec3;
 use complete4d::synth::{MotionSource, RigToml, SynthBody, SynthJob, run_with_truth};
@@ -121,29 +121,30 @@ fn labels_that_map_to_nothing_give_an_error_naming_them() {
     assert!(!dir.path().join("out").join("cycle_01").exists());
 }
 
-#[test]
-fn calibration_recovers_markers_placed_off_the_rule() {
-    // A subject whose knee, ankle, shoulder and toe markers sit 25–45 mm from where qualisys16
-    // puts them, and whose right knee marker is on an 80 mm wand.
+/// Calibrates a simulated subject whose knee, ankle, shoulder and toe markers sit 25–45 mm from
+/// where `set` puts them and whose right knee marker is on an 80 mm wand, with `passes`
+/// calibration passes on its first gait cycle; per label: (from the rule, from the calibration)
+/// in mm, both against the truth under the fitted shape.
+fn calibrate_moved_subject(set: &str, passes: usize) -> Vec<(String, f32, f32)> {
     let model = BodyModel::shipped().unwrap();
-    let q16 = MarkerSet::resolve("qualisys16", Path::new("."), model.num_vertices()).unwrap();
+    let rule = MarkerSet::resolve(set, Path::new("."), model.num_vertices()).unwrap();
     let rest = &model.v_template;
-    let mut truth = q16.clone();
+    let mut truth = rule.clone();
     let moves: [(&str, [f32; 3]); 4] = [
         ("LKNE", [0.0, -0.03, 0.02]),
         ("RANK", [0.0, 0.025, 0.0]),
         ("LSHO", [0.0, 0.03, -0.02]),
         ("RTOE", [0.0, -0.01, 0.04]),
     ];
-    let at_rest = q16.rest_positions(rest);
+    let at_rest = rule.rest_positions(rest);
     for (l, d) in moves {
-        let i = q16.index_of(l).unwrap();
+        let i = rule.index_of(l).unwrap();
         let p = Vec3::from(at_rest[i]) + Vec3::from(d);
         let s = closest_point(rest, &model.faces, &p, |_| true).unwrap();
         truth.markers[i].vertices = s.vertices;
         truth.markers[i].weights = s.weights;
     }
-    let rk = q16.index_of("RKNE").unwrap();
+    let rk = rule.index_of("RKNE").unwrap();
     truth.markers[rk].offset_m = 0.08;
     let dir = tempfile::tempdir().unwrap();
     let set_path = dir.path().join("subject_truth.toml");
@@ -162,34 +163,78 @@ fn calibration_recovers_markers_placed_off_the_rule() {
         out: cap_dir.clone(),
     };
     run_with_truth(&job).unwrap();
-    // The capture's calib names the truth set: fit with the rule set instead.
-    let rule = FitOptions {
-        marker_set: Some("qualisys16".into()),
-        placement: Some(0.05),
+    // The capture's calib names the truth set: calibrate from the rule set instead.
+    let opts = FitOptions {
+        marker_set: Some(set.into()),
+        placement: Some(CALIBRATION_PLACEMENT),
         ..markers_only()
     };
-    let fit = fit_first(&cap_dir, &rule).unwrap();
-    let cal = calibrated_set(&fit, &model, "subject").unwrap();
-    let labels: Vec<&str> = q16.markers.iter().map(|m| m.label.as_str()).collect();
-    let t = rest_of(&truth, &labels, &fit.beta, &model);
-    let r = rest_of(&q16, &labels, &fit.beta, &model);
-    let c = rest_of(&cal, &labels, &fit.beta, &model);
-    let mut worst_moved: (f32, f32) = (0.0, 0.0);
-    for (i, l) in labels.iter().enumerate() {
-        let (er, ec) = ((r[i] - t[i]).norm() * 1000.0, (c[i] - t[i]).norm() * 1000.0);
-        eprintln!("{l}: rule {er:.1} mm, calibrated {ec:.1} mm from the truth");
-        if er > 20.0 {
-            worst_moved = (worst_moved.0.max(er), worst_moved.1.max(ec));
-        }
-    }
-    eprintln!(
-        "moved markers: rule up to {:.1} mm, calibrated up to {:.1} mm",
-        worst_moved.0, worst_moved.1
+    let cap = Capture::load(&cap_dir, &CaptureOptions::default()).unwrap();
+    let device = complete4d::backend::autodiff_device();
+    let (decoder, _) = complete4d::decoder::load::shipped(&device).unwrap();
+    let c = calibrate_segment(
+        &cap,
+        &cap.segments[0],
+        &opts,
+        passes,
+        &decoder,
+        &model,
+        &mut Warnings::new(),
+    )
+    .unwrap();
+    let cal = c.set.unwrap();
+    let beta = c.fit.beta;
+    let labels: Vec<&str> = rule.markers.iter().map(|m| m.label.as_str()).collect();
+    let (t, r, c) = (
+        rest_of(&truth, &labels, &beta, &model),
+        rest_of(&rule, &labels, &beta, &model),
+        rest_of(&cal, &labels, &beta, &model),
     );
-    assert!(worst_moved.0 > 20.0);
+    labels
+        .iter()
+        .enumerate()
+        .map(|(i, l)| {
+            let (er, ec) = ((r[i] - t[i]).norm() * 1000.0, (c[i] - t[i]).norm() * 1000.0);
+            eprintln!("{set} {l}: rule {er:.1} mm, calibrated {ec:.1} mm from the truth");
+            (l.to_string(), er, ec)
+        })
+        .collect()
+}
+
+fn median(mut v: Vec<f32>) -> f32 {
+    v.sort_by(f32::total_cmp);
+    v[v.len() / 2]
+}
+
+#[test]
+fn calibration_recovers_markers_placed_off_the_rule() {
+    // Plug-in Gait (39 markers): two passes recover the moved markers to a few mm and keep the
+    // others where they are; one pass leaves the rule's pull (measured: moved median 8.1 mm after
+    // one pass, 4.6 after two; the wand 18.2 → 10.1 mm).
+    let pg = calibrate_moved_subject("plugin_gait", CALIBRATION_PASSES);
+    let moved: Vec<&(String, f32, f32)> = pg.iter().filter(|m| m.1 > 10.0).collect();
+    assert_eq!(moved.len(), 5, "{moved:?}");
+    let moved_median = median(moved.iter().map(|m| m.2).collect());
+    let moved_worst = moved.iter().map(|m| m.2).fold(0.0, f32::max);
+    let still_median = median(pg.iter().filter(|m| m.1 <= 10.0).map(|m| m.2).collect());
+    eprintln!(
+        "plugin_gait: moved markers median {moved_median:.1} mm, worst {moved_worst:.1} mm (rule 15–71 mm); others median {still_median:.1} mm"
+    );
+    assert!(moved_median < 6.0, "moved median {moved_median} mm");
+    assert!(moved_worst < 15.0, "moved worst {moved_worst} mm");
+    assert!(still_median < 6.0, "other markers median {still_median} mm");
+    // qualisys16: one marker on most segments, so a marker's move along the surface is nearly a
+    // joint-angle offset; still far nearer than the rule.
+    let q16 = calibrate_moved_subject("qualisys16", CALIBRATION_PASSES);
+    let worst = |k: fn(&(String, f32, f32)) -> f32| {
+        q16.iter().filter(|m| m.1 > 20.0).map(k).fold(0.0, f32::max)
+    };
+    let (rule, cal) = (worst(|m| m.1), worst(|m| m.2));
+    eprintln!("qualisys16: moved markers: rule up to {rule:.1} mm, calibrated up to {cal:.1} mm");
+    assert!(rule > 20.0);
     assert!(
-        worst_moved.1 < 0.5 * worst_moved.0,
-        "calibration did not recover the moved markers: {worst_moved:?}"
+        cal < 0.4 * rule,
+        "calibration did not recover the moved markers"
     );
 }
 

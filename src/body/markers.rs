@@ -78,11 +78,18 @@ pub struct CalibrationRecord {
     pub segments: Vec<String>,
     /// Placement prior weight.
     pub placement: f64,
+    /// Calibration passes (each centred on the one before; files written before passes: 1).
+    #[serde(default = "one_pass")]
+    pub passes: usize,
     /// Mean residual per label over the segments (mm).
     pub residual_mm: std::collections::BTreeMap<String, f64>,
     /// Labels of the captures that are not in the set (not mapped, not attached: see the log).
     #[serde(default)]
     pub not_used: Vec<String>,
+}
+
+fn one_pass() -> usize {
+    1
 }
 
 impl MarkerSet {

@@ -287,6 +287,7 @@ pub fn subject(a: cli::SubjectArgs) -> anyhow::Result<()> {
         captures: a.captures,
         segments,
         cycles: a.cycles,
+        passes: a.passes,
         options: tuned(&a.tuning, base)?,
         placement: a.tuning.placement.unwrap_or(CALIBRATION_PLACEMENT),
         name,

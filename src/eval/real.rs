@@ -25,7 +25,9 @@ pub use crate::capture::marker_cycles::{cycle_from_markers, cycles_from_markers}
 use crate::capture::{Capture, CaptureOptions};
 use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
-use crate::fit::subject::{CALIBRATION_PLACEMENT, calibrated_set};
+use crate::fit::subject::{
+    CALIBRATION_PASSES, CALIBRATION_PLACEMENT, SegmentCalibration, calibrate_segment,
+};
 use crate::fit::{FitOptions, SegmentFit, fit_segment};
 use crate::io::atomic::write_bytes_atomic;
 use crate::report::markers_fitted::fitted_markers;
@@ -241,16 +243,25 @@ pub fn run_trial(
     let mut w = Warnings::new();
     let t0 = std::time::Instant::now();
     // (a) Calibration cycle: all markers, attachment, placement.
-    let cal = fit_segment(&cap, &cal_seg, &opts, decoder, &model, &mut w)?;
+    let SegmentCalibration {
+        fit: cal,
+        set: calibrated,
+        matched,
+        sources,
+    } = calibrate_segment(
+        &cap,
+        &cal_seg,
+        &opts,
+        CALIBRATION_PASSES,
+        decoder,
+        &model,
+        &mut w,
+    )?;
     let no_markers = || CaptureError::format(&cap.root, "", "no marker could be used");
-    let rule = cal.marker_set.clone().ok_or_else(no_markers)?;
-    let calibrated = calibrated_set(&cal, &model, "calibrated").ok_or_else(no_markers)?;
+    let rule = matched.ok_or_else(no_markers)?;
+    let calibrated = calibrated.ok_or_else(no_markers)?;
     let cal_residual = fitted_errors(&cal, &cap, &model, |_| true).0;
-    let attached = cal
-        .marker_sources
-        .iter()
-        .filter(|s| s.starts_with("attached"))
-        .count();
+    let attached = sources.iter().filter(|s| s.starts_with("attached")).count();
     // (c) Test cycle: every fourth label held out, rule and calibrated placement.
     let held: Vec<String> = rule
         .labels()
@@ -289,6 +300,7 @@ pub fn run_trial(
     for k in TEMPORAL_SLOTS {
         let mut o = test_opts(&work.join("calibrated.toml"));
         o.selection.frames = Some(k);
+
         let fit = fit_segment(&cap, &test_seg, &o, decoder, &model, &mut w)?;
         temporal.push(fitted_errors(&fit, &cap, &model, |_| true).0);
     }

@@ -87,9 +87,12 @@ pub fn match_markers(
         .clone()
         .or_else(|| cap.calib.marker_set().map(str::to_string));
     let base = cap.calib.path.parent().unwrap_or(std::path::Path::new("."));
-    let set = name
-        .map(|n| MarkerSet::resolve(&n, base, model.num_vertices()))
-        .transpose()?;
+    let set = match &opts.marker_set_given {
+        Some(given) => Some(MarkerSet::clone(given)),
+        None => name
+            .map(|n| MarkerSet::resolve(&n, base, model.num_vertices()))
+            .transpose()?,
+    };
     let columns: Vec<usize> = (0..data.marker_labels.len())
         .filter(|&j| !opts.exclude_markers.contains(&data.marker_labels[j]))
         .collect();

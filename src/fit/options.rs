@@ -1,7 +1,11 @@
 //! Fit settings: data selection, stage sizes, priors, placement and refinement, each checked when
 //! it is set ([`FitOptions::validate`]); the defaults are the measured ones of the README.
 
+use std::sync::Arc;
+
 use serde::Serialize;
+
+use crate::body::markers::MarkerSet;
 
 use crate::capture::resample::DataSelection;
 use crate::fit::FitError;
@@ -16,6 +20,10 @@ pub struct FitOptions {
     /// Marker set name or path (else the calibration's, else the shipped set that knows the most
     /// labels); labels it does not know go to the landmark dictionary.
     pub marker_set: Option<String>,
+    /// A marker set given as it is (a calibration's earlier pass): it takes the place of
+    /// `marker_set`.
+    #[serde(skip)]
+    pub marker_set_given: Option<Arc<MarkerSet>>,
     /// Attach labels that no set or dictionary knows to the body after a first fit on the known
     /// ones, then fit again with all ([`crate::fit::attach`]).
     pub attach: bool,
@@ -123,6 +131,7 @@ impl Default for FitOptions {
                 ..Default::default()
             },
             marker_set: None,
+            marker_set_given: None,
             attach: true,
             exclude_markers: Vec::new(),
             iters_markers: 200,

@@ -9,7 +9,8 @@
 //! position over the segments that used it, put back on the mean shape's surface.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use crate::body::markers::{CalibrationRecord, Marker, MarkerSet};
 use crate::body::model::{BodyModel, NUM_BETAS, NUM_JOINTS};
@@ -27,8 +28,22 @@ use crate::warnings::Warnings;
 /// the calibrated markers of a later cycle were 11.1 mm from the held-out data at 0.05 and 12.5 at
 /// 0.1 (the test fits at the same weight), 14.5 at 0.2; weaker than 0.05 overfits (README).
 pub const CALIBRATION_PLACEMENT: f64 = 0.05;
+/// Calibration passes: each fits the segments again with the placement prior centred on the set
+/// the pass before calibrated (and its shape held), so the prior's pull toward the set's rule
+/// weakens pass by pass. On the 10 tuned-on real trials of `eval real` the calibrated markers of a
+/// later cycle were 9.6 mm from the held-out data after one pass, 8.0 after two (better on all 10)
+/// and 8.0 after three (mixed); markers moved 25–45 mm on a simulated Plug-in Gait subject were
+/// recovered to 8.1 mm (median) after one pass and 4.6 after two (README).
+pub const CALIBRATION_PASSES: usize = 2;
 /// Fewest markers a calibration accepts per segment.
 pub const MIN_MARKERS: usize = 4;
+
+/// Least summed weight of a marker's joint over the three corners of the face nearest its rest
+/// point for that face to carry it; a face less skinned by the joint (a wand's marker nearer the
+/// other leg, a hand marker nearer the hip) gives way to the nearest face the joint mostly skins.
+/// The stricter rule alone (1.5) had moved an acromion marker, whose nearest faces blend the
+/// clavicle and the upper arm, 8.3 mm sideways on a simulated subject with the rule's placement.
+const PART_OF_JOINT: f32 = 0.5;
 
 /// A rest point put on the surface the `joint` skins (else anywhere): the marker geometry.
 fn on_surface(
@@ -39,16 +54,22 @@ fn on_surface(
     dense: &[f32],
     m: &Marker,
 ) -> Marker {
-    let skinned = |f: usize| {
+    let share = |f: usize| -> f32 {
         model.faces[f]
             .iter()
             .map(|v| dense[*v as usize * NUM_JOINTS + joint])
             .sum::<f32>()
-            >= 1.5
     };
-    match closest_point(rest, &model.faces, &r, skinned)
-        .or_else(|| closest_point(rest, &model.faces, &r, |_| true))
-    {
+    let nearest = closest_point(rest, &model.faces, &r, |_| true);
+    let part_of_joint = nearest
+        .as_ref()
+        .is_some_and(|s| share(s.face) >= PART_OF_JOINT);
+    let on = if part_of_joint {
+        nearest
+    } else {
+        closest_point(rest, &model.faces, &r, |f| share(f) >= 1.5).or(nearest)
+    };
+    match on {
         Some(s) => Marker {
             label: m.label.clone(),
             landmark: m.landmark.clone(),
@@ -103,6 +124,51 @@ pub fn calibrated_set(fit: &SegmentFit, model: &BodyModel, name: &str) -> Option
     Some(out)
 }
 
+/// One segment's calibration ([`calibrate_segment`]).
+#[derive(Debug, Clone)]
+pub struct SegmentCalibration {
+    /// The last pass's fit.
+    pub fit: SegmentFit,
+    /// Its markers at their calibrated places (`None` without markers).
+    pub set: Option<MarkerSet>,
+    /// The set the first pass fitted: the rule's markers and the attached ones.
+    pub matched: Option<MarkerSet>,
+    /// Where each of `matched`'s markers comes from (set, dictionary, attached).
+    pub sources: Vec<String>,
+}
+
+/// Calibrates on one segment of `cap` as [`calibrate`] does, `passes` times.
+///
+/// # Errors
+/// A fit that fails.
+pub fn calibrate_segment(
+    cap: &Capture,
+    seg: &Segment,
+    opts: &FitOptions,
+    passes: usize,
+    decoder: &Cvae,
+    model: &BodyModel,
+    warnings: &mut Warnings,
+) -> Result<SegmentCalibration, Error> {
+    let mut opts = opts.clone();
+    let fit = fit_segment(cap, seg, &opts, decoder, model, warnings)?;
+    let mut out = SegmentCalibration {
+        set: calibrated_set(&fit, model, "calibrated"),
+        matched: fit.marker_set.clone(),
+        sources: fit.marker_sources.clone(),
+        fit,
+    };
+    for _ in 1..passes {
+        let Some(set) = out.set.take() else {
+            break;
+        };
+        opts.marker_set_given = Some(Arc::new(set));
+        out.fit = fit_segment(cap, seg, &opts, decoder, model, warnings)?;
+        out.set = calibrated_set(&out.fit, model, "calibrated");
+    }
+    Ok(out)
+}
+
 /// What to calibrate on.
 #[derive(Debug, Clone)]
 pub struct SubjectJob {
@@ -119,9 +185,13 @@ pub struct SubjectJob {
     pub placement: f64,
     /// Name of the subject (the set's name).
     pub name: String,
+    /// Calibration passes ([`CALIBRATION_PASSES`] by default).
+    pub passes: usize,
 }
 
-/// Calibrates the subject: fits every segment with placement and attachment, and combines them.
+/// Calibrates the subject: fits every segment with placement and attachment and combines them,
+/// [`SubjectJob::passes`] times, each pass's placement prior centred on the set the pass before
+/// combined (its shape held, as a subject file's is).
 ///
 /// # Errors
 /// Unreadable captures, no segment, a fit that fails, a segment with fewer than [`MIN_MARKERS`]
@@ -136,7 +206,7 @@ pub fn calibrate(
     opts.selection.scans = false;
     opts.selection.markers = true;
     opts.placement = Some(job.placement).filter(|w| *w > 0.0);
-    let mut fits: Vec<(String, SegmentFit)> = Vec::new();
+    let mut work: Vec<(PathBuf, Capture, Vec<Segment>)> = Vec::new();
     for path in &job.captures {
         let cap = Capture::load(
             path,
@@ -154,27 +224,52 @@ pub fn calibrate(
             c.truncate(job.cycles.max(1));
             c
         };
-        for seg in &segments {
-            let fit = fit_segment(&cap, seg, &opts, decoder, model, warnings)?;
-            let used = fit.marker_set.as_ref().map_or(0, |s| s.markers.len());
-            if used < MIN_MARKERS {
-                return Err(CaptureError::format(
-                    path,
-                    format!("segment {}", seg.name),
-                    format!(
-                        "{used} usable markers ({}): a calibration needs at least {MIN_MARKERS}",
-                        fit.markers_used.join(", ")
-                    ),
-                )
-                .into());
-            }
-            fits.push((path.display().to_string(), fit));
-        }
+        work.push((path.clone(), cap, segments));
     }
-    if fits.is_empty() {
+    if work.iter().all(|(_, _, s)| s.is_empty()) {
         return Err(Error::Usage("no segment to calibrate on".into()));
     }
-    // β: the mean over the segments; each label's rest position: the mean of its calibrated ones.
+    let mut set: Option<MarkerSet> = None;
+    for _ in 0..job.passes.max(1) {
+        opts.marker_set_given = set.take().map(Arc::new);
+        let mut fits: Vec<(String, SegmentFit)> = Vec::new();
+        for (path, cap, segments) in &work {
+            for seg in segments {
+                let fit = fit_segment(cap, seg, &opts, decoder, model, warnings)?;
+                check_usable(&fit, path, seg)?;
+                fits.push((path.display().to_string(), fit));
+            }
+        }
+        set = Some(combine(job, &opts, &fits, model));
+    }
+    set.ok_or_else(|| Error::Usage("no segment to calibrate on".into()))
+}
+
+/// A calibration fit's error when it used fewer than [`MIN_MARKERS`] markers.
+fn check_usable(fit: &SegmentFit, path: &Path, seg: &Segment) -> Result<(), Error> {
+    let used = fit.marker_set.as_ref().map_or(0, |s| s.markers.len());
+    if used >= MIN_MARKERS {
+        return Ok(());
+    }
+    Err(CaptureError::format(
+        path,
+        format!("segment {}", seg.name),
+        format!(
+            "{used} usable markers ({}): a calibration needs at least {MIN_MARKERS}",
+            fit.markers_used.join(", ")
+        ),
+    )
+    .into())
+}
+
+/// One pass's subject set from its fits (`capture`, fit): β the mean over the segments, each
+/// label's rest position the mean of its calibrated ones, put back on the mean shape's surface.
+fn combine(
+    job: &SubjectJob,
+    opts: &FitOptions,
+    fits: &[(String, SegmentFit)],
+    model: &BodyModel,
+) -> MarkerSet {
     let n = fits.len() as f32;
     let beta: [f32; NUM_BETAS] =
         std::array::from_fn(|k| fits.iter().map(|(_, f)| f.beta[k]).sum::<f32>() / n);
@@ -182,7 +277,7 @@ pub fn calibrate(
     let mut sums: BTreeMap<String, (Vec3, usize)> = BTreeMap::new();
     let mut residual: BTreeMap<String, (f64, usize)> = BTreeMap::new();
     let mut segments = Vec::new();
-    for (src, fit) in &fits {
+    for (src, fit) in fits {
         let Some(set) = fit.marker_set.as_ref() else {
             continue;
         };
@@ -238,11 +333,50 @@ pub fn calibrate(
     set.calibration = Some(CalibrationRecord {
         segments,
         placement: opts.placement.unwrap_or(0.0),
+        passes: job.passes.max(1),
         residual_mm: residual
             .into_iter()
             .map(|(l, (s, c))| (l, (s / c as f64 * 10.0).round() / 10.0))
             .collect(),
         not_used,
     });
-    Ok(set)
+    set
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_marker_on_its_rule_is_put_back_where_it_was() {
+        // Every shipped marker's own rest point, put on the surface of its dominant joint, stays
+        // there, within 0.5 mm but for the sacrum markers (the acromion markers, on faces that blend the clavicle and the upper arm, had
+        // moved 8.3 mm with the stricter face rule alone).
+        let model = BodyModel::shipped().unwrap();
+        let rest = &model.v_template;
+        let dense = model.weights.to_dense(rest.len());
+        for name in ["plugin_gait", "qualisys16", "helen_hayes"] {
+            let set = MarkerSet::resolve(name, Path::new("."), model.num_vertices()).unwrap();
+            for (m, p) in set.markers.iter().zip(set.rest_positions(rest)) {
+                let w: Vec<f32> = (0..NUM_JOINTS)
+                    .map(|j| {
+                        m.vertices
+                            .iter()
+                            .zip(m.weights)
+                            .map(|(v, b)| b * dense[*v as usize * NUM_JOINTS + j])
+                            .sum()
+                    })
+                    .collect();
+                let j = (0..NUM_JOINTS)
+                    .max_by(|a, b| w[*a].total_cmp(&w[*b]))
+                    .unwrap();
+                let back = on_surface(Vec3::from(p), j, rest, &model, &dense, m);
+                let (sp, n) = back.skin_point(rest);
+                let q = sp + n * back.offset_m;
+                let d = (q - Vec3::from(p)).norm() * 1000.0;
+                // Up to 2.3 mm where the surface under a marker off the skin is hollow (sacrum).
+                assert!(d < 3.0, "{name} {}: moved {d:.1} mm", m.label);
+            }
+        }
+    }
 }
