@@ -335,8 +335,8 @@ pub struct TuningArgs {
     /// markers (0: off; default 1000); with scans and markers the scans' refinement follows it.
     #[arg(long)]
     pub refine: Option<u64>,
-    /// The refinement's iteration cap when scans are fitted (default 200 after the markers'
-    /// refinement, 1200 without markers or with scans at fewer than 40 slots).
+    /// The refinement's iteration cap when scans are fitted (default 1200, with markers after
+    /// their refinement and without).
     #[arg(long)]
     pub refine_dense: Option<u64>,
     /// Refinement freedom: a residual in at most this many DCT cosines over the 100 slots (default

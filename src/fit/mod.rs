@@ -356,10 +356,7 @@ fn fit_matched(
         .or(stages.last())
         .unwrap_or(first);
     let refine_cap = if refine_stage.kind.dense() {
-        opts.dense_refine_cap(
-            have_markers,
-            refine_stage.scans.iter().filter(|s| s.is_some()).count(),
-        )
+        opts.refine_iters_scans
     } else {
         opts.refine_iters
     };

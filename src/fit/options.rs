@@ -66,11 +66,8 @@ pub struct FitOptions {
     /// earlier when the last [`REFINE_BLOCK`] iterations lowered the cost by less than
     /// `refine_tol` of it.
     pub refine_iters: u64,
-    /// The cap of the scans' refinement after the markers' (each iteration costs about ten times
-    /// more), in blocks of [`DENSE_BLOCK`] with the pairs refreshed.
-    pub refine_iters_dense: u64,
-    /// The cap of the scans' refinement without markers, and with markers at fewer than
-    /// [`crate::fit::starts::SPARSE_SLOTS`] scan slots (see [`REFINE_ITERS_SCANS`]).
+    /// The cap of the scans' refinement, with markers (after theirs) and without, in blocks of
+    /// [`DENSE_BLOCK`] with the pairs refreshed (see [`REFINE_ITERS_SCANS`]).
     pub refine_iters_scans: u64,
     /// Refinement freedom: a residual χ in the first K cosines of the orthonormal DCT-II over the
     /// 100 slots (K × 124 unknowns; 0: χ itself per slot, 12,400 unknowns).
@@ -109,6 +106,11 @@ pub const DENSE_BLOCK: u64 = 50;
 /// 13.6 / 12.7 at 800 and 11.9 / 11.3 at 1200 (refinement 5.5 → 8.0 s per fit on this machine);
 /// 8 generated test captures 8.5 / 8.3 at both. At the init stage's resolution instead of the
 /// coarse one (3× cheaper) and with the scans of every other slot only, worse at 800: dropped.
+/// With markers it was 200 at 40 scan slots or more (an iteration costs in proportion to the
+/// slots): 10,000 points and markers at 100 frames, real test cycles 264–269 / 270–279 mean
+/// 12.0 / 12.4 mm at 200, 10.1 (264–269) at 600, 8.9 / 10.4 at 1200 (1.7 → 6.1 s and 2.0 → 5.2 s
+/// per fit); 8 generated captures 6.8 / 6.4 / 6.4. A lighter refinement stage (300 points per
+/// slot, every 8th vertex) gained less at the same cost (11.2 at 600, 10.6 at 1200 iterations).
 pub const REFINE_ITERS_SCANS: u64 = 1200;
 
 /// Default placement prior of a fit with markers. Hand-placed markers are never where a set's
@@ -150,7 +152,6 @@ impl Default for FitOptions {
             prior_beta: 2e-4,
             placement: Some(FIT_PLACEMENT),
             refine_iters: 1000,
-            refine_iters_dense: 200,
             refine_iters_scans: REFINE_ITERS_SCANS,
             refine_basis: 24,
             refine_tol: 1e-3,
@@ -250,27 +251,12 @@ impl FitOptions {
     /// Refinement iterations, with and without scans (0: off).
     pub fn with_refine_iters(mut self, iters: u64) -> Self {
         self.refine_iters = iters;
-        self.refine_iters_dense = iters;
         self.refine_iters_scans = iters;
         self
     }
 
-    /// The scans' refinement cap: after the markers' refinement `refine_iters_dense`, but
-    /// `refine_iters_scans` when fewer than [`crate::fit::starts::SPARSE_SLOTS`] slots carry scans
-    /// (an iteration costs in proportion to them; 6 real held-out test cycles, 10,000 points and
-    /// markers from 5 frames: 24.5 → 23.4 mm with 800 iterations); without markers
-    /// `refine_iters_scans`.
-    pub fn dense_refine_cap(&self, markers: bool, scan_slots: usize) -> u64 {
-        if markers && scan_slots >= crate::fit::starts::SPARSE_SLOTS {
-            self.refine_iters_dense
-        } else {
-            self.refine_iters_scans
-        }
-    }
-
     /// Refinement iterations when scans are fitted (with markers and without).
     pub fn with_refine_iters_dense(mut self, iters: u64) -> Self {
-        self.refine_iters_dense = iters;
         self.refine_iters_scans = iters;
         self
     }

@@ -29,7 +29,7 @@ use crate::motion::chi::CHI_DIM;
 /// than `refine_tol` of it, or `refine_iters` are spent; with scans in blocks of [`DENSE_BLOCK`]
 /// iterations (pairs refreshed before each, the L-BFGS memory carried from block to block) until
 /// a block lowers the cost by less than `refine_tol` of it, at most
-/// [`FitOptions::dense_refine_cap`]. Returns the refinement-layout
+/// [`FitOptions::refine_iters_scans`]. Returns the refinement-layout
 /// point, its χ and the log (the blocks' logs joined).
 ///
 /// # Errors
@@ -74,10 +74,7 @@ pub fn refine(
     let sparse = matches!(free_layout.motion, Motion::Residual(k) if k <= SPARSE_BASIS)
         || free_layout.placed_markers > 0;
     let cap = if dense {
-        opts.dense_refine_cap(
-            builder.markers.is_some(),
-            stage.scans.iter().filter(|s| s.is_some()).count(),
-        )
+        opts.refine_iters_scans
     } else if sparse {
         opts.refine_iters.min(SPARSE_ITERS)
     } else {
