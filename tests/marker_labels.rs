@@ -249,7 +249,9 @@ fn a_subject_file_is_written_reused_and_refused_with_too_few_markers() {
         .arg(&subject)
         .assert()
         .success()
-        .stdout(predicates::str::contains("16 markers from 1 segments"));
+        .stdout(predicates::str::contains(
+            "16 markers from 1 segments (2 passes)",
+        ));
     let model = BodyModel::shipped().unwrap();
     let set = MarkerSet::resolve(
         &subject.display().to_string(),
@@ -260,6 +262,7 @@ fn a_subject_file_is_written_reused_and_refused_with_too_few_markers() {
     let beta = set.beta.expect("the subject's shape");
     let cal = set.calibration.as_ref().unwrap();
     assert_eq!(cal.segments.len(), 1);
+    assert_eq!(cal.passes, CALIBRATION_PASSES);
     assert_eq!(cal.residual_mm.len(), 16);
     assert!(
         cal.residual_mm.values().all(|r| *r < 20.0),

@@ -305,10 +305,11 @@ pub fn subject(a: cli::SubjectArgs) -> anyhow::Result<()> {
     let cal = set.calibration.as_ref();
     let res: Vec<f64> = cal.map_or(Vec::new(), |c| c.residual_mm.values().copied().collect());
     println!(
-        "subject {}: {} markers from {} segments, mean residual {:.1} mm -> {}",
+        "subject {}: {} markers from {} segments ({} passes), mean residual {:.1} mm -> {}",
         set.name,
         set.markers.len(),
         cal.map_or(0, |c| c.segments.len()),
+        cal.map_or(0, |c| c.passes),
         res.iter().sum::<f64>() / res.len().max(1) as f64,
         a.out.display()
     );
