@@ -1,7 +1,8 @@
 //! Collects partial failures (a skipped frame, a missing marker, a guessed unit) so that they land in
 //! reports instead of being dropped silently.
 //!
-//! Every warning is also logged at `warn` level when it is pushed, once.
+//! Every warning is also logged at `warn` level when it is pushed, once; the same warning pushed
+//! again is kept once.
 
 use serde::Serialize;
 
@@ -25,12 +26,16 @@ impl Warnings {
         Self::default()
     }
 
-    /// Records a warning and logs it.
+    /// Records a warning and logs it; one already recorded (same source and message: a
+    /// calibration's later pass over the same segment) is neither recorded nor logged again.
     pub fn push(&mut self, source: impl Into<String>, message: impl Into<String>) {
         let w = Warning {
             source: source.into(),
             message: message.into(),
         };
+        if self.0.contains(&w) {
+            return;
+        }
         tracing::warn!("{}: {}", w.source, w.message);
         self.0.push(w);
     }
@@ -60,5 +65,32 @@ impl Warnings {
         self.0
             .iter()
             .any(|w| w.message.contains(needle) || w.source.contains(needle))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_same_warning_is_kept_once_in_order() {
+        let mut w = Warnings::new();
+        w.push("a.c3d", "gap filled");
+        w.push("b.c3d", "gap filled");
+        w.push("a.c3d", "gap filled");
+        w.push("a.c3d", "label ignored");
+        let got: Vec<(&str, &str)> = w
+            .as_slice()
+            .iter()
+            .map(|x| (x.source.as_str(), x.message.as_str()))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                ("a.c3d", "gap filled"),
+                ("b.c3d", "gap filled"),
+                ("a.c3d", "label ignored")
+            ]
+        );
     }
 }
