@@ -5,7 +5,9 @@
 //! trial:
 //!
 //! - (a) calibration: the first cycle with every marker, unknown labels attached and the
-//!   placement estimated; residual of all markers used at every recorded frame (mm);
+//!   placement estimated in the subject calibration's passes
+//!   ([`crate::fit::subject::CALIBRATION_PASSES`]); residual of all markers used at every
+//!   recorded frame, of the last pass's fit (mm);
 //! - (c) marker hold-out: the next cycle with every fourth label of the calibrated set left out
 //!   of the fit, once with the markers as the set, dictionary and attachment place them (rule)
 //!   and once as calibrated on the first cycle (its placement and β); error of the held-out
@@ -242,7 +244,7 @@ pub fn run_trial(
     opts.placement = Some(CALIBRATION_PLACEMENT);
     let mut w = Warnings::new();
     let t0 = std::time::Instant::now();
-    // (a) Calibration cycle: all markers, attachment, placement.
+    // (a) Calibration cycle: all markers, attachment, placement, in the calibration's passes.
     let SegmentCalibration {
         fit: cal,
         set: calibrated,
@@ -300,7 +302,6 @@ pub fn run_trial(
     for k in TEMPORAL_SLOTS {
         let mut o = test_opts(&work.join("calibrated.toml"));
         o.selection.frames = Some(k);
-
         let fit = fit_segment(&cap, &test_seg, &o, decoder, &model, &mut w)?;
         temporal.push(fitted_errors(&fit, &cap, &model, |_| true).0);
     }
