@@ -1,12 +1,14 @@
 //! A subject's calibration (`complete4d subject`): β and each marker's place on the body,
 //! estimated from one or more segments of the subject (the placement stage, unknown labels
 //! attached), and written as a marker set in the shipped format with the subject's shape
-//! (`beta`) and a `[calibration]` record (segments, placement prior, residual per label). Later
+//! (`beta`) and a `[calibration]` record (segments, placement prior, passes, residual per label). Later
 //! fits of the subject reuse it with `--marker-set` / `--subject`: its markers as placed, its β as
 //! the start and the mean of the shape prior.
 //!
 //! Several segments are combined by averaging: β over the segments, each label's calibrated rest
-//! position over the segments that used it, put back on the mean shape's surface.
+//! position over the segments that used it, put back on the mean shape's surface. The whole is
+//! repeated in passes ([`CALIBRATION_PASSES`]), each fitting the segments with the set the pass
+//! before combined as the placement prior's centre and its β held.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
