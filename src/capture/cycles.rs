@@ -1,5 +1,5 @@
 //! Segments of a whole trial when none are given: consecutive gait cycles from the gait events
-//! ([`events`](super::events)), overlapping a little, and the stretches that are not gait
+//! ([`super::events`]), overlapping a little, and the stretches that are not gait
 //! (standing, starting, stopping, turning on the spot) as segments within the decoder's range.
 //!
 //! A cycle runs from one foot strike of the reference foot (the one with more strikes) to its

@@ -71,7 +71,7 @@ const PER_HEADING: usize = 2;
 /// 7.2 → 7.2; 18.1 → 18.2 from 5 frames with 10k points). At 100 frames the three starts gave
 /// nothing on the held-out cycles (12.2 → 12.2 mm markers only) for 0.4 s more per segment.
 const STARTS_SPARSE_MARKERS: usize = 3;
-/// Slots with data under which markers count as sparse (see [`STARTS_SPARSE_MARKERS`]).
+/// Slots with data under which markers count as sparse (see `STARTS_SPARSE_MARKERS`).
 pub const SPARSE_SLOTS: usize = 40;
 
 /// How many of the ranked starts are run: eight when the heading is ambiguous, three from markers
@@ -192,8 +192,8 @@ struct Screened {
     memory: Memory,
 }
 
-/// Runs the first stage from the best `count` ranked starts (with [`PER_HEADING`]'s quota of
-/// each heading), screening them: after each `(round, keep)` of [`SCREENING`] only the `keep`
+/// Runs the first stage from the best `count` ranked starts (with `PER_HEADING`'s quota of
+/// each heading), screening them: after each `(round, keep)` of `SCREENING` only the `keep`
 /// best (lowest cost; after the first step at least the quota of each heading) go on, the last of them
 /// for the rest of the stage's rounds (a single start runs the whole stage). Returns the best
 /// result's cost, alignment index and parameters, or `None` without starts; the runs' logs are

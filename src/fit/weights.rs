@@ -1,5 +1,5 @@
 //! Term weights. Each data term is weighted so that, at the start of a stage, its gradient with
-//! respect to (motion code, β) has unit norm (seed ref. [42]); time pulls a quarter as hard; the
+//! respect to (motion code, β) has unit norm (seed ref. \[42\]); time pulls a quarter as hard; the
 //! priors keep the weights of the options. ω = 0 for absent data.
 
 use serde::Serialize;

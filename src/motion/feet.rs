@@ -5,8 +5,8 @@
 //! orientation):
 //!
 //! - **Stance:** while a foot is in its stance phase, until toe-off (its lowest sole point in the
-//!   uncorrected motion rises [`TOE_OFF_M`] off the floor, or holding it would take more than
-//!   [`MAX_HOLD_M`] of correction), its lowest sole point (heel or ball, whichever is lower, so the
+//!   uncorrected motion rises `TOE_OFF_M` off the floor, or holding it would take more than
+//!   `MAX_HOLD_M` of correction), its lowest sole point (heel or ball, whichever is lower, so the
 //!   foot still rolls heel → ball) keeps its place on the floor horizontally, and no sole point
 //!   goes below the floor.
 //! - **Swing:** the horizontal correction left at toe-off is held for the first 15 % of the swing
@@ -59,7 +59,7 @@ const CONTACT_SPEED_M_S: f32 = 0.8;
 
 /// Stance phases read from a motion's own feet (for captured, retargeted motion, whose feet slide
 /// and float by centimetres): a foot is in stance where its lowest sole point is within
-/// [`CONTACT_M`] of the floor (z = 0) and moves slower than [`CONTACT_SPEED_M_S`].
+/// `CONTACT_M` of the floor (z = 0) and moves slower than `CONTACT_SPEED_M_S`.
 pub fn stance_of(model: &BodyModel, motion: &Motion) -> Vec<[bool; 2]> {
     let pts = SolePoints::of(model).track(model, motion);
     let n = pts.len();

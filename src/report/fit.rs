@@ -2,8 +2,8 @@
 //! when complete, so an interrupted run never leaves a half-written segment):
 //!
 //! - `meshes/slot_XXX.ply`: the 100 completed meshes in the capture frame;
-//! - `params.npz`: `z` [latent, 64 for the shipped decoder], `beta` [8], `chi` [100, 124], `capture_from_canonical` [4, 4],
-//!   `slot_times_s` [100] (capture clock);
+//! - `params.npz`: `z` \[latent, 64 for the shipped decoder\], `beta` \[8\], `chi` \[100, 124\], `capture_from_canonical` \[4, 4\],
+//!   `slot_times_s` \[100\] (capture clock);
 //! - `report.json`: losses per term and stage, iterations and stopping reasons, per-marker
 //!   residuals (mm), scan-to-mesh distances per slot (mm), wall time per stage;
 //! - `fit.png`: cost per evaluation of every stage and the per-slot residuals;

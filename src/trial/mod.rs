@@ -34,7 +34,7 @@ use crate::math::Mat3;
 use crate::warnings::Warnings;
 pub use stitch::{TrialFrame, TrialMotion, largest_joint_jump, stitch};
 
-/// Blending priority of a segment that is not a whole gait cycle (see [`stitch`]).
+/// Blending priority of a segment that is not a whole gait cycle (see [`stitch()`]).
 pub const OTHER_PRIORITY: f64 = 0.1;
 
 /// The rotation from a capture frame with `up` to glTF/BVH axes (Y up, the body facing +Z).
