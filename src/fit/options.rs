@@ -6,7 +6,6 @@ use std::sync::Arc;
 use serde::Serialize;
 
 use crate::body::markers::MarkerSet;
-
 use crate::capture::resample::DataSelection;
 use crate::fit::FitError;
 

@@ -1,9 +1,9 @@
 //! A subject's calibration (`complete4d subject`): β and each marker's place on the body,
 //! estimated from one or more segments of the subject (the placement stage, unknown labels
 //! attached), and written as a marker set in the shipped format with the subject's shape
-//! (`beta`) and a `[calibration]` record (segments, placement prior, passes, residual per label). Later
-//! fits of the subject reuse it with `--marker-set` / `--subject`: its markers as placed, its β as
-//! the start and the mean of the shape prior.
+//! (`beta`) and a `[calibration]` record (segments, placement prior, passes, residual per
+//! label). Later fits of the subject reuse it with `--marker-set` / `--subject`: its markers as
+//! placed, its β as the start and the mean of the shape prior.
 //!
 //! Several segments are combined by averaging: β over the segments, each label's calibrated rest
 //! position over the segments that used it, put back on the mean shape's surface. The whole is
@@ -83,6 +83,13 @@ fn on_surface(
     }
 }
 
+/// The joint of largest weight in one marker's row of skin weights.
+fn dominant_joint(w: &[f32]) -> usize {
+    (0..w.len().min(NUM_JOINTS))
+        .max_by(|a, b| w[*a].total_cmp(&w[*b]))
+        .unwrap_or(0)
+}
+
 /// Each marker's calibrated rest position under the fit's shape (its set's place moved by the
 /// estimated displacement) and its dominant joint.
 fn calibrated_rest(fit: &SegmentFit, set: &MarkerSet, model: &BodyModel) -> Vec<(Vec3, usize)> {
@@ -91,12 +98,7 @@ fn calibrated_rest(fit: &SegmentFit, set: &MarkerSet, model: &BodyModel) -> Vec<
     at_rest
         .into_iter()
         .zip(w.chunks_exact(NUM_JOINTS))
-        .map(|(p, w)| {
-            let j = (0..NUM_JOINTS)
-                .max_by(|a, b| w[*a].total_cmp(&w[*b]))
-                .unwrap_or(0);
-            (Vec3::from(p), j)
-        })
+        .map(|(p, w)| (Vec3::from(p), dominant_joint(w)))
         .collect()
 }
 
@@ -352,8 +354,8 @@ mod tests {
     #[test]
     fn a_marker_on_its_rule_is_put_back_where_it_was() {
         // Every shipped marker's own rest point, put on the surface of its dominant joint, stays
-        // there, within 0.5 mm but for the sacrum markers (the acromion markers, on faces that blend the clavicle and the upper arm, had
-        // moved 8.3 mm with the stricter face rule alone).
+        // there, within 0.5 mm but for the sacrum markers (the acromion markers, on faces that
+        // blend the clavicle and the upper arm, had moved 8.3 mm with the stricter face rule).
         let model = BodyModel::shipped().unwrap();
         let rest = &model.v_template;
         let dense = model.weights.to_dense(rest.len());
@@ -369,10 +371,7 @@ mod tests {
                             .sum()
                     })
                     .collect();
-                let j = (0..NUM_JOINTS)
-                    .max_by(|a, b| w[*a].total_cmp(&w[*b]))
-                    .unwrap();
-                let back = on_surface(Vec3::from(p), j, rest, &model, &dense, m);
+                let back = on_surface(Vec3::from(p), dominant_joint(&w), rest, &model, &dense, m);
                 let (sp, n) = back.skin_point(rest);
                 let q = sp + n * back.offset_m;
                 let d = (q - Vec3::from(p)).norm() * 1000.0;
