@@ -86,6 +86,7 @@ fn objective(layout: Layout, free: Option<FreeChi>) -> Objective {
         refresh_always: false,
         free,
         placement: Some(0.5),
+        placement_scale_m: Some(0.02),
     }
 }
 

@@ -87,6 +87,11 @@ pub(crate) fn tuned(t: &cli::TuningArgs, mut o: FitOptions) -> anyhow::Result<Fi
     if let Some(v) = t.placement {
         o = o.with_placement(v).context("--placement")?;
     }
+    if let Some(v) = t.placement_scale {
+        o = o
+            .with_placement_scale_m(v / 1000.0)
+            .context("--placement-scale")?;
+    }
     if let Some(v) = t.refine {
         o = o.with_refine_iters(v);
     }

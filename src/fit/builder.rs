@@ -36,6 +36,8 @@ pub struct ObjectiveBuilder {
     pub robust_m: f32,
     /// Placement prior weight relative to the balanced marker weight, when estimated.
     pub placement_ratio: Option<f64>,
+    /// Scale of the placement prior's robust form (`None`: quadratic).
+    pub placement_scale_m: Option<f64>,
     /// Mean of the shape prior and the starts' shape (a subject's β, else zero).
     pub beta_mean: [f64; NUM_BETAS],
 }
@@ -80,6 +82,7 @@ impl ObjectiveBuilder {
             refresh_always: false,
             free: None,
             placement,
+            placement_scale_m: self.placement_scale_m,
             beta_mean: self.beta_mean,
         }
     }

@@ -1,8 +1,9 @@
 //! The priors: `λ_β ‖β‖²` always; `λ_z ‖z‖²` on a latent code; on the free χ of the refinement
 //! instead, the mean squared second difference over the slots (smoothness) and the mean squared
 //! distance to the prior fit's χ₀ (anchor); and the placement prior, the mean squared length of
-//! the marker displacements (m²), when the placement is estimated (`placement_prior`, plain
-//! values: both objective paths add it and its gradient outside the burn graph).
+//! the marker displacements (m²) or, with a scale, their mean Geman–McClure penalty, when the
+//! placement is estimated (`placement_prior`, plain values: both objective paths add it and its
+//! gradient outside the burn graph).
 
 use burn::tensor::{Device, Tensor, TensorData};
 
@@ -88,10 +89,66 @@ impl LossTerm for Priors {
     }
 }
 
-/// The placement prior of displacements `delta` (3 per marker, m) over `m` markers: its value,
-/// the mean squared displacement length, and the gradient of `w ×` it.
-pub(crate) fn placement_prior(delta: &[f64], m: usize, w: f64) -> (f64, Vec<f64>) {
+/// The placement prior of displacements `delta` (3 per marker, m) over `m` markers: its value and
+/// the gradient of `w ×` it. Without a scale the value is the mean squared displacement length;
+/// with a finite scale c (m) each marker's squared length s counts as the Geman–McClure c²s / (c² + s):
+/// the same near zero, bounded by c² far from it, so that a few markers far from the centre move
+/// there without the shape and the other markers taking a share of their move.
+pub(crate) fn placement_prior(
+    delta: &[f64],
+    m: usize,
+    w: f64,
+    scale_m: Option<f64>,
+) -> (f64, Vec<f64>) {
     let m = m.max(1) as f64;
-    let value = delta.iter().map(|x| x * x).sum::<f64>() / m;
-    (value, delta.iter().map(|x| w * 2.0 * x / m).collect())
+    let Some(c2) = scale_m.filter(|c| c.is_finite() && *c > 0.0).map(|c| c * c) else {
+        let value = delta.iter().map(|x| x * x).sum::<f64>() / m;
+        return (value, delta.iter().map(|x| w * 2.0 * x / m).collect());
+    };
+    let mut value = 0.0;
+    let mut grad = vec![0.0; delta.len()];
+    for (d, g) in delta.chunks(3).zip(grad.chunks_mut(3)) {
+        let s: f64 = d.iter().map(|x| x * x).sum();
+        value += c2 * s / (c2 + s);
+        // d/ds of c²s / (c² + s) = c⁴ / (c² + s)².
+        let ds = (c2 / (c2 + s)).powi(2);
+        for (x, gx) in d.iter().zip(g.iter_mut()) {
+            *gx = w * 2.0 * x * ds / m;
+        }
+    }
+    (value / m, grad)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::placement_prior;
+
+    #[test]
+    fn the_robust_placement_prior_is_the_gaussian_near_zero_and_bounded_far() {
+        let c = 0.02;
+        // Two markers: one 1 mm off, one 10 cm off.
+        let delta = [0.001, 0.0, 0.0, 0.0, 0.06, 0.08];
+        let (gauss, _) = placement_prior(&delta[..3], 1, 1.0, None);
+        let (robust, _) = placement_prior(&delta[..3], 1, 1.0, Some(c));
+        assert!((robust - gauss).abs() < 0.01 * gauss, "{robust} vs {gauss}");
+        let (far, _) = placement_prior(&delta[3..], 1, 1.0, Some(c));
+        assert!(far < c * c && far > 0.9 * c * c, "{far}");
+        assert_eq!(
+            placement_prior(&delta, 2, 1.0, Some(f64::INFINITY)),
+            placement_prior(&delta, 2, 1.0, None)
+        );
+        // The gradient (of w × the value) against central differences.
+        let w = 3.0;
+        let (_, g) = placement_prior(&delta, 2, w, Some(c));
+        for i in 0..delta.len() {
+            let h = 1e-7;
+            let (mut a, mut b) = (delta, delta);
+            a[i] += h;
+            b[i] -= h;
+            let fd = w * (placement_prior(&a, 2, 1.0, Some(c)).0
+                - placement_prior(&b, 2, 1.0, Some(c)).0)
+                / (2.0 * h);
+            assert!((fd - g[i]).abs() < 1e-6 * (1.0 + fd.abs()), "{i}: {fd} vs {}", g[i]);
+        }
+    }
 }

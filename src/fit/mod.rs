@@ -287,6 +287,7 @@ fn fit_matched(
         up,
         robust_m: opts.robust_m,
         placement_ratio: opts.placement.filter(|r| *r > 0.0),
+        placement_scale_m: opts.placement_scale_m,
         beta_mean: subject_beta.map_or([0.0; NUM_BETAS], |b| b.map(f64::from)),
     };
     let seconds_prepare = seconds_before + t_prep.elapsed().as_secs_f64();

@@ -95,6 +95,9 @@ pub struct Objective {
     /// Weight of the placement prior (the mean squared displacement, m²), when the layout has a
     /// placement block.
     pub placement: Option<f64>,
+    /// Scale (m) of the placement prior's robust form (`None`: quadratic; see
+    /// [`FitOptions::placement_scale_m`](crate::fit::FitOptions::placement_scale_m)).
+    pub placement_scale_m: Option<f64>,
     /// Mean of the shape prior ‖β − β̄‖² (a subject's shape, else zero).
     pub beta_mean: [f64; NUM_BETAS],
 }
@@ -341,7 +344,12 @@ impl Objective {
         let n_delta = v.placement().len();
         let prior = match self.placement {
             Some(w) if n_delta > 0 => {
-                let (value, g) = placement_prior(v.placement(), self.layout.placed_markers, w);
+                let (value, g) = placement_prior(
+                    v.placement(),
+                    self.layout.placed_markers,
+                    w,
+                    self.placement_scale_m,
+                );
                 terms.placement = value;
                 g
             }

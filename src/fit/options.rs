@@ -61,6 +61,14 @@ pub struct FitOptions {
     /// mean squared displacement (`None`: use the marker set as placed). Default
     /// [`FIT_PLACEMENT`]; it does nothing without markers.
     pub placement: Option<f64>,
+    /// Scale c (m) of a robust placement prior: each marker's squared displacement s counts as
+    /// c²s / (c² + s) (Geman–McClure), so a marker far from the set's placement costs little
+    /// more than c² and does not pull the shape and the other markers with it (`None` or
+    /// infinite: the Gaussian, the default). Where a few markers are far off a rule that fits the
+    /// rest it recovers them better (a simulated Plug-in Gait subject's five moved markers: 3.0
+    /// mm median, worst 7.0, at 20 mm against 4.6 / 10.1); on real trials, where every marker is
+    /// off the rule, it let them drift (`eval real` held-out markers 8.0 → 10.2 mm; README).
+    pub placement_scale_m: Option<f64>,
     /// Refinement after the prior fit: the most L-BFGS iterations on the markers (0: off); it stops
     /// earlier when the last [`REFINE_BLOCK`] iterations lowered the cost by less than
     /// `refine_tol` of it.
@@ -150,6 +158,7 @@ impl Default for FitOptions {
             prior_z: 2e-4,
             prior_beta: 2e-4,
             placement: Some(FIT_PLACEMENT),
+            placement_scale_m: None,
             refine_iters: 1000,
             refine_iters_scans: REFINE_ITERS_SCANS,
             refine_basis: 24,
@@ -205,6 +214,9 @@ impl FitOptions {
         non_negative("prior_beta", self.prior_beta)?;
         non_negative("refine_smooth", self.refine_smooth)?;
         non_negative("refine_anchor", self.refine_anchor)?;
+        if let Some(c) = self.placement_scale_m.filter(|c| c.is_nan() || *c <= 0.0) {
+            return bad("placement_scale_m", format!("{c}: must be positive"));
+        }
         if let Some(p) = self.placement {
             non_negative("placement", p)?;
         }
@@ -235,6 +247,21 @@ impl FitOptions {
     /// A negative or non-finite weight.
     pub fn with_prior_beta(mut self, w: f64) -> Result<Self, FitError> {
         self.prior_beta = non_negative("prior_beta", w)?;
+        Ok(self)
+    }
+
+    /// The robust placement prior's scale (m; infinite: the Gaussian).
+    ///
+    /// # Errors
+    /// A scale that is not positive.
+    pub fn with_placement_scale_m(mut self, c: f64) -> Result<Self, FitError> {
+        if c.is_nan() || c <= 0.0 {
+            return Err(FitError::Option {
+                option: "placement_scale_m",
+                message: format!("{c}: must be positive"),
+            });
+        }
+        self.placement_scale_m = Some(c);
         Ok(self)
     }
 
