@@ -181,6 +181,7 @@ fn a_bad_fit_option_names_its_flag() {
         (vec!["--frames", "1"], "--frames"),
         (vec!["--no-scans", "--no-markers"], "nothing to fit"),
         (vec!["--prior-z=-1"], "must be a finite non-negative number"),
+        (vec!["--placement-scale", "0"], "--placement-scale"),
     ] {
         bin()
             .arg("fit")
