@@ -64,6 +64,7 @@ fn bench_objective(c: &mut Criterion) {
         up: up_rotation(cap.calib.up),
         robust_m: opts.robust_m,
         placement_ratio: None,
+        placement_scale_m: None,
         beta_mean: [0.0; 8],
     };
     let a = initial_alignments(&data, cap.calib.up)[0];
