@@ -145,10 +145,14 @@ mod tests {
             let (mut a, mut b) = (delta, delta);
             a[i] += h;
             b[i] -= h;
-            let fd = w * (placement_prior(&a, 2, 1.0, Some(c)).0
-                - placement_prior(&b, 2, 1.0, Some(c)).0)
+            let fd = w
+                * (placement_prior(&a, 2, 1.0, Some(c)).0 - placement_prior(&b, 2, 1.0, Some(c)).0)
                 / (2.0 * h);
-            assert!((fd - g[i]).abs() < 1e-6 * (1.0 + fd.abs()), "{i}: {fd} vs {}", g[i]);
+            assert!(
+                (fd - g[i]).abs() < 1e-6 * (1.0 + fd.abs()),
+                "{i}: {fd} vs {}",
+                g[i]
+            );
         }
     }
 }
