@@ -6,7 +6,9 @@ use std::path::Path;
 use complete4d::body::BodyModel;
 use complete4d::body::markers::MarkerSet;
 use complete4d::body::surface::closest_point;
-use complete4d::fit::subject::{CALIBRATION_PASSES, CALIBRATION_PLACEMENT, calibrate_segment};
+use complete4d::fit::subject::{
+    CALIBRATION_PASSES, CALIBRATION_PLACEMENT, SubjectJob, calibrate, calibrate_segment,
+};
 use complete4d::fit::{FitOptions, SegmentFit, fit_segment};
 use complete4d::math::Vec3;
 use complete4d::synth::{MotionSource, RigToml, SynthBody, SynthJob, run_with_truth};
@@ -121,12 +123,13 @@ fn labels_that_map_to_nothing_give_an_error_naming_them() {
     assert!(!dir.path().join("out").join("cycle_01").exists());
 }
 
-/// Calibrates a simulated subject whose knee, ankle, shoulder and toe markers sit 25–45 mm from
-/// where `set` puts them and whose right knee marker is on an 80 mm wand, with `passes`
-/// calibration passes on its first gait cycle; per label: (from the rule, from the calibration)
-/// in mm, both against the truth under the fitted shape.
-fn calibrate_moved_subject(set: &str, passes: usize) -> Vec<(String, f32, f32)> {
-    let model = BodyModel::shipped().unwrap();
+/// A simulated capture (1.2 s) of a subject whose knee, ankle, shoulder and toe markers sit 25–45
+/// mm from where `set` puts them and whose right knee marker is on an 80 mm wand: (its folder's
+/// holder, the capture folder, the set's rule, the subject's true placement).
+fn moved_subject_capture(
+    set: &str,
+    model: &BodyModel,
+) -> (tempfile::TempDir, std::path::PathBuf, MarkerSet, MarkerSet) {
     let rule = MarkerSet::resolve(set, Path::new("."), model.num_vertices()).unwrap();
     let rest = &model.v_template;
     let mut truth = rule.clone();
@@ -163,6 +166,15 @@ fn calibrate_moved_subject(set: &str, passes: usize) -> Vec<(String, f32, f32)> 
         out: cap_dir.clone(),
     };
     run_with_truth(&job).unwrap();
+    (dir, cap_dir, rule, truth)
+}
+
+/// Calibrates the subject of [`moved_subject_capture`] with `passes` calibration passes on its
+/// first gait cycle; per label: (from the rule, from the calibration) in mm, both against the
+/// truth under the fitted shape.
+fn calibrate_moved_subject(set: &str, passes: usize) -> Vec<(String, f32, f32)> {
+    let model = BodyModel::shipped().unwrap();
+    let (_dir, cap_dir, rule, truth) = moved_subject_capture(set, &model);
     // The capture's calib names the truth set: calibrate from the rule set instead.
     let opts = FitOptions {
         marker_set: Some(set.into()),
@@ -236,6 +248,39 @@ fn calibration_recovers_markers_placed_off_the_rule() {
         cal < 0.4 * rule,
         "calibration did not recover the moved markers"
     );
+}
+
+#[test]
+fn a_subject_file_says_which_markers_the_calibration_moved() {
+    // The whole `subject` path (`calibrate`) on the simulated subject: the five markers placed off
+    // the rule are the five it moved most, the wand's (70 mm off the rule) the most of all.
+    let model = BodyModel::shipped().unwrap();
+    let (_dir, cap_dir, _, _) = moved_subject_capture("plugin_gait", &model);
+    let job = SubjectJob {
+        captures: vec![cap_dir],
+        segments: Vec::new(),
+        cycles: 1,
+        options: FitOptions {
+            marker_set: Some("plugin_gait".into()),
+            ..markers_only()
+        },
+        placement: CALIBRATION_PLACEMENT,
+        name: "moved".into(),
+        passes: CALIBRATION_PASSES,
+    };
+    let device = complete4d::backend::autodiff_device();
+    let (decoder, _) = complete4d::decoder::load::shipped(&device).unwrap();
+    let set = calibrate(&job, &decoder, &model, &mut Warnings::new()).unwrap();
+    let moved = &set.calibration.as_ref().unwrap().moved_mm;
+    assert_eq!(moved.len(), set.markers.len());
+    let mut order: Vec<(&String, &f64)> = moved.iter().collect();
+    order.sort_by(|a, b| b.1.total_cmp(a.1));
+    eprintln!("moved most: {:?}", &order[..7]);
+    assert_eq!(order[0].0, "RKNE");
+    assert!(*order[0].1 > 40.0, "{order:?}");
+    let mut top: Vec<&str> = order[..5].iter().map(|(l, _)| l.as_str()).collect();
+    top.sort();
+    assert_eq!(top, ["LKNE", "LSHO", "RANK", "RKNE", "RTOE"], "{order:?}");
 }
 
 #[test]

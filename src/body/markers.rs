@@ -86,6 +86,11 @@ pub struct CalibrationRecord {
     /// Labels of the captures that are not in the set (not mapped, not attached: see the log).
     #[serde(default)]
     pub not_used: Vec<String>,
+    /// Per label, how far the calibration moved the marker from where the set's rule (or the
+    /// attachment) put it, both under the subject's shape (mm): a misplaced marker or a wand
+    /// stands out. Files written before it: empty.
+    #[serde(default)]
+    pub moved_mm: std::collections::BTreeMap<String, f64>,
 }
 
 fn one_pass() -> usize {

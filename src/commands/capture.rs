@@ -313,5 +313,18 @@ pub fn subject(a: cli::SubjectArgs) -> anyhow::Result<()> {
         res.iter().sum::<f64>() / res.len().max(1) as f64,
         a.out.display()
     );
+    let mut moved: Vec<(&String, &f64)> = cal.map_or(Vec::new(), |c| c.moved_mm.iter().collect());
+    moved.sort_by(|a, b| b.1.total_cmp(a.1).then(a.0.cmp(b.0)));
+    if !moved.is_empty() {
+        let top: Vec<String> = moved
+            .iter()
+            .take(MOVED_SHOWN)
+            .map(|(l, d)| format!("{l} {d:.1} mm"))
+            .collect();
+        println!("  moved most from the set's placement: {}", top.join(", "));
+    }
     Ok(())
 }
+
+/// Labels named in `subject`'s summary of the markers the calibration moved most.
+const MOVED_SHOWN: usize = 5;

@@ -234,19 +234,54 @@ pub fn calibrate(
         return Err(Error::Usage("no segment to calibrate on".into()));
     }
     let mut set: Option<MarkerSet> = None;
+    // Each label's marker as the first pass placed it (set rule, dictionary or attachment).
+    let mut placed: BTreeMap<String, Marker> = BTreeMap::new();
     for _ in 0..job.passes.max(1) {
+        let first = set.is_none();
         opts.marker_set_given = set.take().map(Arc::new);
         let mut fits: Vec<(String, SegmentFit)> = Vec::new();
         for (path, cap, segments) in &work {
             for seg in segments {
                 let fit = fit_segment(cap, seg, &opts, decoder, model, warnings)?;
                 check_usable(&fit, path, seg)?;
+                if first {
+                    for m in fit.marker_set.iter().flat_map(|s| &s.markers) {
+                        placed.entry(m.label.clone()).or_insert_with(|| m.clone());
+                    }
+                }
                 fits.push((path.display().to_string(), fit));
             }
         }
         set = Some(combine(job, &opts, &fits, model));
     }
-    set.ok_or_else(|| Error::Usage("no segment to calibrate on".into()))
+    let mut set = set.ok_or_else(|| Error::Usage("no segment to calibrate on".into()))?;
+    let moved = moved_mm(&set, &placed, model);
+    if let Some(c) = set.calibration.as_mut() {
+        c.moved_mm = moved;
+    }
+    Ok(set)
+}
+
+/// Per label of `set`, the distance (mm, to 0.1) from where `placed` puts the marker to where
+/// `set` does, both on the rest mesh of `set`'s shape.
+fn moved_mm(
+    set: &MarkerSet,
+    placed: &BTreeMap<String, Marker>,
+    model: &BodyModel,
+) -> BTreeMap<String, f64> {
+    let (rest, _) = model.rest(&set.beta.unwrap_or([0.0; NUM_BETAS]));
+    let at = |m: &Marker| {
+        let (p, n) = m.skin_point(&rest);
+        p + n * m.offset_m
+    };
+    set.markers
+        .iter()
+        .filter_map(|m| {
+            let before = placed.get(&m.label)?;
+            let d = f64::from((at(m) - at(before)).norm()) * 1000.0;
+            Some((m.label.clone(), (d * 10.0).round() / 10.0))
+        })
+        .collect()
 }
 
 /// A calibration fit's error when it used fewer than [`MIN_MARKERS`] markers.
@@ -343,6 +378,7 @@ fn combine(
             .map(|(l, (s, c))| (l, (s / c as f64 * 10.0).round() / 10.0))
             .collect(),
         not_used,
+        moved_mm: BTreeMap::new(),
     });
     set
 }
