@@ -2,7 +2,7 @@
 //! estimated from one or more segments of the subject (the placement stage, unknown labels
 //! attached), and written as a marker set in the shipped format with the subject's shape
 //! (`beta`) and a `[calibration]` record (segments, placement prior, passes, residual per
-//! label). Later fits of the subject reuse it with `--marker-set` / `--subject`: its markers as
+//! label, and how far each marker moved from where the set's rule or the attachment put it). Later fits of the subject reuse it with `--marker-set` / `--subject`: its markers as
 //! placed, its β as the start and the mean of the shape prior.
 //!
 //! Several segments are combined by averaging: β over the segments, each label's calibrated rest
