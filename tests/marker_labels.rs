@@ -446,3 +446,51 @@ fn eval_real_runs_from_a_relative_work_folder_and_calibration_helps_held_out_mar
         "held-out markers: rule {rule} mm, calibrated {cal} mm"
     );
 }
+
+#[test]
+fn gait_cycles_are_cut_without_foot_labels() {
+    // A simulated walk (3.5 s, qualisys16) cut into gait cycles from its left ankle; with the
+    // ankle and toe markers renamed to labels no dictionary knows, the cycles come from the lowest
+    // marker instead: as many, of the same length within 0.1 s.
+    use complete4d::capture::marker_cycles::cycles_from_markers;
+    let dir = tempfile::tempdir().unwrap();
+    let cap_dir = dir.path().join("walk");
+    let job = SynthJob {
+        motion: MotionSource::parse("gen:speed=1.3").unwrap(),
+        body: SynthBody::Beta([0.0; 8]),
+        rig: RigToml::default(),
+        seed: 2,
+        duration_s: 3.5,
+        markers: true,
+        truth_meshes: false,
+        out: cap_dir.clone(),
+    };
+    run_with_truth(&job).unwrap();
+    let only_markers = CaptureOptions {
+        skip_scans: true,
+        ..Default::default()
+    };
+    let known = cycles_from_markers(&Capture::load(&cap_dir, &only_markers).unwrap()).unwrap();
+    let calib = cap_dir.join("calib.toml");
+    let text = std::fs::read_to_string(&calib).unwrap();
+    std::fs::write(
+        &calib,
+        format!(
+            "{text}label_map = {{ LANK = \"FOOT_L1\", RANK = \"FOOT_R1\", LTOE = \"FOOT_L2\", RTOE = \"FOOT_R2\" }}\n"
+        ),
+    )
+    .unwrap();
+    let cap = Capture::load(&cap_dir, &only_markers).unwrap();
+    let labels = &cap.markers.as_ref().unwrap().labels;
+    assert!(labels.iter().any(|l| l == "FOOT_L1") && !labels.iter().any(|l| l == "LANK"));
+    let renamed = cycles_from_markers(&cap).unwrap();
+    let len = |c: &[complete4d::capture::Segment]| -> Vec<f64> {
+        c.iter().map(|s| s.end_s - s.start_s).collect()
+    };
+    eprintln!("cycles: {:?} → {:?}", len(&known), len(&renamed));
+    assert!(!known.is_empty());
+    assert_eq!(known.len(), renamed.len());
+    for (a, b) in len(&known).iter().zip(len(&renamed)) {
+        assert!((a - b).abs() < 0.1, "{a} vs {b}");
+    }
+}

@@ -1,12 +1,14 @@
 //! Gait cycles cut from the markers alone, for calibration and evaluation: between consecutive
 //! stance onsets of the left foot (the first left heel, ankle or metatarsal label the landmark
 //! dictionary knows, else Biogesta's `CG`/`PG`: its horizontal speed falls under 0.3 m/s after
-//! exceeding 0.8 m/s), 0.6–2 s apart.
+//! exceeding 0.8 m/s), 0.6–2 s apart. A set with no such label (foot clusters, custom names) is
+//! cut at the stance onsets of its lowest marker, a foot marker of either side, said in the log.
 
 use crate::body::labels::lookup;
 use crate::body::landmarks::Side;
-use crate::capture::{Capture, Segment};
+use crate::capture::{Capture, MarkerTracks, Segment};
 use crate::error::{CaptureError, Error};
+use crate::math::Vec3;
 
 /// The left foot's marker column to cut gait cycles with: a left heel, ankle, fifth or second
 /// metatarsal label (dictionary), else Biogesta's `CG`/`PG`.
@@ -24,6 +26,21 @@ fn left_foot_marker(labels: &[String]) -> Option<usize> {
         .find_map(|l| labels.iter().position(|x| x == l))
 }
 
+/// The marker lowest on average along `up` among those observed in at least half the frames: on
+/// a walking subject, a foot marker.
+fn lowest_marker(m: &MarkerTracks, up: Vec3) -> Option<usize> {
+    let n = m.data.num_frames;
+    (0..m.labels.len())
+        .filter_map(|j| {
+            let z: Vec<f64> = (0..n)
+                .filter_map(|f| m.position(f, j).map(|p| f64::from(Vec3::from(p).dot(&up))))
+                .collect();
+            (z.len() * 2 >= n && !z.is_empty()).then(|| (j, z.iter().sum::<f64>() / z.len() as f64))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(j, _)| j)
+}
+
 /// Cuts the left-foot gait cycles from the markers: between consecutive stance onsets 0.6–2 s
 /// apart, in time order.
 ///
@@ -34,13 +51,24 @@ pub fn cycles_from_markers(cap: &Capture) -> Result<Vec<Segment>, Error> {
         .markers
         .as_ref()
         .ok_or_else(|| CaptureError::format(&cap.root, "", "no markers"))?;
-    let j = left_foot_marker(&m.labels).ok_or_else(|| {
-        CaptureError::format(
-            &cap.root,
-            "",
-            "no left foot marker (heel, ankle or metatarsal label) to cut gait cycles",
-        )
-    })?;
+    let j = match left_foot_marker(&m.labels) {
+        Some(j) => j,
+        None => {
+            let j = lowest_marker(m, cap.calib.up).ok_or_else(|| {
+                CaptureError::format(
+                    &cap.root,
+                    "",
+                    "no left foot marker (heel, ankle or metatarsal label) to cut gait cycles, and no marker observed in half the frames",
+                )
+            })?;
+            tracing::warn!(
+                "{}: no left heel, ankle or metatarsal label; gait cycles cut at the stance onsets of the lowest marker, {}",
+                cap.root.display(),
+                m.labels[j]
+            );
+            j
+        }
+    };
     let n = m.data.num_frames;
     let dt = 1.0 / m.data.rate_hz;
     let half = ((0.04 / dt).round() as usize).max(1);
@@ -78,8 +106,15 @@ pub fn cycles_from_markers(cap: &Capture) -> Result<Vec<Segment>, Error> {
             &cap.root,
             "",
             format!(
-                "no two left-foot stance onsets 0.6-2 s apart (found {})",
-                onsets.len()
+                "no two stance onsets of {} 0.6-2 s apart (found {}{})",
+                m.labels[j],
+                onsets.len(),
+                if onsets.is_empty() {
+                    String::new()
+                } else {
+                    let at: Vec<String> = onsets.iter().map(|t| format!("{t:.2}")).collect();
+                    format!(" at {} s", at.join(", "))
+                }
             ),
         )
         .into());
