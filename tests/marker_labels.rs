@@ -494,3 +494,40 @@ fn gait_cycles_are_cut_without_foot_labels() {
         assert!((a - b).abs() < 0.1, "{a} vs {b}");
     }
 }
+
+#[test]
+fn slow_gait_cycles_are_cut_from_the_markers() {
+    // A simulated 0.4 m/s walk: cycles of 2.3 s (over the 2 s the cutter once stopped at), all
+    // found, each within 0.05 s of the simulation's own cycle.
+    use complete4d::capture::marker_cycles::cycles_from_markers;
+    let dir = tempfile::tempdir().unwrap();
+    let cap_dir = dir.path().join("slow");
+    let job = SynthJob {
+        motion: MotionSource::parse("gen:speed=0.4").unwrap(),
+        body: SynthBody::Beta([0.0; 8]),
+        rig: RigToml::default(),
+        seed: 2,
+        duration_s: 7.0,
+        markers: true,
+        truth_meshes: false,
+        out: cap_dir.clone(),
+    };
+    run_with_truth(&job).unwrap();
+    let cap = Capture::load(
+        &cap_dir,
+        &CaptureOptions {
+            skip_scans: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let cut = cycles_from_markers(&cap).unwrap();
+    let truth: Vec<f64> = cap.segments.iter().map(|s| s.end_s - s.start_s).collect();
+    let got: Vec<f64> = cut.iter().map(|s| s.end_s - s.start_s).collect();
+    eprintln!("simulated cycles {truth:?}, cut {got:?}");
+    assert!(truth.iter().all(|d| *d > 2.0), "{truth:?}");
+    assert!(cut.len() + 1 >= truth.len(), "{got:?} vs {truth:?}");
+    for d in &got {
+        assert!((d - truth[0]).abs() < 0.05, "{got:?} vs {truth:?}");
+    }
+}

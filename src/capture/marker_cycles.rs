@@ -1,7 +1,8 @@
 //! Gait cycles cut from the markers alone, for calibration and evaluation: between consecutive
 //! stance onsets of the left foot (the first left heel, ankle or metatarsal label the landmark
 //! dictionary knows, else Biogesta's `CG`/`PG`: its horizontal speed falls under 0.3 m/s after
-//! exceeding 0.8 m/s), 0.6–2 s apart. A set with no such label (foot clusters, custom names) is
+//! exceeding 0.8 m/s), [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`] apart and at most [`MERGED_RATIO`] times
+//! the trial's median cycle (longer is two cycles with an onset missed). A set with no such label (foot clusters, custom names) is
 //! cut at the stance onsets of its lowest marker, a foot marker of either side, said in the log.
 
 use crate::body::labels::lookup;
@@ -9,6 +10,16 @@ use crate::body::landmarks::Side;
 use crate::capture::{Capture, MarkerTracks, Segment};
 use crate::error::{CaptureError, Error};
 use crate::math::Vec3;
+
+/// Shortest gait cycle cut (s).
+pub const MIN_CYCLE_S: f64 = 0.6;
+/// Longest gait cycle cut (s): below the longest segment χ encodes
+/// ([`crate::motion::chi::MAX_DURATION_S`], 3 s), so slow gait (2.3 s cycles of a simulated 0.4 m/s
+/// walk fit to 2.3 mm marker residual) is kept.
+pub const MAX_CYCLE_S: f64 = 2.9;
+/// A cycle longer than this many times the trial's median cycle is taken for two with an onset
+/// missed, and skipped (a 1.1 s walker's merged pair is 2.2 s, inside [`MAX_CYCLE_S`]).
+pub const MERGED_RATIO: f64 = 1.6;
 
 /// The left foot's marker column to cut gait cycles with: a left heel, ankle, fifth or second
 /// metatarsal label (dictionary), else Biogesta's `CG`/`PG`.
@@ -41,11 +52,29 @@ fn lowest_marker(m: &MarkerTracks, up: Vec3) -> Option<usize> {
         .map(|(j, _)| j)
 }
 
-/// Cuts the left-foot gait cycles from the markers: between consecutive stance onsets 0.6–2 s
-/// apart, in time order.
+/// The cycles between consecutive `onsets` (s, in time order) [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`]
+/// long: (those at most [`MERGED_RATIO`] times their median, the longer ones, the median).
+fn select_cycles(onsets: &[f64]) -> (Vec<(f64, f64)>, Vec<(f64, f64)>, f64) {
+    let spans: Vec<(f64, f64)> = onsets
+        .windows(2)
+        .map(|w| (w[0], w[1]))
+        .filter(|(a, b)| (MIN_CYCLE_S..MAX_CYCLE_S).contains(&(b - a)))
+        .collect();
+    let mut lengths: Vec<f64> = spans.iter().map(|(a, b)| b - a).collect();
+    lengths.sort_by(f64::total_cmp);
+    let median = lengths.get(lengths.len() / 2).copied().unwrap_or(0.0);
+    let (kept, merged) = spans
+        .into_iter()
+        .partition(|(a, b)| b - a <= MERGED_RATIO * median);
+    (kept, merged, median)
+}
+
+/// Cuts the left-foot gait cycles from the markers: between consecutive stance onsets
+/// [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`] apart and at most [`MERGED_RATIO`] times the median cycle, in
+/// time order.
 ///
 /// # Errors
-/// No left foot marker, or no two stance onsets 0.6–2 s apart.
+/// No foot marker, or no two stance onsets [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`] apart.
 pub fn cycles_from_markers(cap: &Capture) -> Result<Vec<Segment>, Error> {
     let m = cap
         .markers
@@ -92,12 +121,24 @@ pub fn cycles_from_markers(cap: &Capture) -> Result<Vec<Segment>, Error> {
             _ => {}
         }
     }
-    let cycles: Vec<Segment> = onsets
-        .windows(2)
-        .filter(|w| (0.6..2.0).contains(&(w[1] - w[0])))
+    let (kept, merged, median) = select_cycles(&onsets);
+    if !merged.is_empty() {
+        let at: Vec<String> = merged
+            .iter()
+            .map(|(a, b)| format!("{a:.2}-{b:.2} s"))
+            .collect();
+        tracing::warn!(
+            "{}: skipped as two gait cycles with a stance onset of {} missed (over {MERGED_RATIO} times the median cycle, {median:.2} s): {}",
+            cap.root.display(),
+            m.labels[j],
+            at.join(", ")
+        );
+    }
+    let cycles: Vec<Segment> = kept
+        .iter()
         .enumerate()
-        .map(|(i, w)| {
-            Segment::new(format!("cycle{}", i + 1), w[0], w[1])
+        .map(|(i, (a, b))| {
+            Segment::new(format!("cycle{}", i + 1), *a, *b)
                 .map_err(|e| CaptureError::format(&cap.root, "gait cycle", e).into())
         })
         .collect::<Result<_, Error>>()?;
@@ -106,7 +147,7 @@ pub fn cycles_from_markers(cap: &Capture) -> Result<Vec<Segment>, Error> {
             &cap.root,
             "",
             format!(
-                "no two stance onsets of {} 0.6-2 s apart (found {}{})",
+                "no two stance onsets of {} {MIN_CYCLE_S}-{MAX_CYCLE_S} s apart (found {}{})",
                 m.labels[j],
                 onsets.len(),
                 if onsets.is_empty() {
@@ -128,4 +169,22 @@ pub fn cycles_from_markers(cap: &Capture) -> Result<Vec<Segment>, Error> {
 /// As [`cycles_from_markers`].
 pub fn cycle_from_markers(cap: &Capture) -> Result<Segment, Error> {
     Ok(cycles_from_markers(cap)?.remove(0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::select_cycles;
+
+    #[test]
+    fn a_missed_onset_is_skipped_and_slow_cycles_are_kept() {
+        // A 1.1 s walker with the onset at 3.3 s missed: the 2.2 s span is two cycles.
+        let (kept, merged, median) = select_cycles(&[0.0, 1.1, 2.2, 4.4, 5.5]);
+        assert_eq!(kept, vec![(0.0, 1.1), (1.1, 2.2), (4.4, 5.5)]);
+        assert_eq!(merged, vec![(2.2, 4.4)]);
+        assert!((median - 1.1).abs() < 1e-9);
+        // Slow gait: 2.5 s cycles are cycles; a 3.2 s span and a 0.3 s one are none.
+        let (kept, merged, _) = select_cycles(&[0.0, 2.5, 5.0, 8.2, 8.5]);
+        assert_eq!(kept, vec![(0.0, 2.5), (2.5, 5.0)]);
+        assert!(merged.is_empty());
+    }
 }
