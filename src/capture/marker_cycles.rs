@@ -52,9 +52,20 @@ fn lowest_marker(m: &MarkerTracks, up: Vec3) -> Option<usize> {
         .map(|(j, _)| j)
 }
 
-/// The cycles between consecutive `onsets` (s, in time order) [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`]
-/// long: (those at most [`MERGED_RATIO`] times their median, the longer ones, the median).
-fn select_cycles(onsets: &[f64]) -> (Vec<(f64, f64)>, Vec<(f64, f64)>, f64) {
+/// The spans between consecutive stance onsets [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`] long, sorted into
+/// cycles and merged pairs ([`select_cycles`]).
+#[derive(Debug)]
+struct CycleSelection {
+    /// (start, end) of the cycles kept (s).
+    kept: Vec<(f64, f64)>,
+    /// Spans over [`MERGED_RATIO`] times the median: two cycles with an onset missed.
+    merged: Vec<(f64, f64)>,
+    /// Median length of the spans (s; 0 when none).
+    median_s: f64,
+}
+
+/// The cycles between consecutive `onsets` (s, in time order).
+fn select_cycles(onsets: &[f64]) -> CycleSelection {
     let spans: Vec<(f64, f64)> = onsets
         .windows(2)
         .map(|w| (w[0], w[1]))
@@ -66,7 +77,11 @@ fn select_cycles(onsets: &[f64]) -> (Vec<(f64, f64)>, Vec<(f64, f64)>, f64) {
     let (kept, merged) = spans
         .into_iter()
         .partition(|(a, b)| b - a <= MERGED_RATIO * median);
-    (kept, merged, median)
+    CycleSelection {
+        kept,
+        merged,
+        median_s: median,
+    }
 }
 
 /// Cuts the left-foot gait cycles from the markers: between consecutive stance onsets
@@ -121,7 +136,11 @@ pub fn cycles_from_markers(cap: &Capture) -> Result<Vec<Segment>, Error> {
             _ => {}
         }
     }
-    let (kept, merged, median) = select_cycles(&onsets);
+    let CycleSelection {
+        kept,
+        merged,
+        median_s: median,
+    } = select_cycles(&onsets);
     if !merged.is_empty() {
         let at: Vec<String> = merged
             .iter()
@@ -178,13 +197,13 @@ mod tests {
     #[test]
     fn a_missed_onset_is_skipped_and_slow_cycles_are_kept() {
         // A 1.1 s walker with the onset at 3.3 s missed: the 2.2 s span is two cycles.
-        let (kept, merged, median) = select_cycles(&[0.0, 1.1, 2.2, 4.4, 5.5]);
-        assert_eq!(kept, vec![(0.0, 1.1), (1.1, 2.2), (4.4, 5.5)]);
-        assert_eq!(merged, vec![(2.2, 4.4)]);
-        assert!((median - 1.1).abs() < 1e-9);
+        let c = select_cycles(&[0.0, 1.1, 2.2, 4.4, 5.5]);
+        assert_eq!(c.kept, vec![(0.0, 1.1), (1.1, 2.2), (4.4, 5.5)]);
+        assert_eq!(c.merged, vec![(2.2, 4.4)]);
+        assert!((c.median_s - 1.1).abs() < 1e-9);
         // Slow gait: 2.5 s cycles are cycles; a 3.2 s span and a 0.3 s one are none.
-        let (kept, merged, _) = select_cycles(&[0.0, 2.5, 5.0, 8.2, 8.5]);
-        assert_eq!(kept, vec![(0.0, 2.5), (2.5, 5.0)]);
-        assert!(merged.is_empty());
+        let c = select_cycles(&[0.0, 2.5, 5.0, 8.2, 8.5]);
+        assert_eq!(c.kept, vec![(0.0, 2.5), (2.5, 5.0)]);
+        assert!(c.merged.is_empty());
     }
 }
