@@ -6,6 +6,7 @@ use std::path::Path;
 use complete4d::body::BodyModel;
 use complete4d::body::markers::MarkerSet;
 use complete4d::body::surface::closest_point;
+use complete4d::capture::marker_cycles::cycles_from_markers;
 use complete4d::fit::subject::{
     CALIBRATION_PASSES, CALIBRATION_PLACEMENT, SubjectJob, calibrate, calibrate_segment,
 };
@@ -447,30 +448,40 @@ fn eval_real_runs_from_a_relative_work_folder_and_calibration_helps_held_out_mar
     );
 }
 
-#[test]
-fn gait_cycles_are_cut_without_foot_labels() {
-    // A simulated walk (3.5 s, qualisys16) cut into gait cycles from its left ankle; with the
-    // ankle and toe markers renamed to labels no dictionary knows, the cycles come from the lowest
-    // marker instead: as many, of the same length within 0.1 s.
-    use complete4d::capture::marker_cycles::cycles_from_markers;
-    let dir = tempfile::tempdir().unwrap();
-    let cap_dir = dir.path().join("walk");
+/// A simulated walk (`motion`, `duration_s`, the default rig: qualisys16) in `dir`: its folder.
+fn simulated_walk(dir: &Path, motion: &str, duration_s: f64) -> std::path::PathBuf {
+    let cap_dir = dir.join("walk");
     let job = SynthJob {
-        motion: MotionSource::parse("gen:speed=1.3").unwrap(),
+        motion: MotionSource::parse(motion).unwrap(),
         body: SynthBody::Beta([0.0; 8]),
         rig: RigToml::default(),
         seed: 2,
-        duration_s: 3.5,
+        duration_s,
         markers: true,
         truth_meshes: false,
         out: cap_dir.clone(),
     };
     run_with_truth(&job).unwrap();
+    cap_dir
+}
+
+/// A capture folder loaded without its scans.
+fn markers_of(cap_dir: &Path) -> Capture {
     let only_markers = CaptureOptions {
         skip_scans: true,
         ..Default::default()
     };
-    let known = cycles_from_markers(&Capture::load(&cap_dir, &only_markers).unwrap()).unwrap();
+    Capture::load(cap_dir, &only_markers).unwrap()
+}
+
+#[test]
+fn gait_cycles_are_cut_without_foot_labels() {
+    // A simulated walk (3.5 s, qualisys16) cut into gait cycles from its left ankle; with the
+    // ankle and toe markers renamed to labels no dictionary knows, the cycles come from the lowest
+    // marker instead: as many, of the same length within 0.1 s.
+    let dir = tempfile::tempdir().unwrap();
+    let cap_dir = simulated_walk(dir.path(), "gen:speed=1.3", 3.5);
+    let known = cycles_from_markers(&markers_of(&cap_dir)).unwrap();
     let calib = cap_dir.join("calib.toml");
     let text = std::fs::read_to_string(&calib).unwrap();
     std::fs::write(
@@ -480,7 +491,7 @@ fn gait_cycles_are_cut_without_foot_labels() {
         ),
     )
     .unwrap();
-    let cap = Capture::load(&cap_dir, &only_markers).unwrap();
+    let cap = markers_of(&cap_dir);
     let labels = &cap.markers.as_ref().unwrap().labels;
     assert!(labels.iter().any(|l| l == "FOOT_L1") && !labels.iter().any(|l| l == "LANK"));
     let renamed = cycles_from_markers(&cap).unwrap();
@@ -497,30 +508,11 @@ fn gait_cycles_are_cut_without_foot_labels() {
 
 #[test]
 fn slow_gait_cycles_are_cut_from_the_markers() {
-    // A simulated 0.4 m/s walk: cycles of 2.3 s (over the 2 s the cutter once stopped at), all
+    // A simulated 0.4 m/s walk: cycles over 2 s (2.13 s; the cutter once stopped at 2 s), all
     // found, each within 0.05 s of the simulation's own cycle.
-    use complete4d::capture::marker_cycles::cycles_from_markers;
     let dir = tempfile::tempdir().unwrap();
-    let cap_dir = dir.path().join("slow");
-    let job = SynthJob {
-        motion: MotionSource::parse("gen:speed=0.4").unwrap(),
-        body: SynthBody::Beta([0.0; 8]),
-        rig: RigToml::default(),
-        seed: 2,
-        duration_s: 7.0,
-        markers: true,
-        truth_meshes: false,
-        out: cap_dir.clone(),
-    };
-    run_with_truth(&job).unwrap();
-    let cap = Capture::load(
-        &cap_dir,
-        &CaptureOptions {
-            skip_scans: true,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let cap_dir = simulated_walk(dir.path(), "gen:speed=0.4", 7.0);
+    let cap = markers_of(&cap_dir);
     let cut = cycles_from_markers(&cap).unwrap();
     let truth: Vec<f64> = cap.segments.iter().map(|s| s.end_s - s.start_s).collect();
     let got: Vec<f64> = cut.iter().map(|s| s.end_s - s.start_s).collect();

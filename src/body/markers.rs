@@ -47,6 +47,12 @@ impl Marker {
         };
         (p, n)
     }
+
+    /// The marker's point on a mesh (`rest`): its skin point moved `offset_m` along the normal.
+    pub fn rest_position(&self, rest: &[[f32; 3]]) -> Vec3 {
+        let (p, n) = self.skin_point(rest);
+        p + n * self.offset_m
+    }
 }
 
 /// A named marker set.
@@ -255,8 +261,7 @@ impl MarkerSet {
         self.markers
             .iter()
             .map(|m| {
-                let (p, n) = m.skin_point(rest);
-                let q = p + n * m.offset_m;
+                let q = m.rest_position(rest);
                 [q.x, q.y, q.z]
             })
             .collect()

@@ -2,8 +2,9 @@
 //! stance onsets of the left foot (the first left heel, ankle or metatarsal label the landmark
 //! dictionary knows, else Biogesta's `CG`/`PG`: its horizontal speed falls under 0.3 m/s after
 //! exceeding 0.8 m/s), [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`] apart and at most [`MERGED_RATIO`] times
-//! the trial's median cycle (longer is two cycles with an onset missed). A set with no such label (foot clusters, custom names) is
-//! cut at the stance onsets of its lowest marker, a foot marker of either side, said in the log.
+//! the trial's median cycle (longer is two cycles with an onset missed). A set with no such label
+//! (foot clusters, custom names) is cut at the stance onsets of its lowest marker, a foot marker
+//! of either side, said in the log.
 
 use crate::body::labels::lookup;
 use crate::body::landmarks::Side;
@@ -14,8 +15,8 @@ use crate::math::Vec3;
 /// Shortest gait cycle cut (s).
 pub const MIN_CYCLE_S: f64 = 0.6;
 /// Longest gait cycle cut (s): below the longest segment χ encodes
-/// ([`crate::motion::chi::MAX_DURATION_S`], 3 s), so slow gait (2.3 s cycles of a simulated 0.4 m/s
-/// walk fit to 2.3 mm marker residual) is kept.
+/// ([`crate::motion::chi::MAX_DURATION_S`], 3 s), so slow gait (2.3 s cycles of a simulated
+/// 0.4 m/s walk fit to 2.3 mm marker residual) is kept.
 pub const MAX_CYCLE_S: f64 = 2.9;
 /// A cycle longer than this many times the trial's median cycle is taken for two with an onset
 /// missed, and skipped (a 1.1 s walker's merged pair is 2.2 s, inside [`MAX_CYCLE_S`]).

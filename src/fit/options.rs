@@ -172,6 +172,18 @@ impl Default for FitOptions {
     }
 }
 
+/// A robust placement scale: positive (infinite allowed: the Gaussian).
+fn positive_scale(c: f64) -> Result<f64, FitError> {
+    if c > 0.0 {
+        Ok(c)
+    } else {
+        Err(FitError::Option {
+            option: "placement_scale_m",
+            message: format!("{c}: must be positive"),
+        })
+    }
+}
+
 fn non_negative(what: &'static str, v: f64) -> Result<f64, FitError> {
     if v.is_finite() && v >= 0.0 {
         Ok(v)
@@ -214,8 +226,8 @@ impl FitOptions {
         non_negative("prior_beta", self.prior_beta)?;
         non_negative("refine_smooth", self.refine_smooth)?;
         non_negative("refine_anchor", self.refine_anchor)?;
-        if let Some(c) = self.placement_scale_m.filter(|c| c.is_nan() || *c <= 0.0) {
-            return bad("placement_scale_m", format!("{c}: must be positive"));
+        if let Some(c) = self.placement_scale_m {
+            positive_scale(c)?;
         }
         if let Some(p) = self.placement {
             non_negative("placement", p)?;
@@ -255,13 +267,7 @@ impl FitOptions {
     /// # Errors
     /// A scale that is not positive.
     pub fn with_placement_scale_m(mut self, c: f64) -> Result<Self, FitError> {
-        if c.is_nan() || c <= 0.0 {
-            return Err(FitError::Option {
-                option: "placement_scale_m",
-                message: format!("{c}: must be positive"),
-            });
-        }
-        self.placement_scale_m = Some(c);
+        self.placement_scale_m = Some(positive_scale(c)?);
         Ok(self)
     }
 

@@ -2,8 +2,9 @@
 //! estimated from one or more segments of the subject (the placement stage, unknown labels
 //! attached), and written as a marker set in the shipped format with the subject's shape
 //! (`beta`) and a `[calibration]` record (segments, placement prior, passes, residual per
-//! label, and how far each marker moved from where the set's rule or the attachment put it). Later fits of the subject reuse it with `--marker-set` / `--subject`: its markers as
-//! placed, its β as the start and the mean of the shape prior.
+//! label, and how far each marker moved from where the set's rule or the attachment put it).
+//! Later fits of the subject reuse it with `--marker-set` / `--subject`: its markers as placed,
+//! its β as the start and the mean of the shape prior.
 //!
 //! Several segments are combined by averaging: β over the segments, each label's calibrated rest
 //! position over the segments that used it, put back on the mean shape's surface. The whole is
@@ -270,15 +271,12 @@ fn moved_mm(
     model: &BodyModel,
 ) -> BTreeMap<String, f64> {
     let (rest, _) = model.rest(&set.beta.unwrap_or([0.0; NUM_BETAS]));
-    let at = |m: &Marker| {
-        let (p, n) = m.skin_point(&rest);
-        p + n * m.offset_m
-    };
     set.markers
         .iter()
         .filter_map(|m| {
             let before = placed.get(&m.label)?;
-            let d = f64::from((at(m) - at(before)).norm()) * 1000.0;
+            let d =
+                f64::from((m.rest_position(&rest) - before.rest_position(&rest)).norm()) * 1000.0;
             Some((m.label.clone(), (d * 10.0).round() / 10.0))
         })
         .collect()
@@ -408,9 +406,7 @@ mod tests {
                     })
                     .collect();
                 let back = on_surface(Vec3::from(p), dominant_joint(&w), rest, &model, &dense, m);
-                let (sp, n) = back.skin_point(rest);
-                let q = sp + n * back.offset_m;
-                let d = (q - Vec3::from(p)).norm() * 1000.0;
+                let d = (back.rest_position(rest) - Vec3::from(p)).norm() * 1000.0;
                 // Up to 2.3 mm where the surface under a marker off the skin is hollow (sacrum).
                 assert!(d < 3.0, "{name} {}: moved {d:.1} mm", m.label);
             }
