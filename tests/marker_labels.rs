@@ -523,3 +523,155 @@ fn slow_gait_cycles_are_cut_from_the_markers() {
         assert!((d - truth[0]).abs() < 0.05, "{got:?} vs {truth:?}");
     }
 }
+
+/// A plates-only marker set (CAST-style): a pelvis plate (PV1–4) on the sacrum, a thigh plate
+/// (TH1–4) anterolateral at mid-thigh, a shank plate (SK1–4) anterolateral at mid-shank and a
+/// foot triad (FT1–3) on the instep, each marker on the surface point nearest its corner of the
+/// plate and 20–35 mm off the skin: 26 markers whose labels no set or dictionary maps.
+fn plate_set(model: &BodyModel) -> MarkerSet {
+    use complete4d::body::markers::Marker;
+    use complete4d::body::model::joint_index;
+    use complete4d::body::surface::ray_hit;
+    let j = |n: &str| Vec3::from(model.j_template[joint_index(n).unwrap()]);
+    let pelvis = j("pelvis");
+    let mut markers = Vec::new();
+    let mut plate =
+        |label: &str, centre: Vec3, u: Vec3, v: Vec3, corners: &[(f32, f32)], h: f32| {
+            for (i, (a, b)) in corners.iter().enumerate() {
+                let p = centre + u * *a + v * *b;
+                let s = closest_point(&model.v_template, &model.faces, &p, |_| true).unwrap();
+                markers.push(Marker {
+                    label: format!("{label}{}", i + 1),
+                    landmark: format!("{label} plate"),
+                    vertices: s.vertices,
+                    weights: s.weights,
+                    offset_m: h,
+                });
+            }
+        };
+    let square = [(-0.03, -0.03), (-0.03, 0.03), (0.03, 0.03), (0.03, -0.03)];
+    let back = ray_hit(&model.v_template, &model.faces, &pelvis, &Vec3::y()).unwrap();
+    plate("PV", back.point, Vec3::x(), Vec3::z(), &square, 0.03);
+    for (side, name) in [("L", "left"), ("R", "right")] {
+        let (hip, knee, ankle, foot) = (
+            j(&format!("{name}_hip")),
+            j(&format!("{name}_knee")),
+            j(&format!("{name}_ankle")),
+            j(&format!("{name}_foot")),
+        );
+        let out = Vec3::x() * (hip.x - pelvis.x).signum();
+        // Lateral turned 30° to the front (−Y), across the limb's axis.
+        let front = (out * 0.866 - Vec3::y() * 0.5).normalize();
+        for (seg, a, b, t, h) in [
+            ("TH", hip, knee, 0.55, 0.035),
+            ("SK", knee, ankle, 0.45, 0.03),
+        ] {
+            let axis = (b - a).normalize();
+            let dir = (front - axis * front.dot(&axis)).normalize();
+            let s = ray_hit(&model.v_template, &model.faces, &(a + (b - a) * t), &dir).unwrap();
+            plate(
+                &format!("{side}{seg}"),
+                s.point,
+                axis,
+                axis.cross(&dir),
+                &square,
+                h,
+            );
+        }
+        let axis = (foot - ankle).normalize();
+        let up = (Vec3::z() - axis * axis.z).normalize();
+        let s = ray_hit(
+            &model.v_template,
+            &model.faces,
+            &(ankle + (foot - ankle) * 0.4),
+            &up,
+        )
+        .unwrap();
+        let triad = [(-0.025, -0.015), (-0.025, 0.015), (0.025, 0.0)];
+        plate(
+            &format!("{side}FT"),
+            s.point,
+            axis,
+            axis.cross(&up),
+            &triad,
+            0.02,
+        );
+    }
+    MarkerSet::new("plates", "a plates-only protocol", markers)
+}
+
+#[test]
+fn a_plates_only_trial_is_fitted_with_every_plate_marker_attached() {
+    // A simulated walk (1.2 s) with only the plates of `plate_set` and no marker set named: no
+    // label is known, the first fit places each plate marker on its segment and every one of
+    // them is then attached to the body on its own.
+    let model = BodyModel::shipped().unwrap();
+    let truth = plate_set(&model);
+    let dir = tempfile::tempdir().unwrap();
+    let set_path = dir.path().join("plates.toml");
+    std::fs::write(&set_path, truth.to_toml("plates").unwrap()).unwrap();
+    let mut rig = RigToml::default();
+    rig.mocap.marker_set = set_path.display().to_string();
+    let cap_dir = dir.path().join("cap");
+    let job = SynthJob {
+        motion: MotionSource::parse("gen:speed=1.2").unwrap(),
+        body: SynthBody::Beta([0.3, -0.2, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        rig,
+        seed: 3,
+        duration_s: 1.2,
+        markers: true,
+        truth_meshes: false,
+        out: cap_dir.clone(),
+    };
+    let (_, _, sim) = run_with_truth(&job).unwrap();
+    let known = fit_first(&cap_dir, &markers_only()).unwrap();
+    let v_known =
+        complete4d::eval::completion::errors_vs_truth(&known, &known.render(&model), &sim).0;
+    let calib = cap_dir.join("calib.toml");
+    let text = std::fs::read_to_string(&calib).unwrap();
+    let unnamed: Vec<&str> = text
+        .lines()
+        .filter(|l| !l.starts_with("marker_set"))
+        .collect();
+    std::fs::write(&calib, unnamed.join("\n")).unwrap();
+    let fit = fit_first(&cap_dir, &markers_only()).unwrap();
+    let set = fit.marker_set.as_ref().unwrap();
+    let labels: Vec<&str> = truth.markers.iter().map(|m| m.label.as_str()).collect();
+    let mut d: Vec<f32> = Vec::new();
+    let (got, want) = (
+        rest_of(set, &labels, &fit.beta, &model),
+        rest_of(&truth, &labels, &fit.beta, &model),
+    );
+    for (i, l) in labels.iter().enumerate() {
+        let k = set
+            .index_of(l)
+            .unwrap_or_else(|| panic!("{l} not attached"));
+        assert!(
+            fit.marker_sources[k].starts_with("attached"),
+            "{l}: {}",
+            fit.marker_sources[k]
+        );
+        let e = (got[i] - want[i]).norm() * 1000.0;
+        eprintln!("{l}: {e:.1} mm from its truth ({})", fit.marker_sources[k]);
+        d.push(e);
+    }
+    let rendered = fit.render(&model);
+    let (_, mean, _) = complete4d::report::fit::residuals(&fit, &rendered);
+    let mean = mean.unwrap();
+    let worst = d.iter().copied().fold(0.0, f32::max);
+    let v = complete4d::eval::completion::errors_vs_truth(&fit, &rendered, &sim).0;
+    let med = median(d.clone());
+    eprintln!(
+        "plates: median {med:.1} mm, worst {worst:.1} mm from the truth; marker residual {mean:.1} mm; \
+         vertex error {v:.1} mm (with the true placement given: {v_known:.1} mm)"
+    );
+    // Measured: residual 3.0 mm; the markers 37.7 / 57.5 mm from their truth and the body 40.3 mm
+    // from it (11.3 with the true placement): the plates sit 30° in front of where the first fit
+    // puts them, and nothing in plates alone tells where a segment's anatomy is under its plate.
+    assert!(mean < 5.0, "marker residual {mean:.1} mm");
+    assert!(
+        med < 45.0 && worst < 70.0,
+        "plates {med:.1} / {worst:.1} mm from their truth"
+    );
+    assert!(v < 50.0, "vertex error {v:.1} mm");
+}

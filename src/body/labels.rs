@@ -3,10 +3,12 @@
 //! ([`crate::body::landmarks`]) for the labels left. Labels are compared in lower case with
 //! letters and digits only (`L.ASIS`, `l_asis`, `LASI`, `Left ASIS`, `ASIS_L` all read `asis`
 //! on the left); a side is a leading or trailing `l`/`r`/`left`/`right`. What is left unknown
-//! (wands, clusters, custom names) is for the fit to attach ([`crate::fit::attach`]).
+//! (wands, clusters, custom names) is for the fit to attach ([`crate::fit::attach`]); numbered
+//! cluster labels are recognised by their segment ([`crate::body::clusters`]).
 
 use std::path::Path;
 
+use crate::body::clusters;
 use crate::body::landmarks::{LANDMARKS, Landmark, Side, place};
 use crate::body::markers::{Marker, MarkerSet, shipped_marker_sets};
 use crate::body::model::{BodyModel, NUM_BETAS};
@@ -21,6 +23,8 @@ pub enum Source {
     Dictionary(&'static str, Side),
     /// Attached by the fit to the body point nearest its trajectory.
     Attached(String),
+    /// A cluster marker on its segment's provisional point, for a first fit only (its segment).
+    Cluster(String),
 }
 
 impl std::fmt::Display for Source {
@@ -29,6 +33,7 @@ impl std::fmt::Display for Source {
             Source::Set(s) => write!(f, "set {s}"),
             Source::Dictionary(c, s) => write!(f, "dictionary {}{c}", s.letter()),
             Source::Attached(how) => write!(f, "attached ({how})"),
+            Source::Cluster(seg) => write!(f, "{seg} cluster (provisional)"),
         }
     }
 }
@@ -193,11 +198,16 @@ pub fn describe(
             };
             (*i, k.label.clone(), how)
         })
-        .chain(
-            m.unknown
-                .iter()
-                .map(|(i, l)| (*i, l.clone(), "attached by the fit".to_string())),
-        )
+        .chain(m.unknown.iter().map(|(i, l)| {
+            let how = match clusters::parse(&normalise(l)) {
+                Some((seg, side)) => format!(
+                    "attached by the fit ({} cluster)",
+                    clusters::describe(seg, side)
+                ),
+                None => "attached by the fit".to_string(),
+            };
+            (*i, l.clone(), how)
+        }))
         .collect();
     rows.sort_by_key(|r| r.0);
     Ok(rows.into_iter().map(|r| (r.1, r.2)).collect())

@@ -1,6 +1,7 @@
 //! The body model: Anny-derived fitting and truth models, forward kinematics and skinning (plain
-//! Rust with analytic gradients for the fit, and differentiable burn for training), rotations, phenotypes, marker sets, the landmark dictionary.
+//! Rust with analytic gradients for the fit, and differentiable burn for training), rotations, phenotypes, marker sets, the landmark dictionary, marker clusters.
 
+pub mod clusters;
 pub mod fk_grad;
 pub mod job;
 pub mod labels;

@@ -5,7 +5,8 @@
 use rand::SeedableRng;
 use rand::seq::index::sample;
 
-use crate::body::labels::{Source, match_labels};
+use crate::body::clusters;
+use crate::body::labels::{Source, match_labels, normalise};
 use crate::body::markers::{Marker, MarkerSet};
 use crate::body::model::BodyModel;
 use crate::capture::Capture;
@@ -31,6 +32,9 @@ pub struct MatchedMarkers {
     /// The set's markers whose labels the data lacks (or the options exclude): written to
     /// `markers_fitted.c3d` too.
     pub absent: Vec<Marker>,
+    /// Cluster markers among the unknown labels on their segments' provisional points, for the
+    /// first fit when too few labels are known ([`crate::body::clusters`]); empty otherwise.
+    pub provisional: Vec<(usize, Marker, Source)>,
 }
 
 impl MatchedMarkers {
@@ -60,7 +64,13 @@ impl MatchedMarkers {
                 .filter(|c| !added.contains(c))
                 .collect(),
             absent: self.absent.clone(),
+            provisional: Vec::new(),
         }
+    }
+
+    /// The markers the first fit uses: these with the provisional cluster markers.
+    pub fn first_fit(&self) -> Self {
+        self.with(&self.provisional)
     }
 }
 
@@ -118,7 +128,23 @@ pub fn match_markers(
         );
     }
     let unknown: Vec<usize> = m.unknown.iter().map(|(i, _)| columns[*i]).collect();
-    if !unknown.is_empty() && (!opts.attach || m.markers.is_empty()) {
+    let provisional = if opts.attach && m.markers.len() < clusters::MIN_KNOWN {
+        provisional_clusters(&unknown, data, model)?
+    } else {
+        Vec::new()
+    };
+    if !provisional.is_empty() {
+        let list: Vec<String> = provisional
+            .iter()
+            .map(|(_, k, s)| format!("{} ({s})", k.label))
+            .collect();
+        tracing::info!(
+            "{source}: {} labels known, too few to fit first; the first fit places cluster markers on their segments: {}",
+            m.markers.len(),
+            list.join(", ")
+        );
+    }
+    if !unknown.is_empty() && (!opts.attach || (m.markers.is_empty() && provisional.is_empty())) {
         let names: Vec<&str> = unknown
             .iter()
             .map(|&j| data.marker_labels[j].as_str())
@@ -137,7 +163,7 @@ pub fn match_markers(
             ),
         );
     }
-    if m.markers.is_empty() {
+    if m.markers.is_empty() && provisional.is_empty() {
         return Ok(None);
     }
     Ok(Some(MatchedMarkers {
@@ -152,7 +178,41 @@ pub fn match_markers(
         sources: m.sources,
         unknown: if opts.attach { unknown } else { Vec::new() },
         absent: m.absent,
+        provisional,
     }))
+}
+
+/// The cluster markers among the labels of `columns`, each on its segment's provisional point,
+/// when they cover at least [`clusters::MIN_SEGMENTS`] segments; else none.
+///
+/// # Errors
+/// A segment whose point does not resolve on the model (a bug in the cluster table).
+fn provisional_clusters(
+    columns: &[usize],
+    data: &SlotData,
+    model: &BodyModel,
+) -> Result<Vec<(usize, Marker, Source)>, Error> {
+    let mut out = Vec::new();
+    let mut segments: Vec<String> = Vec::new();
+    for &c in columns {
+        let label = &data.marker_labels[c];
+        let Some((seg, side)) = clusters::parse(&normalise(label)) else {
+            continue;
+        };
+        let what = clusters::describe(seg, side);
+        out.push((
+            c,
+            clusters::provisional(seg, side, label, model)?,
+            Source::Cluster(what.clone()),
+        ));
+        if !segments.contains(&what) {
+            segments.push(what);
+        }
+    }
+    if segments.len() < clusters::MIN_SEGMENTS {
+        out.clear();
+    }
+    Ok(out)
 }
 
 /// Observed markers on the slots: positions `[100, M]` (capture frame, m), validity `[100, M]`

@@ -163,7 +163,8 @@ pub fn fit_segment(
             );
         }
     };
-    // A first fit on the known labels, then rounds of (attach, fit): each round attaches every
+    // A first fit on the known labels (with the cluster markers on their segments' provisional
+    // points when too few are known), then rounds of (attach, fit): each round attaches every
     // unknown label afresh from the latest fit (a better fit lets more be attached); the last
     // round's attachment is reported, and the warnings of the latest fit only.
     let mut fit_warnings = Warnings::new();
@@ -174,7 +175,7 @@ pub fn fit_segment(
         decoder,
         model,
         data,
-        Some(base.clone()),
+        Some(base.first_fit()),
         seconds,
         &mut fit_warnings,
     )?;
