@@ -17,8 +17,10 @@ use crate::motion::chi::{MAX_DURATION_S, MIN_DURATION_S};
 
 /// Shortest gait cycle accepted (s).
 pub const MIN_CYCLE_S: f64 = 0.6;
-/// Longest gait cycle accepted (s); longer gaps between strikes are not gait.
-pub const MAX_CYCLE_S: f64 = 2.2;
+/// Longest gait cycle accepted (s); longer gaps between strikes are not gait. Slow gait (a 0.2
+/// m/s walker's 2.3–2.6 s cycles) is kept up to the longest segment χ encodes (3 s) less the
+/// strike-to-strike absorption at the trial's ends, as in [`crate::capture::marker_cycles`].
+pub const MAX_CYCLE_S: f64 = 2.9;
 /// Overlap added on each side of a segment (s).
 pub const OVERLAP_S: f64 = 0.1;
 /// A strike interval longer than this many median cycles is cut into cycles.
@@ -206,6 +208,20 @@ fn cycles_of(events: &[GaitEvent], notes: &mut Vec<String>) -> Vec<(Foot, f64, f
         if !(MIN_CYCLE_S..=MAX_CYCLE_S).contains(&part) {
             continue;
         }
+        // Much longer than the median cycle and not cut: a pause, or strikes of both feet
+        // missed; not one cycle.
+        if let Some(m) = median
+            && parts == 1
+            && len > SPLIT_FACTOR * m
+        {
+            notes.push(format!(
+                "{foot:?} foot strikes at {:.3} and {:.3} s are {:.1} median cycles apart with no strike of the other foot between to cut them: not taken as a cycle",
+                w[0],
+                w[1],
+                len / m
+            ));
+            continue;
+        }
         if parts > 1 {
             notes.push(format!(
                 "{foot:?} foot strikes at {:.3} and {:.3} s are {parts} median cycles apart (a strike was not detected): cut into {parts} cycles",
@@ -389,5 +405,32 @@ mod tests {
         assert_eq!(c.len(), 4, "{c:?}");
         assert!((c[1].2 - 2.7).abs() < 1e-9 && (c[2].1 - 2.7).abs() < 1e-9);
         assert_eq!(notes.len(), 1);
+    }
+
+    #[test]
+    fn slow_cycles_are_kept_and_a_pause_is_not_a_cycle() {
+        // A 0.2 m/s walker: 2.4–2.6 s cycles are gait.
+        let ev: Vec<GaitEvent> = [1.0, 3.6, 6.0]
+            .iter()
+            .map(|&t| strike(Foot::Right, t))
+            .chain([2.3, 4.8].iter().map(|&t| strike(Foot::Left, t)))
+            .collect();
+        let mut notes = Vec::new();
+        assert_eq!(cycles_of(&ev, &mut notes).len(), 2, "{notes:?}");
+        // A 1.1 s walker pausing 2.6 s between two strikes of one foot, the other foot still:
+        // within the length limit, but not a cycle.
+        let ev: Vec<GaitEvent> = [0.5, 1.6, 2.7, 5.3, 6.4]
+            .iter()
+            .map(|&t| strike(Foot::Left, t))
+            .chain([1.05, 2.15, 5.85].iter().map(|&t| strike(Foot::Right, t)))
+            .collect();
+        let mut notes = Vec::new();
+        let c = cycles_of(&ev, &mut notes);
+        assert_eq!(c.len(), 3, "{c:?}");
+        assert!(c.iter().all(|x| x.2 - x.1 < 1.2));
+        assert!(
+            notes.len() == 1 && notes[0].contains("not taken as a cycle"),
+            "{notes:?}"
+        );
     }
 }

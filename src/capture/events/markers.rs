@@ -2,6 +2,8 @@
 
 use super::signal::{crossing, extrema, fill_gaps, refine_time, smooth, smooth_scalar};
 use super::{EventKind, EventSource, Foot, GaitEvent, norm, sort, split_side};
+use crate::body::clusters;
+use crate::body::landmarks::Side;
 use crate::capture::MarkerTracks;
 use crate::math::Vec3;
 
@@ -56,6 +58,25 @@ fn find_side(tracks: &MarkerTracks, foot: Foot, names: &[&str]) -> Option<(usize
     })
 }
 
+/// A foot's cluster marker (`RFT1`, `L_FOOT_2`, …; [`crate::body::clusters`]) of the lowest
+/// label, as (point index, label): the foot signal of a plates-only set.
+fn foot_cluster(tracks: &MarkerTracks, foot: Foot) -> Option<(usize, String)> {
+    let side = match foot {
+        Foot::Left => Side::Left,
+        Foot::Right => Side::Right,
+    };
+    tracks
+        .labels
+        .iter()
+        .enumerate()
+        .filter(|(i, l)| {
+            tracks.used[*i]
+                && clusters::parse(&norm(l)).is_some_and(|(g, s)| g.name == "foot" && s == side)
+        })
+        .min_by(|a, b| a.1.cmp(b.1))
+        .map(|(i, l)| (i, l.clone()))
+}
+
 fn pelvis_points(tracks: &MarkerTracks) -> Vec<usize> {
     tracks
         .labels
@@ -64,7 +85,8 @@ fn pelvis_points(tracks: &MarkerTracks) -> Vec<usize> {
         .filter(|(i, l)| {
             let k = norm(l);
             let (_, rest) = split_side(&k);
-            tracks.used[*i] && (PELVIS.contains(&k.as_str()) || PELVIS.contains(&rest))
+            let plate = clusters::parse(&k).is_some_and(|(g, _)| g.name == "pelvis");
+            tracks.used[*i] && (PELVIS.contains(&k.as_str()) || PELVIS.contains(&rest) || plate)
         })
         .map(|(i, _)| i)
         .collect()
@@ -79,11 +101,15 @@ pub fn detect(tracks: &MarkerTracks, up: Vec3) -> Result<(Vec<GaitEvent>, EventS
     let feet = [Foot::Left, Foot::Right];
     let heel: Vec<Option<(usize, String)>> = feet
         .iter()
-        .map(|&f| find_side(tracks, f, &HEELS).or_else(|| find_side(tracks, f, &ANKLES)))
+        .map(|&f| {
+            find_side(tracks, f, &HEELS)
+                .or_else(|| find_side(tracks, f, &ANKLES))
+                .or_else(|| foot_cluster(tracks, f))
+        })
         .collect();
     if heel.iter().all(Option::is_none) {
         return Err(format!(
-            "no heel or ankle marker on either foot (looked for L/R + {} or {})",
+            "no heel, ankle or foot-cluster marker on either foot (looked for L/R + {} or {}, or a numbered foot cluster such as RFT1)",
             HEELS.join("/"),
             ANKLES.join("/")
         ));
