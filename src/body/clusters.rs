@@ -60,7 +60,7 @@ pub const SEGMENTS: &[ClusterSegment] = &[
     ClusterSegment { name: "thigh", sided: true, stems: &["th", "thi", "thigh", "fem", "femur"], axis: ("hip", "knee", 0.5), toward: Toward::Lateral },
     ClusterSegment { name: "shank", sided: true, stems: &["sk", "sh", "shk", "shank", "tb", "tib", "tibia", "shn", "leg"], axis: ("knee", "ankle", 0.5), toward: Toward::Lateral },
     ClusterSegment { name: "foot", sided: true, stems: &["ft", "foot", "fo", "ff"], axis: ("ankle", "foot", 0.5), toward: Toward::Up },
-    ClusterSegment { name: "upper arm", sided: true, stems: &["ua", "uarm", "upperarm", "arm", "hum"], axis: ("shoulder", "elbow", 0.5), toward: Toward::Lateral },
+    ClusterSegment { name: "upper arm", sided: true, stems: &["ua", "ar", "uarm", "upperarm", "arm", "hum"], axis: ("shoulder", "elbow", 0.5), toward: Toward::Lateral },
     ClusterSegment { name: "forearm", sided: true, stems: &["fa", "farm", "forearm", "fore"], axis: ("elbow", "wrist", 0.5), toward: Toward::Lateral },
 ];
 
@@ -86,18 +86,21 @@ pub fn parse(normalised: &str) -> Option<(&'static ClusterSegment, Side)> {
         ("l", Side::Left),
         ("r", Side::Right),
     ];
+    // A side on a midline segment (`RPV1`: a lab's pelvis plate named after a side) is dropped.
+    let sided = |rest: &str, side: Side| {
+        let stem = numbered(rest)?;
+        find(&stem, true)
+            .map(|g| (g, side))
+            .or_else(|| find(&stem, false).map(|g| (g, Side::Mid)))
+    };
     for (w, side) in SIDES {
-        if let Some(rest) = normalised.strip_prefix(w)
-            && let Some(g) = numbered(rest).and_then(|s| find(&s, true))
-        {
-            return Some((g, side));
+        if let Some(g) = normalised.strip_prefix(w).and_then(|r| sided(r, side)) {
+            return Some(g);
         }
     }
     for (w, side) in SIDES {
-        if let Some(rest) = normalised.strip_suffix(w)
-            && let Some(g) = numbered(rest).and_then(|s| find(&s, true))
-        {
-            return Some((g, side));
+        if let Some(g) = normalised.strip_suffix(w).and_then(|r| sided(r, side)) {
+            return Some(g);
         }
     }
     None
@@ -190,6 +193,9 @@ mod tests {
             ("Right_Thigh_3", "thigh", Side::Right),
             ("TH2_L", "thigh", Side::Left),
             ("RUA1", "upper arm", Side::Right),
+            ("LAR2", "upper arm", Side::Left),
+            ("RFA3", "forearm", Side::Right),
+            ("RPV2", "pelvis", Side::Mid),
         ] {
             let (g, s) = parse(&normalise(label)).unwrap_or_else(|| panic!("{label}: no cluster"));
             assert_eq!((g.name, s), (seg, side), "{label}");

@@ -72,9 +72,19 @@ fn by_stem(stem: &str, sided: bool) -> Option<&'static Landmark> {
         .find(|l| l.sided == sided && l.stems.contains(&stem))
 }
 
+/// A label without the `p` that Xsens MVN's C3D export puts before its virtual landmarks
+/// (`pRightASI`, `pLeftKneeLatEpicondyle`, `pC7SpinalProcess`, `pIJ`): a lower-case `p` followed
+/// by an upper-case letter.
+pub fn without_xsens_prefix(label: &str) -> &str {
+    match label.strip_prefix('p') {
+        Some(rest) if rest.starts_with(|c: char| c.is_ascii_uppercase()) => rest,
+        _ => label,
+    }
+}
+
 /// The dictionary landmark and side a label names, if any.
 pub fn lookup(label: &str) -> Option<(&'static Landmark, Side)> {
-    let n = normalise(label);
+    let n = normalise(without_xsens_prefix(label));
     if let Some(l) = by_stem(&n, false) {
         return Some((l, Side::Mid));
     }
@@ -257,6 +267,32 @@ mod tests {
             ("RBWT", "PSI", Side::Right),
             ("LSHN", "TIB", Side::Left),
             ("RBAC", "RBAK", Side::Mid),
+            // Xsens MVN's virtual landmarks.
+            ("pRightASI", "ASI", Side::Right),
+            ("pLeftKneeLatEpicondyle", "KNE", Side::Left),
+            ("pRightKneeMedEpicondyle", "MKN", Side::Right),
+            ("pLeftLatMalleolus", "ANK", Side::Left),
+            ("pRightMedMalleolus", "MMA", Side::Right),
+            ("pLeftHeelFoot", "HEE", Side::Left),
+            ("pRightFirstMetatarsal", "MT1", Side::Right),
+            ("pLeftFifthMetatarsal", "MT5", Side::Left),
+            ("pRightToe", "TOE", Side::Right),
+            ("pLeftTibialTub", "TTB", Side::Left),
+            ("pRightGreaterTrochanter", "TRO", Side::Right),
+            ("pLeftAcromion", "SHO", Side::Left),
+            ("pRightArmLatEpicondyle", "ELB", Side::Right),
+            ("pLeftArmMedEpicondyle", "MEL", Side::Left),
+            ("pRightUlnarStyloid", "WRB", Side::Right),
+            ("pLeftRadialStyloid", "WRA", Side::Left),
+            ("pRightTopOfHand", "FIN", Side::Right),
+            ("pSacrum", "SACR", Side::Mid),
+            ("pC7SpinalProcess", "C7", Side::Mid),
+            ("pT8SpinalProcess", "T8", Side::Mid),
+            ("pT12SpinalProcess", "T12", Side::Mid),
+            ("pIJ", "CLAV", Side::Mid),
+            ("pPX", "STRN", Side::Mid),
+            ("pTopOfHead", "HEAD", Side::Mid),
+            ("pBackOfHead", "RHEA", Side::Mid),
         ] {
             let (lm, s) = lookup(label).unwrap_or_else(|| panic!("{label} not found"));
             assert_eq!((lm.code, s), (code, side), "{label}");
@@ -278,6 +314,12 @@ mod tests {
             "LTHAP",
             "PV1",
             "RASI1",
+            // Xsens points with no landmark here (joint centre, iliac crest, ear, pivot).
+            "pHipOrigin",
+            "pRightCSI",
+            "pLeftAuricularis",
+            "pRightPivotFoot",
+            "pasi",
         ] {
             assert!(lookup(unknown).is_none(), "{unknown} should be unknown");
         }

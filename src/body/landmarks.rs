@@ -1,7 +1,8 @@
 //! Named anatomical landmarks on the body model, the vocabulary of the label dictionary
 //! ([`crate::body::labels`]): each has a code, an anatomical name, the label stems that name it in
 //! the common conventions (Plug-in Gait, Helen Hayes, ISB/Qualisys, Davis/BTS, Codamotion,
-//! OpenSim, CMU), and a geometric definition on the mean-shape rest mesh:
+//! OpenSim, CMU, Xsens MVN's virtual landmarks), and a geometric definition on the mean-shape
+//! rest mesh:
 //!
 //! - a marker of a shipped set (the rules of `tools/export_body_model.py`);
 //! - the other side of a limb: from the landmark's projection on the limb axis, the first surface
@@ -117,47 +118,47 @@ const BIO: &str = "biogesta17";
 #[rustfmt::skip]
 pub const LANDMARKS: &[Landmark] = &[
     mid("SACR", "sacrum, midway between the PSIS", &["sacr", "sacrum", "sac", "vsac", "sacral", "ss"], Def::Set(Q16, "SACR", "SACR")),
-    mid("C7", "spinous process of C7", &["c7", "cv7"], Def::Set(PIG, "C7", "C7")),
-    mid("T8", "spinous process of T8", &["t8", "tv8", "th8"], Def::Along("C7", "T10", 0.8)),
+    mid("C7", "spinous process of C7", &["c7", "cv7", "c7spinalprocess"], Def::Set(PIG, "C7", "C7")),
+    mid("T8", "spinous process of T8", &["t8", "tv8", "th8", "t8spinalprocess"], Def::Along("C7", "T10", 0.8)),
     mid("T10", "spinous process of T10", &["t10", "tv10", "th10"], Def::Set(PIG, "T10", "T10")),
-    mid("T12", "spinous process of T12", &["t12", "tv12", "th12"], Def::Along("C7", "T10", 1.2)),
-    mid("CLAV", "jugular notch of the sternum", &["clav", "sjn", "ijn", "jugular"], Def::Set(PIG, "CLAV", "CLAV")),
+    mid("T12", "spinous process of T12", &["t12", "tv12", "th12", "t12spinalprocess"], Def::Along("C7", "T10", 1.2)),
+    mid("CLAV", "jugular notch of the sternum", &["clav", "sjn", "ijn", "jugular", "ij"], Def::Set(PIG, "CLAV", "CLAV")),
     mid("STRN", "xiphoid process of the sternum", &["strn", "sxs", "xiph", "sternum", "px"], Def::Set(PIG, "STRN", "STRN")),
     mid("RBAK", "right scapula (asymmetry marker)", &["rbak", "rbac"], Def::Set(PIG, "RBAK", "RBAK")),
     mid("ROFF", "right scapula offset marker", &["roff"], Def::Set(HH, "ROFF", "ROFF")),
-    mid("HEAD", "top of the head (vertex)", &["head", "thea", "vertex", "tophead"], Def::Set(Q16, "HEAD", "HEAD")),
+    mid("HEAD", "top of the head (vertex)", &["head", "thea", "vertex", "tophead", "topofhead"], Def::Set(Q16, "HEAD", "HEAD")),
     mid("FHEA", "forehead, above the nasion", &["fhea", "hdf", "forehead", "fhead"], Def::Set(HH, "FHEA", "FHEA")),
-    mid("RHEA", "back of the head (occiput)", &["rhea", "hdb", "occiput", "bhead"], Def::Set(HH, "RHEA", "RHEA")),
+    mid("RHEA", "back of the head (occiput)", &["rhea", "hdb", "occiput", "bhead", "backofhead"], Def::Set(HH, "RHEA", "RHEA")),
     sided("FHD", "front of the head, above the temple", &["fhd"], Def::Set(PIG, "LFHD", "RFHD")),
     sided("BHD", "back of the head, same height as the front markers", &["bhd"], Def::Set(PIG, "LBHD", "RBHD")),
     sided("ASI", "anterior superior iliac spine", &["asi", "asis", "ias", "fwt"], Def::Set(PIG, "LASI", "RASI")),
     sided("PSI", "posterior superior iliac spine", &["psi", "psis", "ips", "bwt"], Def::Set(PIG, "LPSI", "RPSI")),
-    sided("TRO", "greater trochanter", &["tro", "trc", "troch", "gtr", "gt"], Def::Set(BIO, "BG", "BD")),
+    sided("TRO", "greater trochanter", &["tro", "trc", "troch", "gtr", "gt", "greatertrochanter"], Def::Set(BIO, "BG", "BD")),
     sided("THI", "thigh, lateral, lower third", &["thi", "thigh"], Def::Set(PIG, "LTHI", "RTHI")),
     sided("THW", "thigh wand, lateral, middle of the thigh", &["thw", "thiwand"], Def::Set(HH, "LTHI", "RTHI")),
     sided("SPT", "suprapatella (above the patella)", &["suppat", "spt", "patella", "pat"], Def::Axis("hip", "knee", 0.85, None)),
-    sided("KNE", "lateral epicondyle of the femur", &["kne", "knee", "fle", "lfc", "lkn", "lkne", "lep", "kn"], Def::Set(PIG, "LKNE", "RKNE")),
-    sided("MKN", "medial epicondyle of the femur", &["mkn", "mkne", "fme", "mfc", "kneem", "kmed", "mep", "knm"], Def::Opposite("KNE", "hip", "knee")),
+    sided("KNE", "lateral epicondyle of the femur", &["kne", "knee", "fle", "lfc", "lkn", "lkne", "lep", "kn", "kneelatepicondyle"], Def::Set(PIG, "LKNE", "RKNE")),
+    sided("MKN", "medial epicondyle of the femur", &["mkn", "mkne", "fme", "mfc", "kneem", "kmed", "mep", "knm", "kneemedepicondyle"], Def::Opposite("KNE", "hip", "knee")),
     sided("KJL", "knee joint line, lateral", &["knjntln", "kjl", "jointline", "kjln"], Def::Axis("knee", "ankle", 0.06, Some("KNE"))),
-    sided("TTB", "tibial tuberosity", &["tubtib", "ttb", "tub", "tt", "tibtub"], Def::Axis("knee", "ankle", 0.15, None)),
+    sided("TTB", "tibial tuberosity", &["tubtib", "ttb", "tub", "tt", "tibtub", "tibialtub"], Def::Axis("knee", "ankle", 0.15, None)),
     sided("TIB", "shank, lateral, lower third", &["tib", "tibia", "shn", "shin"], Def::Set(PIG, "LTIB", "RTIB")),
     sided("SHW", "shank wand, lateral, middle of the shank", &["sha", "shw", "shankwand"], Def::Set(HH, "LSHA", "RSHA")),
-    sided("ANK", "lateral malleolus", &[ "ank", "ankle", "fal", "lmal", "lma", "mall", "lm", "lmall", "malleolus", ], Def::Set(PIG, "LANK", "RANK")),
-    sided("MMA", "medial malleolus", &["mma", "mmal", "tam", "mm", "mmall", "medmal"], Def::Opposite("ANK", "knee", "ankle")),
-    sided("HEE", "calcaneus, same height as the toe marker", &["hee", "heel", "fcc", "cal", "calc", "hl"], Def::Set(PIG, "LHEE", "RHEE")),
+    sided("ANK", "lateral malleolus", &[ "ank", "ankle", "fal", "lmal", "lma", "mall", "lm", "lmall", "malleolus", "latmalleolus", ], Def::Set(PIG, "LANK", "RANK")),
+    sided("MMA", "medial malleolus", &["mma", "mmal", "tam", "mm", "mmall", "medmal", "medmalleolus"], Def::Opposite("ANK", "knee", "ankle")),
+    sided("HEE", "calcaneus, same height as the toe marker", &["hee", "heel", "fcc", "cal", "calc", "hl", "heelfoot"], Def::Set(PIG, "LHEE", "RHEE")),
     sided("TOE", "dorsum of the foot, head of the second metatarsal", &["toe", "to", "fm2", "mt2", "met2", "mh2", "toes"], Def::Set(PIG, "LTOE", "RTOE")),
-    sided("MT5", "head of the fifth metatarsal, lateral", &["mt5", "fm5", "met5", "vmh", "mh5", "met"], Def::Set(BIO, "PG", "PD")),
-    sided("MT1", "head of the first metatarsal, medial", &["mt1", "fm1", "met1", "fmh", "mh1"], Def::Opposite("MT5", "ankle", "foot")),
+    sided("MT5", "head of the fifth metatarsal, lateral", &["mt5", "fm5", "met5", "vmh", "mh5", "met", "fifthmetatarsal"], Def::Set(BIO, "PG", "PD")),
+    sided("MT1", "head of the first metatarsal, medial", &["mt1", "fm1", "met1", "fmh", "mh1", "firstmetatarsal"], Def::Opposite("MT5", "ankle", "foot")),
     sided("SHO", "acromio-clavicular joint", &["sho", "shoulder", "should", "saj", "acr", "acromion", "ac"], Def::Set(PIG, "LSHO", "RSHO")),
     sided("SCA", "scapula, lower angle", &["sca", "scap", "scapula"], Def::Set(BIO, "OG", "")),
     sided("UPA", "upper arm, lateral, between shoulder and elbow", &["upa", "uarm", "hum"], Def::Set(PIG, "LUPA", "RUPA")),
-    sided("ELB", "lateral epicondyle of the humerus", &["elb", "elbow", "hle", "lel", "lelb"], Def::Set(PIG, "LELB", "RELB")),
-    sided("MEL", "medial epicondyle of the humerus", &["mel", "melb", "hme", "elbm"], Def::Opposite("ELB", "shoulder", "elbow")),
+    sided("ELB", "lateral epicondyle of the humerus", &["elb", "elbow", "hle", "lel", "lelb", "armlatepicondyle"], Def::Set(PIG, "LELB", "RELB")),
+    sided("MEL", "medial epicondyle of the humerus", &["mel", "melb", "hme", "elbm", "armmedepicondyle"], Def::Opposite("ELB", "shoulder", "elbow")),
     sided("FRM", "forearm, lateral, between elbow and wrist", &["frm", "farm", "forearm"], Def::Set(PIG, "LFRM", "RFRM")),
-    sided("WRA", "wrist bar, thumb side (radial styloid)", &["wra", "rsp", "radst"], Def::Set(PIG, "LWRA", "RWRA")),
-    sided("WRB", "wrist bar, pinky side (ulnar styloid)", &["wrb", "uhe", "usp", "ulnst"], Def::Set(PIG, "LWRB", "RWRB")),
+    sided("WRA", "wrist bar, thumb side (radial styloid)", &["wra", "rsp", "radst", "radialstyloid"], Def::Set(PIG, "LWRA", "RWRA")),
+    sided("WRB", "wrist bar, pinky side (ulnar styloid)", &["wrb", "uhe", "usp", "ulnst", "ulnarstyloid"], Def::Set(PIG, "LWRB", "RWRB")),
     sided("WRI", "wrist, dorsal, between the styloids", &["wri", "wrist", "wrt"], Def::Set(HH, "LWRI", "RWRI")),
-    sided("FIN", "dorsum of the hand, head of the second metacarpal", &["fin", "hm2", "mc2", "mcp2", "hand"], Def::Set(PIG, "LFIN", "RFIN")),
+    sided("FIN", "dorsum of the hand, head of the second metacarpal", &["fin", "hm2", "mc2", "mcp2", "hand", "topofhand"], Def::Set(PIG, "LFIN", "RFIN")),
 ];
 
 /// The landmark of a code.

@@ -3,6 +3,7 @@
 use super::signal::{crossing, extrema, fill_gaps, refine_time, smooth, smooth_scalar};
 use super::{EventKind, EventSource, Foot, GaitEvent, norm, sort, split_side};
 use crate::body::clusters;
+use crate::body::labels::without_xsens_prefix;
 use crate::body::landmarks::Side;
 use crate::capture::MarkerTracks;
 use crate::math::Vec3;
@@ -23,8 +24,8 @@ pub const OFF_SPEED: f64 = 0.7;
 /// Gaps in a foot signal up to this long (s) are bridged linearly before events are searched.
 pub const MAX_GAP_S: f64 = 0.2;
 
-const HEELS: [&str; 6] = ["hee", "heel", "cal", "fcc", "calc", "calcaneus"];
-const ANKLES: [&str; 8] = [
+const HEELS: [&str; 7] = ["hee", "heel", "cal", "fcc", "calc", "calcaneus", "heelfoot"];
+const ANKLES: [&str; 9] = [
     "ank",
     "ankle",
     "lmal",
@@ -33,6 +34,7 @@ const ANKLES: [&str; 8] = [
     "lma",
     "lmmal",
     "malleolus",
+    "latmalleolus",
 ];
 const TOES: [&str; 12] = [
     "toe", "mt2", "fm2", "met", "mt1", "fm1", "fmh", "mt", "toe2", "mt5", "fm5", "vmh",
@@ -48,7 +50,7 @@ fn find_side(tracks: &MarkerTracks, foot: Foot, names: &[&str]) -> Option<(usize
         .iter()
         .enumerate()
         .filter(|(i, _)| tracks.used[*i])
-        .map(|(i, l)| (i, norm(l)))
+        .map(|(i, l)| (i, norm(without_xsens_prefix(l))))
         .collect();
     names.iter().find_map(|n| {
         keys.iter().find_map(|(i, k)| {
@@ -83,7 +85,7 @@ fn pelvis_points(tracks: &MarkerTracks) -> Vec<usize> {
         .iter()
         .enumerate()
         .filter(|(i, l)| {
-            let k = norm(l);
+            let k = norm(without_xsens_prefix(l));
             let (_, rest) = split_side(&k);
             let plate = clusters::parse(&k).is_some_and(|(g, _)| g.name == "pelvis");
             tracks.used[*i] && (PELVIS.contains(&k.as_str()) || PELVIS.contains(&rest) || plate)
