@@ -257,6 +257,7 @@ mod tests {
             ("L_SAJ", "SHO", Side::Left),
             ("L.TO", "TOE", Side::Left),
             ("RTRC", "TRO", Side::Right),
+            ("LGRT", "TRO", Side::Left),
             ("SACRUM", "SACR", Side::Mid),
             ("VSAC", "SACR", Side::Mid),
             ("th12", "T12", Side::Mid),

@@ -133,7 +133,7 @@ pub const LANDMARKS: &[Landmark] = &[
     sided("BHD", "back of the head, same height as the front markers", &["bhd"], Def::Set(PIG, "LBHD", "RBHD")),
     sided("ASI", "anterior superior iliac spine", &["asi", "asis", "ias", "fwt"], Def::Set(PIG, "LASI", "RASI")),
     sided("PSI", "posterior superior iliac spine", &["psi", "psis", "ips", "bwt"], Def::Set(PIG, "LPSI", "RPSI")),
-    sided("TRO", "greater trochanter", &["tro", "trc", "troch", "gtr", "gt", "greatertrochanter"], Def::Set(BIO, "BG", "BD")),
+    sided("TRO", "greater trochanter", &["tro", "trc", "troch", "gtr", "grt", "gt", "greatertrochanter"], Def::Set(BIO, "BG", "BD")),
     sided("THI", "thigh, lateral, lower third", &["thi", "thigh"], Def::Set(PIG, "LTHI", "RTHI")),
     sided("THW", "thigh wand, lateral, middle of the thigh", &["thw", "thiwand"], Def::Set(HH, "LTHI", "RTHI")),
     sided("SPT", "suprapatella (above the patella)", &["suppat", "spt", "patella", "pat"], Def::Axis("hip", "knee", 0.85, None)),
