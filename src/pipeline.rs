@@ -82,7 +82,7 @@ pub fn run_fit(job: &FitJob, progress: &dyn Fn(usize, usize, &str)) -> Result<Fi
 fn load_capture(job: &FitJob) -> Result<(Capture, Vec<Segment>, Option<SegmentPlan>), Error> {
     job.options.validate()?;
     let sel = &job.options.selection;
-    let cap = Capture::load(
+    let mut cap = Capture::load(
         &job.capture,
         &CaptureOptions {
             skip_scans: !sel.scans,
@@ -106,6 +106,12 @@ fn load_capture(job: &FitJob) -> Result<(Capture, Vec<Segment>, Option<SegmentPl
     })?;
     for n in &plan.notes {
         tracing::info!("{}: {n}", job.capture.display());
+    }
+    for l in &plan.left_out {
+        cap.warnings.push(
+            job.capture.display().to_string(),
+            format!("{:.3}-{:.3} s: {}", l.range_s[0], l.range_s[1], l.reason),
+        );
     }
     let segments = plan.segments.iter().map(|p| p.segment.clone()).collect();
     Ok((cap, segments, Some(plan)))

@@ -280,3 +280,54 @@ fn inspect_lists_the_segments_fit_would_use_and_why() {
     assert_eq!(v["plan"]["source"]["source"], "c3d_events");
     assert!(v["plan"]["segments"].as_array().unwrap().len() >= 2);
 }
+
+#[test]
+fn frames_where_the_subject_is_out_of_view_are_left_out_of_the_plan_and_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let cap_dir = dir.path().join("capture");
+    walk(&cap_dir);
+    std::fs::remove_file(cap_dir.join("segments.toml")).unwrap();
+    let mut cap = Capture::load(&cap_dir, &CaptureOptions::default()).unwrap();
+    let full = plan(&cap).unwrap();
+    assert!(full.left_out.is_empty(), "{:?}", full.left_out);
+    // The subject walks in at 0.4 s (no marker before) and out from 3.5 s, where only the
+    // first third of the markers stays in view.
+    let m = cap.markers.as_mut().unwrap();
+    let n = m.labels.len();
+    let (mut first_in, mut last_in) = (None, 0);
+    for f in 0..m.data.num_frames {
+        let t = m.time_s(f);
+        for p in 0..n {
+            if t < 0.4 || (t > 3.5 && p >= n / 3) {
+                m.data.valid[f * n + p] = false;
+            }
+        }
+        if (0.4..=3.5).contains(&t) {
+            first_in.get_or_insert(f);
+            last_in = f;
+        }
+    }
+    let first_in = first_in.unwrap();
+    let (t0, t1) = (m.time_s(first_in), m.time_s(last_in));
+    let p = plan(&cap).unwrap();
+    assert_eq!(p.range_s, [t0, t1], "{:?}", p.left_out);
+    assert!(p.segments.iter().all(|s| s.segment.start_s >= t0 - 1e-9));
+    assert!(p.segments.iter().all(|s| s.segment.end_s <= t1 + 1e-9));
+    assert!(!p.cycle_starts().is_empty(), "{p:?}");
+    assert_eq!(p.left_out.len(), 2, "{:?}", p.left_out);
+    assert_eq!(p.left_out[0].range_s[1], t0);
+    assert_eq!(p.left_out[1].range_s[0], t1);
+    let frame = |f: usize| u64::from(cap.markers.as_ref().unwrap().data.first_frame) + f as u64;
+    let before = &p.left_out[0].reason;
+    assert!(
+        before.contains(&format!("C3D frames {}-{} ", frame(0), frame(first_in - 1))),
+        "{before}"
+    );
+    assert!(p.left_out[1].reason.contains("leaving"), "{:?}", p.left_out);
+
+    // No frame holds a marker at all: a clear error, not an empty plan.
+    let m = cap.markers.as_mut().unwrap();
+    m.data.valid.iter_mut().for_each(|v| *v = false);
+    let e = plan(&cap).unwrap_err();
+    assert!(e.contains("no frame of the C3D holds a used marker"), "{e}");
+}

@@ -6,7 +6,9 @@
 //! next, when the two are [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`] apart; each segment is widened by
 //! [`OVERLAP_S`] on both sides so that consecutive fits share frames to blend. What no cycle
 //! covers is cut into equal parts of at most [`STRETCH_S`], each at least [`MIN_PART_S`] long.
-//! Without markers, the trial is cut into such parts throughout (reported).
+//! Without markers, the trial is cut into such parts throughout (reported). With markers, the
+//! plan spans the frames where the subject is in view ([`MIN_VISIBLE`]); the rest is left out
+//! and reported.
 
 use serde::Serialize;
 
@@ -36,6 +38,13 @@ pub const EDGE_S: f64 = 0.6;
 pub const STRETCH_S: f64 = 1.2;
 /// Shortest part that is not a cycle (s), widened into its neighbours when shorter.
 pub const MIN_PART_S: f64 = 1.0;
+/// A whole trial is planned from the first to the last frame holding at least this fraction of
+/// the most markers seen at once: before and after, the subject is entering or leaving the
+/// volume. On opensim_walking2 (38 markers, seen from 0.82 s one by one) a segment fitted on
+/// 0.82-1.19 s swung a foot at 12 m/s where only the thigh and head markers were in view; a
+/// C3D recorded past the subject (newwalk: markers over 1.10-3.25 s of 5.98 s) failed the empty
+/// segments and `fit` exited with an error.
+pub const MIN_VISIBLE: f64 = 0.5;
 
 /// Why a segment is there.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -74,6 +83,17 @@ pub struct SegmentPlan {
     pub segments: Vec<PlannedSegment>,
     /// Why events are missing or were not used, when so.
     pub notes: Vec<String>,
+    /// Stretches of the data left out of the plan, with why (reported as warnings).
+    pub left_out: Vec<LeftOut>,
+}
+
+/// Time of a trial the plan leaves out.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LeftOut {
+    /// Capture time (s).
+    pub range_s: [f64; 2],
+    /// Why.
+    pub reason: String,
 }
 
 impl SegmentPlan {
@@ -94,13 +114,53 @@ impl SegmentPlan {
 /// # Errors
 /// A message when the capture has no data in time.
 pub fn plan(cap: &Capture) -> Result<SegmentPlan, String> {
-    let (lo, hi) = cap
+    let (mut lo, mut hi) = cap
         .data_time_range_s()
         .ok_or("the scans and the markers do not overlap in time")?;
+    let mut left_out = Vec::new();
+    if let Some(m) = &cap.markers {
+        let Some(span) = m.observed_span(MIN_VISIBLE) else {
+            let hint = if cap.scans.is_some() {
+                " (--no-markers fits the scans alone)"
+            } else {
+                ""
+            };
+            return Err(format!("no frame of the C3D holds a used marker{hint}"));
+        };
+        let (a, b) = (m.time_s(span.first), m.time_s(span.last));
+        let frame = |f: usize| u64::from(m.data.first_frame) + f as u64;
+        let why = |side: &str, f0: usize, f1: usize| {
+            format!(
+                "C3D frames {}-{} hold fewer than {} of the {} markers seen at once (the subject {side} the volume?): not fitted (`--segment START:END` fits a span)",
+                frame(f0),
+                frame(f1),
+                span.needed,
+                span.peak
+            )
+        };
+        if a > lo + 1e-9 {
+            left_out.push(LeftOut {
+                range_s: [lo, a.min(hi)],
+                reason: why("entering", 0, span.first.saturating_sub(1)),
+            });
+        }
+        if b < hi - 1e-9 {
+            left_out.push(LeftOut {
+                range_s: [b.max(lo), hi],
+                reason: why("leaving", span.last + 1, m.data.num_frames - 1),
+            });
+        }
+        (lo, hi) = (lo.max(a), hi.min(b));
+    }
     if hi - lo < MIN_DURATION_S as f64 {
         return Err(format!(
-            "the data cover {:.3} s, less than the decoder's shortest segment ({MIN_DURATION_S} s)",
-            hi - lo
+            "the data cover {:.3} s ({lo:.3}-{hi:.3} s{}), less than the decoder's shortest segment ({MIN_DURATION_S} s)",
+            (hi - lo).max(0.0),
+            if left_out.is_empty() {
+                ""
+            } else {
+                " with most markers in view"
+            }
         ));
     }
     let mut notes = Vec::new();
@@ -154,6 +214,7 @@ pub fn plan(cap: &Capture) -> Result<SegmentPlan, String> {
         events,
         segments,
         notes,
+        left_out,
     })
 }
 

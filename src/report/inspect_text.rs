@@ -232,6 +232,13 @@ fn fmt_plan(out: &mut String, p: &crate::capture::cycles::SegmentPlan) {
     for n in &p.notes {
         let _ = writeln!(out, "  note       {n}");
     }
+    for l in &p.left_out {
+        let _ = writeln!(
+            out,
+            "  left out   {:.3} – {:.3} s: {}",
+            l.range_s[0], l.range_s[1], l.reason
+        );
+    }
     for s in &p.segments {
         let why = match &s.kind {
             SegmentKind::Cycle { foot, strikes } => format!(
