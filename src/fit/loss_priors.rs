@@ -1,4 +1,4 @@
-//! The priors: `λ_β ‖β‖²` always; `λ_z ‖z‖²` on a latent code; on the free χ of the refinement
+//! The priors: `λ_β ‖β‖²` always (far steeper beyond ±[`BETA_BOUND`]); `λ_z ‖z‖²` on a latent code; on the free χ of the refinement
 //! instead, the mean squared second difference over the slots (smoothness) and the mean squared
 //! distance to the prior fit's χ₀ (anchor); and the placement prior, the mean squared length of
 //! the marker displacements (m²) or, with a scale, their mean Geman–McClure penalty, when the
@@ -12,6 +12,28 @@ use crate::fit::layout::Motion;
 use crate::fit::objective::{EvalState, Forward, LossTerm, Objective, Terms, scalar};
 use crate::fit::residual::ResidualBasis;
 use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
+
+/// Largest |β_k| of a plausible body (standard deviations of the body model's shape prior): the
+/// shape prior rises [`BETA_WALL`] times more steeply beyond it. Real trials pushed β to ±16
+/// (c3dorg_s28_bts_type1, whose RKNE/RANK are computed joint centres under marker names).
+pub const BETA_BOUND: f64 = 3.0;
+/// How much steeper the shape prior is beyond [`BETA_BOUND`].
+pub const BETA_WALL: f64 = 1e4;
+
+/// The shape prior `Σ (β_k − μ_k)² + W Σ max(0, |β_k| − B)²` and its gradient with respect to β.
+pub(crate) fn shape_prior(beta: &[f64], mean: &[f64]) -> (f64, Vec<f64>) {
+    let mut value = 0.0;
+    let grad = beta
+        .iter()
+        .zip(mean)
+        .map(|(b, m)| {
+            let over = (b.abs() - BETA_BOUND).max(0.0);
+            value += (b - m) * (b - m) + BETA_WALL * over * over;
+            2.0 * (b - m) + 2.0 * BETA_WALL * over * b.signum()
+        })
+        .collect();
+    (value, grad)
+}
 
 /// Refinement: χ itself (or a residual added to χ₀ in a cosine basis) is the unknown (no
 /// decoder), held near the prior fit's χ₀ and smooth in time.
@@ -63,7 +85,8 @@ impl LossTerm for Priors {
         let db = f.beta.clone()
             - Tensor::<1>::from_data(TensorData::new(mean, [n]), &obj.device)
                 .reshape(f.beta.dims());
-        let b2 = (db.clone() * db).sum();
+        let over = (f.beta.clone().abs() - BETA_BOUND as f32).clamp_min(0.0);
+        let b2 = (db.clone() * db).sum() + (over.clone() * over).sum().mul_scalar(BETA_WALL as f32);
         terms.beta2 = scalar(b2.clone())?;
         let mut total = b2.mul_scalar(obj.weights.prior_beta as f32);
         match (obj.layout.motion, &obj.free) {
@@ -121,7 +144,41 @@ pub(crate) fn placement_prior(
 
 #[cfg(test)]
 mod tests {
-    use super::placement_prior;
+    use super::{BETA_BOUND, BETA_WALL, placement_prior, shape_prior};
+
+    #[test]
+    fn the_shape_prior_is_quadratic_inside_the_bound_and_steep_beyond() {
+        let mean = [0.5, 0.0, -1.0];
+        // Inside ±BETA_BOUND: the plain squared distance to the mean.
+        let inside = [2.9, -1.0, 0.0];
+        let (v, g) = shape_prior(&inside, &mean);
+        assert!((v - (2.4f64.powi(2) + 1.0 + 1.0)).abs() < 1e-12, "{v}");
+        assert!(
+            (g[0] - 4.8).abs() < 1e-12 && (g[2] - 2.0).abs() < 1e-12,
+            "{g:?}"
+        );
+        // 0.5 beyond the bound on either side costs BETA_WALL × 0.25 more.
+        let (v_out, _) = shape_prior(&[BETA_BOUND + 0.5, -1.0, 0.0], &mean);
+        let quad = (BETA_BOUND + 0.5 - 0.5f64).powi(2) + 2.0;
+        assert!((v_out - quad - BETA_WALL * 0.25).abs() < 1e-6, "{v_out}");
+        let (v_neg, _) = shape_prior(&[0.0, -BETA_BOUND - 0.5, 0.0], &[0.0; 3]);
+        assert!((v_neg - (BETA_BOUND + 0.5).powi(2) - BETA_WALL * 0.25).abs() < 1e-6);
+        // The gradient against central differences, inside and beyond.
+        let beta = [3.4, -3.2, 1.0];
+        let (_, g) = shape_prior(&beta, &mean);
+        for i in 0..3 {
+            let h = 1e-6;
+            let (mut a, mut b) = (beta, beta);
+            a[i] += h;
+            b[i] -= h;
+            let fd = (shape_prior(&a, &mean).0 - shape_prior(&b, &mean).0) / (2.0 * h);
+            assert!(
+                (fd - g[i]).abs() < 1e-4 * (1.0 + fd.abs()),
+                "{i}: {fd} vs {}",
+                g[i]
+            );
+        }
+    }
 
     #[test]
     fn the_robust_placement_prior_is_the_gaussian_near_zero_and_bounded_far() {

@@ -4,7 +4,7 @@
 //! the gradient leaves as ∂L/∂C = Bᵀ ∂L/∂χ. The same terms as `loss_time` and `loss_priors`, which
 //! the FD gradient test checks through the objective.
 
-use crate::fit::loss_priors::{FreeChi, placement_prior};
+use crate::fit::loss_priors::{FreeChi, placement_prior, shape_prior};
 use crate::fit::objective::{Objective, Terms};
 use crate::motion::chi::{CHI_DIM, MAX_DURATION_S, NUM_SLOTS};
 
@@ -108,16 +108,9 @@ pub fn motion_side(
     }
     terms.smooth = smooth * ls / n_acc + anchor_w * la / n;
     // Shape prior.
-    let db: Vec<f64> = beta
-        .iter()
-        .zip(&obj.beta_mean)
-        .map(|(b, m)| b - m)
-        .collect();
-    terms.beta2 = db.iter().map(|b| b * b).sum();
-    let g_beta = db
-        .iter()
-        .map(|b| obj.weights.prior_beta * 2.0 * b)
-        .collect();
+    let (b2, g_b2) = shape_prior(beta, &obj.beta_mean);
+    terms.beta2 = b2;
+    let g_beta = g_b2.iter().map(|g| obj.weights.prior_beta * g).collect();
     // Placement prior.
     let g_delta = match obj.placement {
         Some(w) if !delta.is_empty() => {
