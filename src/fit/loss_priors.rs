@@ -15,7 +15,7 @@ use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
 
 /// Largest |β_k| of a plausible body (standard deviations of the body model's shape prior): the
 /// shape prior rises [`BETA_WALL`] times more steeply beyond it. Real trials pushed β to ±16
-/// (c3dorg_s28_bts_type1, whose RKNE/RANK are computed joint centres under marker names).
+/// (c3dorg_s28_bts_type1, whose RKNE/RANK fit 22–32 mm off where the set puts them).
 pub const BETA_BOUND: f64 = 3.0;
 /// How much steeper the shape prior is beyond [`BETA_BOUND`].
 pub const BETA_WALL: f64 = 1e4;
