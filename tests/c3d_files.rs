@@ -368,3 +368,29 @@ fn cli_inspect_c3d() {
         .unwrap();
     assert_eq!(missing.status.code(), Some(2));
 }
+
+#[test]
+fn labels_with_no_sample_are_reported_once_at_load_and_not_used() {
+    // Walk1 holds empty second copies of four labels and four virtual points never filled.
+    let cap = complete4d::Capture::load(
+        &fixture("c3d/Walk1.c3d"),
+        &complete4d::CaptureOptions::default(),
+    )
+    .unwrap();
+    assert!(
+        cap.warnings.contains(
+            "8 labels hold no sample in any frame and are ignored: RKNE#2, RANK#2, LKNE#2, LANK#2, VRKN, VLKN, VRAN, VLAN"
+        ),
+        "{:?}",
+        cap.warnings
+    );
+    let m = cap.markers.as_ref().unwrap();
+    let n = m.labels.len();
+    for (p, l) in m.labels.iter().enumerate() {
+        let seen = (0..m.data.num_frames).any(|f| m.data.valid[f * n + p]);
+        if !seen {
+            assert!(!m.used[p], "{l} has no sample but is used");
+        }
+    }
+    assert!(m.used[m.labels.iter().position(|l| l == "RKNE").unwrap()]);
+}
