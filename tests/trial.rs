@@ -156,6 +156,21 @@ fn a_whole_trial_is_cut_stitched_and_written_as_files_people_open() {
         jump <= 1.05 * truth_jump,
         "jump {jump} m > truth {truth_jump} m"
     );
+    // The fastest joint (m/s) as the truth's within 15 %.
+    let times: Vec<f64> = frames.iter().map(|f| f.time_s).collect();
+    let (truth_fast, _, _) =
+        complete4d::trial::fastest_joint(&truth.joints, &truth_poses, &times).unwrap();
+    let fast = report["fastest_joint_m_s"].as_f64().unwrap();
+    let at = &report["fastest_joint_at"];
+    eprintln!("fastest joint {fast:.2} m/s ({at}), truth {truth_fast:.2} m/s");
+    assert!(
+        (fast - truth_fast).abs() < 0.15 * truth_fast,
+        "{fast} vs {truth_fast}"
+    );
+    assert!(
+        at[0].as_str().is_some_and(|j| JOINT_NAMES.contains(&j)),
+        "{at}"
+    );
 
     // trial.glb through a glTF reader: one skinned mesh, one animation with a key per frame at
     // the frames' times; skinning its first keyframe reproduces the first mesh.

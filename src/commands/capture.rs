@@ -229,13 +229,16 @@ pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
     }
     if let Some(t) = &run.trial {
         println!(
-            "trial: {} ({} frames, {:.3}-{:.3} s, {} segments; largest joint jump {:.1} mm)",
+            "trial: {} ({} frames, {:.3}-{:.3} s, {} segments; largest joint jump {:.1} mm; fastest joint {} {:.1} m/s at {:.3} s)",
             t.dir.display(),
             t.frames,
             t.time_range_s[0],
             t.time_range_s[1],
             t.segments.len(),
-            t.largest_joint_jump_mm
+            t.largest_joint_jump_mm,
+            t.fastest_joint_at.0,
+            t.fastest_joint_m_s,
+            t.fastest_joint_at.1
         );
     }
     if failed > 0 {

@@ -59,6 +59,8 @@ pub struct TrialEval {
     /// Largest joint jump between consecutive frames (mm): stitched, truth, stitched within
     /// 0.15 s of a segment end (the seams).
     pub largest_jump_mm: [f64; 3],
+    /// The fastest any joint moves between frames (m/s): stitched, truth.
+    pub fastest_joint_m_s: [f64; 2],
     /// Wall time of the whole fit and the sum of its segments' fits (s).
     pub wall_s: [f64; 2],
     /// Every written frame: capture time (s), mean vertex error (mm).
@@ -142,6 +144,7 @@ pub fn run(job: &TrialEvalJob, decoder: &Cvae, model: &BodyModel) -> Result<Tria
         .unwrap_or_default();
     let mut errors: Vec<(f64, f64)> = Vec::new();
     let mut truth_poses: Vec<Pose> = Vec::new();
+    let mut truth_times: Vec<f64> = Vec::new();
     let meshes = out.join("trial").join("meshes");
     for f in &scans {
         let path = meshes.join(format!("frame_{:06}.ply", f.index));
@@ -163,6 +166,7 @@ pub fn run(job: &TrialEvalJob, decoder: &Cvae, model: &BodyModel) -> Result<Tria
             / t.len() as f64;
         errors.push((e * 1000.0, f.time_s));
         truth_poses.push(truth.motion.pose_at(f.time_s));
+        truth_times.push(f.time_s);
     }
     let mut sorted: Vec<f64> = errors.iter().map(|e| e.0).collect();
     sorted.sort_by(f64::total_cmp);
@@ -178,6 +182,8 @@ pub fn run(job: &TrialEvalJob, decoder: &Cvae, model: &BodyModel) -> Result<Tria
         .max_by(|a, b| a.0.total_cmp(&b.0))
         .unwrap_or((f64::NAN, f64::NAN));
     let truth_jump = crate::trial::largest_joint_jump(&truth.joints, &truth_poses).0 * 1000.0;
+    let truth_fast =
+        crate::trial::fastest_joint(&truth.joints, &truth_poses, &truth_times).map_or(0.0, |f| f.0);
     Ok(TrialEval {
         duration_s: job.duration_s,
         truth_cycles,
@@ -191,6 +197,7 @@ pub fn run(job: &TrialEvalJob, decoder: &Cvae, model: &BodyModel) -> Result<Tria
             truth_jump,
             report.largest_seam_jump_mm,
         ],
+        fastest_joint_m_s: [report.fastest_joint_m_s, truth_fast],
         wall_s: [wall, seg_sum],
         per_frame: errors.iter().map(|&(e, t)| [t, e]).collect(),
     })
@@ -229,6 +236,11 @@ pub fn table(r: &TrialEval) -> String {
         s,
         "largest joint jump between frames: {:.2} mm (truth {:.2} mm); at the seams between segments {:.2} mm",
         r.largest_jump_mm[0], r.largest_jump_mm[1], r.largest_jump_mm[2]
+    );
+    let _ = writeln!(
+        s,
+        "fastest joint: {:.2} m/s (truth {:.2} m/s)",
+        r.fastest_joint_m_s[0], r.fastest_joint_m_s[1]
     );
     let _ = writeln!(
         s,

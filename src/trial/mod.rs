@@ -32,7 +32,7 @@ use crate::io::atomic::{Replace, write_bytes_atomic, write_dir_atomic};
 use crate::io::scans::ScanSequence;
 use crate::math::Mat3;
 use crate::warnings::Warnings;
-pub use stitch::{TrialFrame, TrialMotion, largest_joint_jump, stitch};
+pub use stitch::{TrialFrame, TrialMotion, fastest_joint, largest_joint_jump, stitch};
 
 /// Blending priority of a segment that is not a whole gait cycle (see [`stitch()`]).
 pub const OTHER_PRIORITY: f64 = 0.1;
@@ -124,6 +124,11 @@ pub struct TrialReport {
     /// The largest joint jump (mm) between frames within 0.15 s of a segment's start or end,
     /// where fits are joined.
     pub largest_seam_jump_mm: f64,
+    /// The fastest any joint moves between frames (m/s): in walking the swinging foot reaches
+    /// 4–6 m/s; far more points to a part the markers do not hold.
+    pub fastest_joint_m_s: f64,
+    /// Which joint, and the capture time (s) of the frame that movement ends at.
+    pub fastest_joint_at: (String, f64),
     /// The segment plan (events and why each segment).
     pub plan: SegmentPlan,
     /// BVH frame rate (Hz; the median frame interval).
@@ -199,6 +204,9 @@ pub fn write_trial(
     let (rest_v, rest_j) = model.rest(&motion.beta);
     let poses: Vec<Pose> = motion.frames.iter().map(|f| f.pose.clone()).collect();
     let (jump, at) = largest_joint_jump(&rest_j, &poses);
+    let frame_times: Vec<f64> = motion.frames.iter().map(|f| f.time_s).collect();
+    let (speed, fast_joint, fast_at) =
+        stitch::fastest_joint(&rest_j, &poses, &frame_times).unwrap_or((0.0, 0, 0));
     let at_frame = &motion.frames[at];
     let near_seam = |t: f64| {
         fits.iter()
@@ -254,6 +262,11 @@ pub fn write_trial(
         largest_joint_jump_mm: jump * 1000.0,
         largest_jump_at: (at_frame.index, at_frame.time_s),
         largest_seam_jump_mm: seam_jump * 1000.0,
+        fastest_joint_m_s: speed,
+        fastest_joint_at: (
+            JOINT_NAMES[fast_joint].to_string(),
+            motion.frames[fast_at].time_s,
+        ),
         plan,
         bvh_rate_hz: 1.0 / dt,
         joint_names: JOINT_NAMES.to_vec(),

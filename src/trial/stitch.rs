@@ -186,6 +186,33 @@ pub fn joint_jumps(rest_joints: &[[f32; 3]], poses: &[Pose]) -> Vec<f64> {
         .collect()
 }
 
+/// The fastest any joint moves between consecutive frames at `times_s` (m/s): the speed, the
+/// joint and the frame (position in `poses`) it ends at; `None` for fewer than two frames.
+pub fn fastest_joint(
+    rest_joints: &[[f32; 3]],
+    poses: &[Pose],
+    times_s: &[f64],
+) -> Option<(f64, usize, usize)> {
+    let joints: Vec<[Vec3; NUM_JOINTS]> = poses
+        .iter()
+        .map(|p| forward_kinematics(rest_joints, p).joints)
+        .collect();
+    let mut best: Option<(f64, usize, usize)> = None;
+    for i in 1..joints.len().min(times_s.len()) {
+        let dt = times_s[i] - times_s[i - 1];
+        if dt <= 0.0 {
+            continue;
+        }
+        for j in 0..NUM_JOINTS {
+            let v = f64::from((joints[i][j] - joints[i - 1][j]).norm()) / dt;
+            if best.is_none_or(|b| v > b.0) {
+                best = Some((v, j, i));
+            }
+        }
+    }
+    best
+}
+
 /// The largest displacement of any joint between consecutive frames (m) and the frame (position
 /// in `poses`) it ends at; `(0, 0)` for fewer than two frames.
 pub fn largest_joint_jump(rest_joints: &[[f32; 3]], poses: &[Pose]) -> (f64, usize) {
