@@ -7,14 +7,16 @@
 //! [`OVERLAP_S`] on both sides so that consecutive fits share frames to blend. What no cycle
 //! covers is cut into equal parts of at most [`STRETCH_S`], each at least [`MIN_PART_S`] long.
 //! Without markers, the trial is cut into such parts throughout (reported). With markers, the
-//! plan spans the frames where the subject is in view ([`MIN_VISIBLE`]); the rest is left out
-//! and reported.
+//! plan spans the frames where the subject is in view ([`crate::capture::span`]); the rest is
+//! left out and reported.
 
 use serde::Serialize;
 
 use crate::capture::Capture;
 use crate::capture::Segment;
 use crate::capture::events::{self, EventKind, EventSource, Foot, GaitEvent};
+use crate::capture::span;
+pub use crate::capture::span::{LeftOut, MIN_VISIBLE};
 use crate::motion::chi::{MAX_DURATION_S, MIN_DURATION_S};
 
 /// Shortest gait cycle accepted (s).
@@ -38,13 +40,6 @@ pub const EDGE_S: f64 = 0.6;
 pub const STRETCH_S: f64 = 1.2;
 /// Shortest part that is not a cycle (s), widened into its neighbours when shorter.
 pub const MIN_PART_S: f64 = 1.0;
-/// A whole trial is planned from the first to the last frame holding at least this fraction of
-/// the most markers seen at once: before and after, the subject is entering or leaving the
-/// volume. On opensim_walking2 (38 markers, seen from 0.82 s one by one) a segment fitted on
-/// 0.82-1.19 s swung a foot at 12 m/s where only the thigh and head markers were in view; a
-/// C3D recorded past the subject (newwalk: markers over 1.10-3.25 s of 5.98 s) failed the empty
-/// segments and `fit` exited with an error.
-pub const MIN_VISIBLE: f64 = 0.5;
 
 /// Why a segment is there.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -87,15 +82,6 @@ pub struct SegmentPlan {
     pub left_out: Vec<LeftOut>,
 }
 
-/// Time of a trial the plan leaves out.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct LeftOut {
-    /// Capture time (s).
-    pub range_s: [f64; 2],
-    /// Why.
-    pub reason: String,
-}
-
 impl SegmentPlan {
     /// The first strike of each planned gait cycle (s).
     pub fn cycle_starts(&self) -> Vec<f64> {
@@ -117,41 +103,7 @@ pub fn plan(cap: &Capture) -> Result<SegmentPlan, String> {
     let (mut lo, mut hi) = cap
         .data_time_range_s()
         .ok_or("the scans and the markers do not overlap in time")?;
-    let mut left_out = Vec::new();
-    if let Some(m) = &cap.markers {
-        let Some(span) = m.observed_span(MIN_VISIBLE) else {
-            let hint = if cap.scans.is_some() {
-                " (--no-markers fits the scans alone)"
-            } else {
-                ""
-            };
-            return Err(format!("no frame of the C3D holds a used marker{hint}"));
-        };
-        let (a, b) = (m.time_s(span.first), m.time_s(span.last));
-        let frame = |f: usize| u64::from(m.data.first_frame) + f as u64;
-        let why = |side: &str, f0: usize, f1: usize| {
-            format!(
-                "C3D frames {}-{} hold fewer than {} of the {} markers seen at once (the subject {side} the volume?): not fitted (`--segment START:END` fits a span)",
-                frame(f0),
-                frame(f1),
-                span.needed,
-                span.peak
-            )
-        };
-        if a > lo + 1e-9 {
-            left_out.push(LeftOut {
-                range_s: [lo, a.min(hi)],
-                reason: why("entering", 0, span.first.saturating_sub(1)),
-            });
-        }
-        if b < hi - 1e-9 {
-            left_out.push(LeftOut {
-                range_s: [b.max(lo), hi],
-                reason: why("leaving", span.last + 1, m.data.num_frames - 1),
-            });
-        }
-        (lo, hi) = (lo.max(a), hi.min(b));
-    }
+    let left_out = span::in_view(cap, &mut lo, &mut hi)?;
     if hi - lo < MIN_DURATION_S as f64 {
         return Err(format!(
             "the data cover {:.3} s ({lo:.3}-{hi:.3} s{}), less than the decoder's shortest segment ({MIN_DURATION_S} s)",

@@ -15,6 +15,7 @@ pub mod events;
 pub mod marker_cycles;
 pub mod resample;
 pub mod segments;
+pub mod span;
 
 use std::path::{Path, PathBuf};
 
@@ -74,48 +75,6 @@ impl MarkerTracks {
             self.time_s(self.data.num_frames.saturating_sub(1)),
         )
     }
-
-    /// How many used markers each frame holds.
-    pub fn visible_counts(&self) -> Vec<usize> {
-        let n = self.labels.len();
-        (0..self.data.num_frames)
-            .map(|f| {
-                (0..n)
-                    .filter(|&p| self.used[p] && self.data.valid[f * n + p])
-                    .count()
-            })
-            .collect()
-    }
-
-    /// The frames from the first to the last that hold at least `fraction` of the most used
-    /// markers any frame holds (at least one); `None` when no frame holds a used marker.
-    pub fn observed_span(&self, fraction: f64) -> Option<ObservedSpan> {
-        let counts = self.visible_counts();
-        let peak = counts.iter().copied().max().filter(|&p| p > 0)?;
-        let needed = ((fraction * peak as f64).ceil() as usize).clamp(1, peak);
-        let first = counts.iter().position(|&c| c >= needed)?;
-        let last = counts.iter().rposition(|&c| c >= needed)?;
-        Some(ObservedSpan {
-            first,
-            last,
-            peak,
-            needed,
-        })
-    }
-}
-
-/// The frames of a marker trial where the subject is in view (see
-/// [`MarkerTracks::observed_span`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ObservedSpan {
-    /// First frame (index into the file's frames).
-    pub first: usize,
-    /// Last frame.
-    pub last: usize,
-    /// The most used markers one frame holds.
-    pub peak: usize,
-    /// The markers a frame must hold to be in the span.
-    pub needed: usize,
 }
 
 /// A loaded capture.
