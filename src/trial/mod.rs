@@ -37,6 +37,12 @@ pub use stitch::{TrialFrame, TrialMotion, fastest_joint, largest_joint_jump, sti
 /// Blending priority of a segment that is not a whole gait cycle (see [`stitch()`]).
 pub const OTHER_PRIORITY: f64 = 0.1;
 
+/// A joint moving faster than this between frames (m/s) is warned about: in walking and running
+/// the swinging foot reaches 4–10 m/s; faster is a part of the fit the data do not hold (an
+/// unobserved limb, a poor segment, motion outside the prior: 17.7 m/s on bts_type1, 48 m/s on
+/// the acrobatics of cmu_85_02).
+pub const FAST_JOINT_M_S: f64 = 15.0;
+
 /// The rotation from a capture frame with `up` to glTF/BVH axes (Y up, the body facing +Z).
 pub fn to_y_up(up: crate::math::Vec3) -> Mat3 {
     // Body frame Z up, facing −Y → Y up, facing +Z: the inverse of the BVH import's axis change.
@@ -207,6 +213,15 @@ pub fn write_trial(
     let frame_times: Vec<f64> = motion.frames.iter().map(|f| f.time_s).collect();
     let (speed, fast_joint, fast_at) =
         stitch::fastest_joint(&rest_j, &poses, &frame_times).unwrap_or((0.0, 0, 0));
+    if speed > FAST_JOINT_M_S {
+        warnings.push(
+            &src,
+            format!(
+                "the {} moves at {speed:.1} m/s between frames at {:.3} s, faster than a joint in gait (>{FAST_JOINT_M_S} m/s): the fit there is not held by the data (few markers, a poor segment, or motion outside the prior)",
+                JOINT_NAMES[fast_joint], motion.frames[fast_at].time_s
+            ),
+        );
+    }
     let at_frame = &motion.frames[at];
     let near_seam = |t: f64| {
         fits.iter()

@@ -231,6 +231,22 @@ mod tests {
     use crate::motion::clip::rot_z;
 
     #[test]
+    fn the_fastest_joint_is_found_with_its_speed_and_frame() {
+        let rest = vec![[0.0f32, 0.0, 1.0]; NUM_JOINTS];
+        let mut poses = vec![Pose::default(); 4];
+        poses[2].translation = Vec3::new(0.05, 0.0, 0.0);
+        poses[3].translation = Vec3::new(0.25, 0.0, 0.0);
+        // 5 m/s into frame 2, 20 m/s into frame 3 (every joint moves with the root).
+        let (v, _, at) = fastest_joint(&rest, &poses, &[0.0, 0.01, 0.02, 0.03]).unwrap();
+        assert!((v - 20.0).abs() < 1e-3, "{v}");
+        assert_eq!(at, 3);
+        // A repeated time is skipped, not divided by.
+        let (v, _, _) = fastest_joint(&rest, &poses, &[0.0, 0.01, 0.02, 0.02]).unwrap();
+        assert!((v - 5.0).abs() < 1e-3, "{v}");
+        assert!(fastest_joint(&rest, &poses[..1], &[0.0]).is_none());
+    }
+
+    #[test]
     fn blending_moves_rotations_and_translation_continuously() {
         let a = Pose::default();
         let mut b = Pose::default();
