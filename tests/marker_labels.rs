@@ -124,6 +124,36 @@ fn labels_that_map_to_nothing_give_an_error_naming_them() {
     assert!(!dir.path().join("out").join("cycle_01").exists());
 }
 
+/// A simulated 1.2 s walk (seed 3, β (0.3, −0.2, 0.1, 0, …)) whose markers are `set`, written
+/// as `name`.toml and named in the rig: (its folder's holder, the capture folder, the truth).
+fn walk_with_set(
+    set: &MarkerSet,
+    name: &str,
+) -> (
+    tempfile::TempDir,
+    std::path::PathBuf,
+    complete4d::synth::SynthTruth,
+) {
+    let dir = tempfile::tempdir().unwrap();
+    let set_path = dir.path().join(format!("{name}.toml"));
+    std::fs::write(&set_path, set.to_toml(name).unwrap()).unwrap();
+    let mut rig = RigToml::default();
+    rig.mocap.marker_set = set_path.display().to_string();
+    let cap_dir = dir.path().join("cap");
+    let job = SynthJob {
+        motion: MotionSource::parse("gen:speed=1.2").unwrap(),
+        body: SynthBody::Beta([0.3, -0.2, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        rig,
+        seed: 3,
+        duration_s: 1.2,
+        markers: true,
+        truth_meshes: false,
+        out: cap_dir.clone(),
+    };
+    let (_, _, truth) = run_with_truth(&job).unwrap();
+    (dir, cap_dir, truth)
+}
+
 /// A simulated capture (1.2 s) of a subject whose knee, ankle, shoulder and toe markers sit 25–45
 /// mm from where `set` puts them and whose right knee marker is on an 80 mm wand: (its folder's
 /// holder, the capture folder, the set's rule, the subject's true placement).
@@ -150,23 +180,7 @@ fn moved_subject_capture(
     }
     let rk = rule.index_of("RKNE").unwrap();
     truth.markers[rk].offset_m = 0.08;
-    let dir = tempfile::tempdir().unwrap();
-    let set_path = dir.path().join("subject_truth.toml");
-    std::fs::write(&set_path, truth.to_toml("test subject").unwrap()).unwrap();
-    let mut rig = RigToml::default();
-    rig.mocap.marker_set = set_path.display().to_string();
-    let cap_dir = dir.path().join("cap");
-    let job = SynthJob {
-        motion: MotionSource::parse("gen:speed=1.2").unwrap(),
-        body: SynthBody::Beta([0.3, -0.2, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0]),
-        rig,
-        seed: 3,
-        duration_s: 1.2,
-        markers: true,
-        truth_meshes: false,
-        out: cap_dir.clone(),
-    };
-    run_with_truth(&job).unwrap();
+    let (dir, cap_dir, _) = walk_with_set(&truth, "subject_truth");
     (dir, cap_dir, rule, truth)
 }
 
@@ -607,23 +621,7 @@ fn a_plates_only_trial_is_fitted_with_every_plate_marker_attached() {
     // them is then attached to the body on its own.
     let model = BodyModel::shipped().unwrap();
     let truth = plate_set(&model);
-    let dir = tempfile::tempdir().unwrap();
-    let set_path = dir.path().join("plates.toml");
-    std::fs::write(&set_path, truth.to_toml("plates").unwrap()).unwrap();
-    let mut rig = RigToml::default();
-    rig.mocap.marker_set = set_path.display().to_string();
-    let cap_dir = dir.path().join("cap");
-    let job = SynthJob {
-        motion: MotionSource::parse("gen:speed=1.2").unwrap(),
-        body: SynthBody::Beta([0.3, -0.2, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0]),
-        rig,
-        seed: 3,
-        duration_s: 1.2,
-        markers: true,
-        truth_meshes: false,
-        out: cap_dir.clone(),
-    };
-    let (_, _, sim) = run_with_truth(&job).unwrap();
+    let (_dir, cap_dir, sim) = walk_with_set(&truth, "plates");
     let known = fit_first(&cap_dir, &markers_only()).unwrap();
     let v_known =
         complete4d::eval::completion::errors_vs_truth(&known, &known.render(&model), &sim).0;

@@ -144,7 +144,9 @@ fn a_whole_trial_is_cut_stitched_and_written_as_files_people_open() {
 
     // Where fits are joined no joint jumps further between frames than the truth's largest
     // frame-to-frame change; anywhere, not more than 5 % over it.
-    let (truth_jump, _) = complete4d::trial::largest_joint_jump(&truth.joints, &truth_poses);
+    let truth_joints = complete4d::trial::joint_positions(&truth.joints, &truth_poses);
+    let (truth_jump, _) =
+        complete4d::trial::largest_joint_jump(&complete4d::trial::joint_jumps(&truth_joints));
     let jump = report["largest_joint_jump_mm"].as_f64().unwrap() / 1000.0;
     let seam = report["largest_seam_jump_mm"].as_f64().unwrap() / 1000.0;
     eprintln!("largest joint jump {jump:.4} m, at seams {seam:.4} m, truth {truth_jump:.4} m");
@@ -158,8 +160,7 @@ fn a_whole_trial_is_cut_stitched_and_written_as_files_people_open() {
     );
     // The fastest joint (m/s) as the truth's within 15 %.
     let times: Vec<f64> = frames.iter().map(|f| f.time_s).collect();
-    let (truth_fast, _, _) =
-        complete4d::trial::fastest_joint(&truth.joints, &truth_poses, &times).unwrap();
+    let (truth_fast, _, _) = complete4d::trial::fastest_joint(&truth_joints, &times).unwrap();
     let fast = report["fastest_joint_m_s"].as_f64().unwrap();
     let at = &report["fastest_joint_at"];
     eprintln!("fastest joint {fast:.2} m/s ({at}), truth {truth_fast:.2} m/s");

@@ -15,8 +15,7 @@ use serde::Serialize;
 use crate::capture::Capture;
 use crate::capture::Segment;
 use crate::capture::events::{self, EventKind, EventSource, Foot, GaitEvent};
-use crate::capture::span;
-pub use crate::capture::span::{LeftOut, MIN_VISIBLE};
+use crate::capture::span::{self, LeftOut};
 use crate::motion::chi::{MAX_DURATION_S, MIN_DURATION_S};
 
 /// Shortest gait cycle accepted (s).
@@ -100,10 +99,10 @@ impl SegmentPlan {
 /// # Errors
 /// A message when the capture has no data in time.
 pub fn plan(cap: &Capture) -> Result<SegmentPlan, String> {
-    let (mut lo, mut hi) = cap
+    let (lo, hi) = cap
         .data_time_range_s()
         .ok_or("the scans and the markers do not overlap in time")?;
-    let left_out = span::in_view(cap, &mut lo, &mut hi)?;
+    let (lo, hi, left_out) = span::in_view(cap, lo, hi)?;
     if hi - lo < MIN_DURATION_S as f64 {
         return Err(format!(
             "the data cover {:.3} s ({lo:.3}-{hi:.3} s{}), less than the decoder's shortest segment ({MIN_DURATION_S} s)",

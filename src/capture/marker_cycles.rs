@@ -12,15 +12,15 @@ use crate::capture::{Capture, MarkerTracks, Segment};
 use crate::error::{CaptureError, Error};
 use crate::math::Vec3;
 
-/// Shortest gait cycle cut (s).
-pub const MIN_CYCLE_S: f64 = 0.6;
-/// Longest gait cycle cut (s): below the longest segment χ encodes
-/// ([`crate::motion::chi::MAX_DURATION_S`], 3 s), so slow gait (2.3 s cycles of a simulated
-/// 0.4 m/s walk fit to 2.3 mm marker residual) is kept.
-pub const MAX_CYCLE_S: f64 = 2.9;
+/// Gait cycles are cut [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`] long, as the whole-trial planner takes
+/// them: up to just below the longest segment χ encodes ([`crate::motion::chi::MAX_DURATION_S`],
+/// 3 s), so slow gait (2.3 s cycles of a simulated 0.4 m/s walk fit to 2.3 mm marker residual)
+/// is kept.
+pub use crate::capture::cycles::{MAX_CYCLE_S, MIN_CYCLE_S};
 /// A cycle longer than this many times the trial's median cycle is taken for two with an onset
-/// missed, and skipped (a 1.1 s walker's merged pair is 2.2 s, inside [`MAX_CYCLE_S`]).
-pub const MERGED_RATIO: f64 = 1.6;
+/// missed, and skipped (a 1.1 s walker's merged pair is 2.2 s, inside [`MAX_CYCLE_S`]); the
+/// planner's [`crate::capture::cycles::SPLIT_FACTOR`].
+pub const MERGED_RATIO: f64 = crate::capture::cycles::SPLIT_FACTOR;
 
 /// The left foot's marker column to cut gait cycles with: a left heel, ankle, fifth or second
 /// metatarsal label (dictionary), else Biogesta's `CG`/`PG`.
@@ -38,11 +38,12 @@ fn left_foot_marker(labels: &[String]) -> Option<usize> {
         .find_map(|l| labels.iter().position(|x| x == l))
 }
 
-/// The marker lowest on average along `up` among those observed in at least half the frames: on
-/// a walking subject, a foot marker.
+/// The used marker lowest on average along `up` among those observed in at least half the
+/// frames: on a walking subject, a foot marker.
 fn lowest_marker(m: &MarkerTracks, up: Vec3) -> Option<usize> {
     let n = m.data.num_frames;
     (0..m.labels.len())
+        .filter(|&j| m.used[j])
         .filter_map(|j| {
             let z: Vec<f64> = (0..n)
                 .filter_map(|f| m.position(f, j).map(|p| f64::from(Vec3::from(p).dot(&up))))

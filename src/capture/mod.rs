@@ -284,24 +284,20 @@ fn map_markers(data: MarkerData, calib: &Calibration, warnings: &mut Warnings) -
     // A label with no sample in any frame (an empty duplicate, a marker never seen) is reported
     // once here rather than by every segment.
     let n = data.labels.len();
-    let empty: Vec<&str> = (0..n)
+    let empty: Vec<usize> = (0..n)
         .filter(|&p| used[p] && !(0..data.num_frames).any(|f| data.valid[f * n + p]))
-        .map(|p| labels[p].as_str())
         .collect();
     if !empty.is_empty() {
+        let names: Vec<&str> = empty.iter().map(|&p| labels[p].as_str()).collect();
         warnings.push(
             &src,
             format!(
                 "{} labels hold no sample in any frame and are ignored: {}",
-                empty.len(),
-                empty.join(", ")
+                names.len(),
+                names.join(", ")
             ),
         );
-        for p in 0..n {
-            if used[p] && !(0..data.num_frames).any(|f| data.valid[f * n + p]) {
-                used[p] = false;
-            }
-        }
+        empty.iter().for_each(|&p| used[p] = false);
     }
     let iso = calib.capture_from_mocap;
     let positions_m = data

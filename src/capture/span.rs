@@ -67,12 +67,12 @@ impl MarkerTracks {
     }
 }
 
-/// Narrows `[lo, hi]` (capture time, s) to the frames where the subject is in view and returns
-/// what it leaves out (nothing without markers).
+/// `[lo, hi]` (capture time, s) narrowed to the frames where the subject is in view, and what it
+/// leaves out (nothing without markers).
 ///
 /// # Errors
 /// Markers with no used marker in any frame.
-pub fn in_view(cap: &Capture, lo: &mut f64, hi: &mut f64) -> Result<Vec<LeftOut>, String> {
+pub fn in_view(cap: &Capture, lo: f64, hi: f64) -> Result<(f64, f64, Vec<LeftOut>), String> {
     let mut left_out = Vec::new();
     if let Some(m) = &cap.markers {
         let Some(span) = m.observed_span(MIN_VISIBLE) else {
@@ -94,19 +94,19 @@ pub fn in_view(cap: &Capture, lo: &mut f64, hi: &mut f64) -> Result<Vec<LeftOut>
                 span.peak
             )
         };
-        if a > *lo + 1e-9 {
+        if a > lo + 1e-9 {
             left_out.push(LeftOut {
-                range_s: [*lo, a.min(*hi)],
+                range_s: [lo, a.min(hi)],
                 reason: why("entering", 0, span.first.saturating_sub(1)),
             });
         }
-        if b < *hi - 1e-9 {
+        if b < hi - 1e-9 {
             left_out.push(LeftOut {
-                range_s: [b.max(*lo), *hi],
+                range_s: [b.max(lo), hi],
                 reason: why("leaving", span.last + 1, m.data.num_frames - 1),
             });
         }
-        (*lo, *hi) = (lo.max(a), hi.min(b));
+        return Ok((lo.max(a), hi.min(b), left_out));
     }
-    Ok(left_out)
+    Ok((lo, hi, left_out))
 }

@@ -181,9 +181,10 @@ pub fn run(job: &TrialEvalJob, decoder: &Cvae, model: &BodyModel) -> Result<Tria
         .copied()
         .max_by(|a, b| a.0.total_cmp(&b.0))
         .unwrap_or((f64::NAN, f64::NAN));
-    let truth_jump = crate::trial::largest_joint_jump(&truth.joints, &truth_poses).0 * 1000.0;
-    let truth_fast =
-        crate::trial::fastest_joint(&truth.joints, &truth_poses, &truth_times).map_or(0.0, |f| f.0);
+    let truth_joints = crate::trial::joint_positions(&truth.joints, &truth_poses);
+    let truth_jump =
+        crate::trial::largest_joint_jump(&crate::trial::joint_jumps(&truth_joints)).0 * 1000.0;
+    let truth_fast = crate::trial::fastest_joint(&truth_joints, &truth_times).map_or(0.0, |f| f.0);
     Ok(TrialEval {
         duration_s: job.duration_s,
         truth_cycles,

@@ -1,5 +1,5 @@
-//! The priors: `λ_β ‖β‖²` always (far steeper beyond ±[`BETA_BOUND`]); `λ_z ‖z‖²` on a latent code; on the free χ of the refinement
-//! instead, the mean squared second difference over the slots (smoothness) and the mean squared
+//! The priors: `λ_β ‖β‖²` always (far steeper beyond ±[`BETA_BOUND`]); `λ_z ‖z‖²` on a latent
+//! code; on the free χ of the refinement instead, the mean squared second difference over the slots (smoothness) and the mean squared
 //! distance to the prior fit's χ₀ (anchor); and the placement prior, the mean squared length of
 //! the marker displacements (m²) or, with a scale, their mean Geman–McClure penalty, when the
 //! placement is estimated (`placement_prior`, plain values: both objective paths add it and its

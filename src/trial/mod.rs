@@ -32,7 +32,10 @@ use crate::io::atomic::{Replace, write_bytes_atomic, write_dir_atomic};
 use crate::io::scans::ScanSequence;
 use crate::math::Mat3;
 use crate::warnings::Warnings;
-pub use stitch::{TrialFrame, TrialMotion, fastest_joint, largest_joint_jump, stitch};
+pub use stitch::{
+    TrialFrame, TrialMotion, fastest_joint, joint_jumps, joint_positions, largest_joint_jump,
+    stitch,
+};
 
 /// Blending priority of a segment that is not a whole gait cycle (see [`stitch()`]).
 pub const OTHER_PRIORITY: f64 = 0.1;
@@ -209,10 +212,11 @@ pub fn write_trial(
     }
     let (rest_v, rest_j) = model.rest(&motion.beta);
     let poses: Vec<Pose> = motion.frames.iter().map(|f| f.pose.clone()).collect();
-    let (jump, at) = largest_joint_jump(&rest_j, &poses);
+    let joints = joint_positions(&rest_j, &poses);
+    let jumps = joint_jumps(&joints);
+    let (jump, at) = largest_joint_jump(&jumps);
     let frame_times: Vec<f64> = motion.frames.iter().map(|f| f.time_s).collect();
-    let (speed, fast_joint, fast_at) =
-        stitch::fastest_joint(&rest_j, &poses, &frame_times).unwrap_or((0.0, 0, 0));
+    let (speed, fast_joint, fast_at) = fastest_joint(&joints, &frame_times).unwrap_or((0.0, 0, 0));
     if speed > FAST_JOINT_M_S {
         warnings.push(
             &src,
@@ -227,7 +231,7 @@ pub fn write_trial(
         fits.iter()
             .any(|f| (t - f.segment.start_s).abs() <= 0.15 || (t - f.segment.end_s).abs() <= 0.15)
     };
-    let seam_jump = stitch::joint_jumps(&rest_j, &poses)
+    let seam_jump = jumps
         .iter()
         .enumerate()
         .filter(|(i, _)| {

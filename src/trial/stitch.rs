@@ -169,13 +169,17 @@ pub fn blend(a: &Pose, b: &Pose, u: f32) -> Pose {
     }
 }
 
-/// The largest displacement of any joint from each frame to the next (m); one value fewer than
-/// `poses`.
-pub fn joint_jumps(rest_joints: &[[f32; 3]], poses: &[Pose]) -> Vec<f64> {
-    let joints: Vec<[Vec3; NUM_JOINTS]> = poses
+/// The joints' positions (capture frame, m) at each pose.
+pub fn joint_positions(rest_joints: &[[f32; 3]], poses: &[Pose]) -> Vec<[Vec3; NUM_JOINTS]> {
+    poses
         .iter()
         .map(|p| forward_kinematics(rest_joints, p).joints)
-        .collect();
+        .collect()
+}
+
+/// The largest displacement of any joint from each frame to the next (m); one value fewer than
+/// `joints` ([`joint_positions`]).
+pub fn joint_jumps(joints: &[[Vec3; NUM_JOINTS]]) -> Vec<f64> {
     joints
         .windows(2)
         .map(|w| {
@@ -187,16 +191,11 @@ pub fn joint_jumps(rest_joints: &[[f32; 3]], poses: &[Pose]) -> Vec<f64> {
 }
 
 /// The fastest any joint moves between consecutive frames at `times_s` (m/s): the speed, the
-/// joint and the frame (position in `poses`) it ends at; `None` for fewer than two frames.
+/// joint and the frame (position in `joints`) it ends at; `None` for fewer than two frames.
 pub fn fastest_joint(
-    rest_joints: &[[f32; 3]],
-    poses: &[Pose],
+    joints: &[[Vec3; NUM_JOINTS]],
     times_s: &[f64],
 ) -> Option<(f64, usize, usize)> {
-    let joints: Vec<[Vec3; NUM_JOINTS]> = poses
-        .iter()
-        .map(|p| forward_kinematics(rest_joints, p).joints)
-        .collect();
     let mut best: Option<(f64, usize, usize)> = None;
     for i in 1..joints.len().min(times_s.len()) {
         let dt = times_s[i] - times_s[i - 1];
@@ -213,16 +212,12 @@ pub fn fastest_joint(
     best
 }
 
-/// The largest displacement of any joint between consecutive frames (m) and the frame (position
-/// in `poses`) it ends at; `(0, 0)` for fewer than two frames.
-pub fn largest_joint_jump(rest_joints: &[[f32; 3]], poses: &[Pose]) -> (f64, usize) {
-    joint_jumps(rest_joints, poses)
-        .iter()
-        .enumerate()
-        .fold(
-            (0.0, 0),
-            |best, (i, &d)| if d > best.0 { (d, i + 1) } else { best },
-        )
+/// The largest of `jumps` ([`joint_jumps`], m) and the frame it ends at; `(0, 0)` when empty.
+pub fn largest_joint_jump(jumps: &[f64]) -> (f64, usize) {
+    jumps.iter().enumerate().fold(
+        (0.0, 0),
+        |best, (i, &d)| if d > best.0 { (d, i + 1) } else { best },
+    )
 }
 
 #[cfg(test)]
@@ -237,13 +232,14 @@ mod tests {
         poses[2].translation = Vec3::new(0.05, 0.0, 0.0);
         poses[3].translation = Vec3::new(0.25, 0.0, 0.0);
         // 5 m/s into frame 2, 20 m/s into frame 3 (every joint moves with the root).
-        let (v, _, at) = fastest_joint(&rest, &poses, &[0.0, 0.01, 0.02, 0.03]).unwrap();
+        let joints = joint_positions(&rest, &poses);
+        let (v, _, at) = fastest_joint(&joints, &[0.0, 0.01, 0.02, 0.03]).unwrap();
         assert!((v - 20.0).abs() < 1e-3, "{v}");
         assert_eq!(at, 3);
         // A repeated time is skipped, not divided by.
-        let (v, _, _) = fastest_joint(&rest, &poses, &[0.0, 0.01, 0.02, 0.02]).unwrap();
+        let (v, _, _) = fastest_joint(&joints, &[0.0, 0.01, 0.02, 0.02]).unwrap();
         assert!((v - 5.0).abs() < 1e-3, "{v}");
-        assert!(fastest_joint(&rest, &poses[..1], &[0.0]).is_none());
+        assert!(fastest_joint(&joints[..1], &[0.0]).is_none());
     }
 
     #[test]
