@@ -40,8 +40,9 @@ pub use stitch::{
 /// Blending priority of a segment that is not a whole gait cycle (see [`stitch()`]).
 pub const OTHER_PRIORITY: f64 = 0.1;
 
-/// A joint moving faster than this between frames (m/s) is warned about: in walking and running
-/// the swinging foot reaches 4–10 m/s; faster is a part of the fit the data do not hold (an
+/// A joint moving faster than this between frames (m/s) is warned about: the fastest joint of the
+/// walks measured (real and simulated) moved at 3.3–8.0 m/s (its truth 5.6 m/s on the simulated
+/// one); much faster is a part of the fit the data do not hold (an
 /// unobserved limb, a poor segment, motion outside the prior: 17.7 m/s on bts_type1, 48 m/s on
 /// the acrobatics of cmu_85_02).
 pub const FAST_JOINT_M_S: f64 = 15.0;
@@ -133,8 +134,8 @@ pub struct TrialReport {
     /// The largest joint jump (mm) between frames within 0.15 s of a segment's start or end,
     /// where fits are joined.
     pub largest_seam_jump_mm: f64,
-    /// The fastest any joint moves between frames (m/s): in walking the swinging foot reaches
-    /// 4–6 m/s; far more points to a part the markers do not hold.
+    /// The fastest any joint moves between frames (m/s): 3.3–8.0 m/s on the walks measured; far
+    /// more points to a part the markers do not hold ([`FAST_JOINT_M_S`]).
     pub fastest_joint_m_s: f64,
     /// Which joint, and the capture time (s) of the frame that movement ends at.
     pub fastest_joint_at: (String, f64),
