@@ -71,6 +71,15 @@ fn objective(layout: Layout, free: Option<FreeChi>) -> Objective {
         scans: Arc::new(scans),
         marker_obs: Some(MarkerObs::from_parts(obs, mask, m)),
         times_s: (0..NUM_SLOTS).map(|k| k as f32 * 1.1 / 99.0).collect(),
+        // Scans taken between slots: at slot 3 its own time, the others towards a neighbour.
+        scan_blend: (0..NUM_SLOTS)
+            .map(|k| match k {
+                23 => Some((24, 0.4)),
+                43 => Some((42, 0.25)),
+                63 | 83 => Some((k + 1, 0.5)),
+                _ => None,
+            })
+            .collect(),
         up: Mat3::identity(),
         yaw0: 0.3,
         t0: [0.1, -0.2, 0.0],
@@ -227,4 +236,55 @@ fn residual_refinement_objective_gradient_matches_finite_differences() {
             ("placement", layout.placement_range(), 1e-3),
         ],
     );
+}
+
+/// The dense term alone, with scans taken between slots: the gradient of the χ values of a
+/// blended scan's neighbour slot (which only the blend reaches) against central differences.
+#[test]
+fn a_scan_between_slots_pulls_on_both_slots() {
+    let base = Layout::latent(64);
+    let layout = base.refining(0);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+    let anchor: Vec<f32> = (0..NUM_SLOTS * CHI_DIM)
+        .map(|_| rng.random_range(-0.1..0.1))
+        .collect();
+    let device = complete4d::backend::autodiff_device();
+    let mut obj = objective(layout, Some(FreeChi::new(&anchor, 0, 0.0, 0.0, &device)));
+    obj.weights = Weights {
+        dense: 1.0,
+        ..Weights::ZERO
+    };
+    obj.placement = None;
+    let mut p0: Vec<f64> = (0..layout.len())
+        .map(|_| rng.random_range(-0.02..0.02))
+        .collect();
+    for (p, a) in p0.iter_mut().zip(&anchor) {
+        *p += *a as f64;
+    }
+    let mut st = EvalState::refreshing();
+    let (c0, g, terms) = obj.evaluate(&p0, &mut st).unwrap();
+    assert!(c0 > 0.0 && terms.dense > 0.0, "{terms:?}");
+    let motion = layout.motion_range();
+    // Slot 24 has no scan of its own: its pull comes from slot 23's scan (α = 0.4) only.
+    for (slot, expect_pull) in [(24usize, true), (42, true), (50, false)] {
+        let range = motion.start + slot * CHI_DIM..motion.start + (slot + 1) * CHI_DIM - 1;
+        let norm: f64 = g[range.clone()].iter().map(|x| x * x).sum::<f64>().sqrt();
+        assert_eq!(norm > 1e-9, expect_pull, "slot {slot}: |∂L/∂χ| = {norm:e}");
+        if !expect_pull {
+            continue;
+        }
+        let mut dir = vec![0.0f64; p0.len()];
+        for i in range {
+            dir[i] = g[i] / norm;
+        }
+        let h = 1e-2;
+        let at = |s: f64| -> Vec<f64> { p0.iter().zip(&dir).map(|(p, d)| p + s * d).collect() };
+        let (cp, _, _) = obj.evaluate(&at(h), &mut st).unwrap();
+        let (cm, _, _) = obj.evaluate(&at(-h), &mut st).unwrap();
+        let fd = (cp - cm) / (2.0 * h);
+        assert!(
+            (fd - norm).abs() <= 0.03 * norm.max(fd.abs()) + 1e-7,
+            "slot {slot}: finite difference {fd:.6e} vs gradient {norm:.6e}"
+        );
+    }
 }

@@ -49,6 +49,9 @@ pub struct SlotData {
     pub markers: Vec<Option<Vec<Option<[f32; 3]>>>>,
     /// Scanner frame index per slot (for reports).
     pub scan_frame_of_slot: Vec<Option<i64>>,
+    /// Time of each slot's scan from the segment start (s): a scan lies up to half a scanner
+    /// period (dense capture) or half a slot (sparse frames) from its slot's time.
+    pub scan_time_s: Vec<Option<f64>>,
 }
 
 impl SlotData {
@@ -76,6 +79,27 @@ impl SlotData {
     /// Number of scan points.
     pub fn point_count(&self) -> usize {
         self.scans.iter().flatten().map(|s| s.len()).sum()
+    }
+
+    /// Where each slot's scan lies in time between slots: `(j, α)` when the scan was taken a
+    /// fraction α (0–1] of the way from the slot's time to its neighbour j's, so that the model
+    /// is compared with it at `(1 − α)·slot + α·j`; `None` for a slot without a scan or one taken
+    /// at the slot's own time.
+    pub fn scan_blend(&self) -> Vec<Option<(usize, f32)>> {
+        (0..NUM_SLOTS)
+            .map(|k| {
+                let t = self.scan_time_s.get(k).copied().flatten()?;
+                let off = t - self.times_s[k] as f64;
+                let j = if off > 0.0 {
+                    (k + 1 < NUM_SLOTS).then_some(k + 1)?
+                } else {
+                    k.checked_sub(1)?
+                };
+                let span = (self.times_s[j] as f64 - self.times_s[k] as f64).abs();
+                let alpha = (off.abs() / span.max(1e-9)).min(1.0) as f32;
+                (alpha > 1e-3).then_some((j, alpha))
+            })
+            .collect()
     }
 }
 
@@ -177,6 +201,7 @@ pub fn resample_segment(
         .collect();
     let mut scans = vec![None; NUM_SLOTS];
     let mut scan_frame_of_slot = vec![None; NUM_SLOTS];
+    let mut scan_time_s = vec![None; NUM_SLOTS];
     if let (true, Some(s)) = (sel.scans, &cap.scans) {
         let half = 0.5 / s.rate_hz;
         // Dense capture (at most about one empty slot between frames): every slot takes its
@@ -253,6 +278,7 @@ pub fn resample_segment(
             }
             scans[k] = Some(pts);
             scan_frame_of_slot[k] = Some(f.index);
+            scan_time_s[k] = Some(f.time_s - seg.start_s);
         }
     }
     let mut markers = vec![None; NUM_SLOTS];
@@ -278,6 +304,7 @@ pub fn resample_segment(
         marker_labels,
         markers,
         scan_frame_of_slot,
+        scan_time_s,
     };
     if data.point_count() == 0 && data.marker_count() == 0 {
         let why = match (
@@ -346,5 +373,46 @@ mod tests {
         assert!(marker_at(&m, 0, 0.175).is_none());
         // Next to a present sample the nearest one is used.
         assert!(marker_at(&m, 0, 0.092).is_some());
+    }
+
+    /// Slot data of a 0.99 s segment (slots 10 ms apart) with scans at the given times.
+    fn with_scans(scans: &[(usize, f64)]) -> SlotData {
+        let mut scan_time_s = vec![None; NUM_SLOTS];
+        for &(k, t) in scans {
+            scan_time_s[k] = Some(t);
+        }
+        SlotData {
+            segment: Segment {
+                name: "s".into(),
+                start_s: 0.0,
+                end_s: 0.99,
+            },
+            times_s: (0..NUM_SLOTS).map(|k| k as f32 * 0.01).collect(),
+            scans: scan_time_s
+                .iter()
+                .map(|t| t.map(|_| vec![[0.0; 3]]))
+                .collect(),
+            marker_labels: Vec::new(),
+            markers: vec![None; NUM_SLOTS],
+            scan_frame_of_slot: vec![None; NUM_SLOTS],
+            scan_time_s,
+        }
+    }
+
+    #[test]
+    fn a_scan_between_slots_is_placed_between_them() {
+        let d = with_scans(&[(0, 0.0), (10, 0.104), (20, 0.197), (50, 0.5), (99, 0.993)]);
+        let b = d.scan_blend();
+        assert_eq!(b[0], None, "at its slot's time");
+        let (j, a) = b[10].expect("after slot 10");
+        assert_eq!(j, 11);
+        assert!((a - 0.4).abs() < 1e-3, "{a}");
+        let (j, a) = b[20].expect("before slot 20");
+        assert_eq!(j, 19);
+        assert!((a - 0.3).abs() < 1e-3, "{a}");
+        assert_eq!(b[50], None);
+        // Past the last slot there is no neighbour: the slot's own time.
+        assert_eq!(b[99], None);
+        assert_eq!(b.iter().filter(|x| x.is_some()).count(), 2);
     }
 }

@@ -30,6 +30,8 @@ pub struct ObjectiveBuilder {
     pub marker_obs: Option<MarkerObs>,
     /// Slot times (s).
     pub times_s: Vec<f32>,
+    /// Where each slot's scan lies between slots ([`crate::capture::resample::SlotData::scan_blend`]).
+    pub scan_blend: Vec<Option<(usize, f32)>>,
     /// Capture up rotation.
     pub up: Mat3,
     /// Robust Chamfer scale (m).
@@ -74,6 +76,7 @@ impl ObjectiveBuilder {
             scans: stage.scans.clone(),
             marker_obs: self.marker_obs.clone(),
             times_s: self.times_s.clone(),
+            scan_blend: self.scan_blend.clone(),
             up: self.up,
             yaw0: a.yaw,
             t0: a.translation,

@@ -5,6 +5,11 @@
 //! search) and are recomputed between runs (an ICP-style outer loop), and goes back through the
 //! skinning analytically.
 //!
+//! A scan is compared with the model at its own time: a scanner frame lies up to half a scanner
+//! period from the slot it fills (10 ms at 50 fps, about a slot), so the slot's transforms are
+//! blended with its neighbour's at the frame's time ([`Objective::scan_blend`]) and the gradient
+//! is shared between the two.
+//!
 //! Each slot's pass is fused — skin, Chamfer, and the skinning's backward — so that the slot's
 //! vertices and their gradient stay in cache; the slots go over the thread pool in fixed groups
 //! and the groups' sums are added in slot order (the value and gradient do not depend on the
@@ -22,8 +27,26 @@ use crate::motion::chi::NUM_SLOTS;
 /// Scan slots per group of the fused pass.
 const GROUP: usize = 4;
 
-/// One slot's result: slot, Chamfer value, gradient of its transforms, refreshed pairs.
+/// One slot's result: slot, Chamfer value, gradient of the transforms it was skinned with,
+/// refreshed pairs.
 type SlotOut = (usize, f64, [Affine; NUM_JOINTS], Option<Pairs>);
+
+/// The transforms at which slot `k`'s scan is compared: the slot's own, or blended linearly
+/// with its neighbour's at the scan's time (slots are ≈ 10 ms apart: the blend of two nearby
+/// rotations stays within rounding of a rotation).
+fn scan_transforms(posed: &Posed, k: usize, blend: Option<(usize, f32)>) -> [Affine; NUM_JOINTS] {
+    let at = |s: usize| &posed.transforms[s * NUM_JOINTS..(s + 1) * NUM_JOINTS];
+    let own = at(k);
+    match blend {
+        None => std::array::from_fn(|j| own[j]),
+        Some((n, alpha)) => {
+            let other = at(n);
+            std::array::from_fn(|j| {
+                std::array::from_fn(|c| (1.0 - alpha) * own[j][c] + alpha * other[j][c])
+            })
+        }
+    }
+}
 
 /// The dense term.
 pub(crate) struct Dense;
@@ -64,7 +87,9 @@ impl BodyTerm for Dense {
                     let Some(scan) = obj.scans[k].as_ref() else {
                         continue;
                     };
-                    let a = &posed.transforms[k * NUM_JOINTS..(k + 1) * NUM_JOINTS];
+                    let blended =
+                        scan_transforms(posed, k, obj.scan_blend.get(k).copied().flatten());
+                    let a = &blended[..];
                     skin_frame(&rest, &obj.body.skin, a, &mut verts);
                     let fresh = (refresh || old[k].is_none()).then(|| {
                         let mut p = pairs(scan, &verts);
@@ -90,11 +115,21 @@ impl BodyTerm for Dense {
         for (slots, dr) in groups {
             for (k, val, d_a, fresh) in slots {
                 dense += val / ns;
-                for (dst, src) in grad.transforms[k * NUM_JOINTS..(k + 1) * NUM_JOINTS]
-                    .iter_mut()
-                    .zip(&d_a)
-                {
-                    (0..12).for_each(|c| dst[c] += src[c]);
+                // The blend's backward: (1 − α) of the gradient to the slot, α to its neighbour.
+                let shares = match obj.scan_blend.get(k).copied().flatten() {
+                    None => [(k, 1.0), (k, 0.0)],
+                    Some((n, alpha)) => [(k, 1.0 - alpha), (n, alpha)],
+                };
+                for (s, share) in shares {
+                    if share == 0.0 {
+                        continue;
+                    }
+                    for (dst, src) in grad.transforms[s * NUM_JOINTS..(s + 1) * NUM_JOINTS]
+                        .iter_mut()
+                        .zip(&d_a)
+                    {
+                        (0..12).for_each(|c| dst[c] += share * src[c]);
+                    }
                 }
                 if let Some(p) = fresh {
                     st.pairs[k] = Some(p);

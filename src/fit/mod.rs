@@ -285,6 +285,7 @@ fn fit_matched(
         joints: ShapeBasis::joints(model),
         marker_obs: matched.as_ref().map(|m| MarkerObs::new(&data, m)),
         times_s: data.times_s.clone(),
+        scan_blend: data.scan_blend(),
         up,
         robust_m: opts.robust_m,
         placement_ratio: opts.placement.filter(|r| *r > 0.0),

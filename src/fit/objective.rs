@@ -78,6 +78,9 @@ pub struct Objective {
     pub marker_obs: Option<MarkerObs>,
     /// Slot times (s).
     pub times_s: Vec<f32>,
+    /// Where each slot's scan lies between slots: the model is compared with it at
+    /// `(1 − α)·slot + α·j` (transforms blended linearly); `None` at the slot's own time.
+    pub scan_blend: Vec<Option<(usize, f32)>>,
     /// Fixed part of capture_from_canonical: up rotation, base yaw and translation.
     pub up: Mat3,
     /// Base heading (radians).
