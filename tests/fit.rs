@@ -424,3 +424,53 @@ fn eval_completion_reruns_one_test_segment_as_in_the_whole_run() {
     .failure()
     .stderr(predicates::str::contains(format!("segment {train}")));
 }
+
+#[test]
+fn from_a_handful_of_frames_several_finished_starts_are_averaged() {
+    use complete4d::fit::ensemble::{ENSEMBLE_SLOTS, ENSEMBLE_STARTS};
+    let dir = tempfile::tempdir().unwrap();
+    let truth = simulated(dir.path(), 6);
+    let cap = Capture::load(dir.path(), &CaptureOptions::default()).unwrap();
+    let seg = cap.segments[0].clone();
+    let device = complete4d::backend::autodiff_device();
+    let (decoder, _) = complete4d::decoder::load::shipped(&device).unwrap();
+    let model = BodyModel::shipped().unwrap();
+    let fit_frames = |k: usize| {
+        let opts = FitOptions {
+            selection: DataSelection {
+                scans: false,
+                markers: true,
+                frames: Some(k),
+                ..Default::default()
+            },
+            ..FitOptions::default()
+        }
+        .with_refine_iters(60);
+        fit_segment(&cap, &seg, &opts, &decoder, &model, &mut Warnings::new()).unwrap()
+    };
+    // The placement runs once per finished start; its logs say which start.
+    let finished = |fit: &complete4d::fit::SegmentFit| {
+        fit.stages
+            .iter()
+            .filter(|s| s.name.starts_with("placement"))
+            .map(|s| s.name.clone())
+            .collect::<Vec<_>>()
+    };
+    const { assert!(5 < ENSEMBLE_SLOTS && 20 >= ENSEMBLE_SLOTS) };
+    let sparse = fit_frames(5);
+    let names = finished(&sparse);
+    assert_eq!(names.len(), ENSEMBLE_STARTS, "{names:?}");
+    assert!(
+        names
+            .iter()
+            .any(|n| n.ends_with(&format!("(start {ENSEMBLE_STARTS})"))),
+        "{names:?}"
+    );
+    assert_eq!(finished(&fit_frames(20)), ["placement"]);
+    // The mean of the starts is still a body on the frames: within 60 mm of the truth overall.
+    let (vertex_mm, _, observed_mm) = errors_vs_truth(&sparse, &sparse.render(&model), &truth);
+    assert!(
+        vertex_mm < 60.0 && observed_mm < vertex_mm,
+        "{vertex_mm} / {observed_mm}"
+    );
+}
