@@ -22,8 +22,6 @@ pub mod builder;
 pub mod chamfer;
 pub mod data;
 pub mod driver;
-pub mod ensemble;
-mod finish;
 pub mod layout;
 pub mod lbfgs;
 mod loss_dense;
@@ -45,7 +43,10 @@ pub mod starts;
 pub mod subject;
 pub mod weights;
 
+use std::sync::Arc;
 use std::time::Instant;
+
+use burn::tensor::{Tensor, TensorData};
 
 use crate::body::marker_points::MarkerPoints;
 use crate::body::model::{BodyModel, NUM_BETAS};
@@ -58,9 +59,8 @@ use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
 use crate::fit::builder::ObjectiveBuilder;
 use crate::fit::data::{MarkerObs, MatchedMarkers, match_markers};
-use crate::fit::driver::{StageLog, Stop};
-use crate::fit::ensemble::{ENSEMBLE_RATIO, ENSEMBLE_SLOTS, ENSEMBLE_STARTS, Member, combine};
-use crate::fit::finish::Finishing;
+use crate::fit::driver::{StageLog, Stop, run_stage};
+use crate::fit::objective::values;
 use crate::fit::stages::StageKind;
 use crate::fit::starts::{SPARSE_SLOTS, rank_starts, run_starts, start_codes, starts_to_run};
 use crate::fit::weights::{Weights, balanced};
@@ -321,8 +321,7 @@ fn fit_matched(
     let filled_slots = (0..NUM_SLOTS)
         .filter(|&k| data.scans[k].is_some() || data.markers[k].is_some())
         .count();
-    let ensemble = first.kind == StageKind::Markers && filled_slots < ENSEMBLE_SLOTS;
-    let finished = run_starts(
+    let best = run_starts(
         &builder,
         first,
         &aligns,
@@ -330,26 +329,22 @@ fn fit_matched(
         starts_to_run(
             aligns.len(),
             first.kind == StageKind::Markers && filled_slots < SPARSE_SLOTS,
-            ensemble,
         ),
         weights,
         plain,
-        if ensemble { ENSEMBLE_STARTS } else { 1 },
         &mut logs,
     )?;
-    let a = aligns[finished.first().ok_or_else(no_start)?.1];
-    let refine_stage = stages
-        .iter()
-        .find(|s| s.kind == StageKind::Coarse)
-        .or(stages.last())
-        .unwrap_or(first);
-    let refining = opts.refine_iters > 0
-        && filled_slots >= opts.refine_min_slots
-        && (if refine_stage.kind.dense() {
-            opts.refine_iters_scans
-        } else {
-            opts.refine_iters
-        }) > 0;
+    let (_, ai, mut p) = best.ok_or_else(no_start)?;
+    let a = aligns[ai];
+    let placing = builder.placement_ratio.is_some()
+        && builder.markers.as_ref().is_some_and(|m| !m.is_empty());
+    let layout = builder.layout(placing);
+    if placing {
+        let (q, log) =
+            placement::estimate_placement(&builder, first, &a, &p, opts.prior_z, opts.prior_beta)?;
+        p = q;
+        logs.push(log);
+    }
     if opts.refine_iters > 0 && filled_slots < opts.refine_min_slots {
         tracing::info!(
             "{}: refinement skipped: {filled_slots} slots carry data (fewer than {})",
@@ -357,43 +352,74 @@ fn fit_matched(
             opts.refine_min_slots
         );
     }
-    let finishing = Finishing {
-        builder: &builder,
-        stages: &stages,
-        refine_stage: refining.then_some(refine_stage),
-        opts,
-        have_markers,
-        filled_slots,
-        decoder,
+    // With scans at the coarse stage's resolution.
+    let refine_stage = stages
+        .iter()
+        .find(|s| s.kind == StageKind::Coarse)
+        .or(stages.last())
+        .unwrap_or(first);
+    let refine_cap = if refine_stage.kind.dense() {
+        opts.refine_iters_scans
+    } else {
+        opts.refine_iters
     };
-    let several = finished.len() > 1;
-    let mut members = Vec::with_capacity(finished.len());
-    for (i, (_, ai, p)) in finished.into_iter().enumerate() {
-        let from = logs.len();
-        members.push(finishing.finish(&aligns[ai], p, &mut logs)?);
-        if several {
-            for log in &mut logs[from..] {
-                log.name = format!("{} (start {})", log.name, i + 1);
-            }
+    let refining = opts.refine_iters > 0 && refine_cap > 0 && filled_slots >= opts.refine_min_slots;
+    // With markers and a refinement, the prior fit ends after the markers stage: the refinement
+    // (markers first, then the scans) supersedes the dense stages of the latent code, which move
+    // the fit little at 1.5 s per segment. Without markers it supersedes the fine stage (16 real
+    // held-out cycles, dense only, 400 refinement iterations: 19.8 / 17.4 mm mean / median with
+    // it and without; 8 generated test captures 16.5 / 9.5 and 16.7 / 9.5; 0.9 s per fit).
+    for stage in stages.iter().skip(1) {
+        if refining && (first.kind == StageKind::Markers || stage.kind == StageKind::Fine) {
+            break;
         }
+        let mut probe = builder.objective(stage, &a, Weights::ZERO, layout);
+        let w = balanced(
+            &mut probe,
+            &p,
+            stage.kind.dense(),
+            have_markers,
+            opts.prior_z,
+            opts.prior_beta,
+        )?;
+        let obj = Arc::new(builder.objective(stage, &a, w, layout));
+        let (q, log) = run_stage(obj, p, stage.plan, stage.kind.name())?;
+        p = q;
+        logs.push(log);
     }
-    let run = members.len();
-    let (m, kept) = combine(members).ok_or_else(no_start)?;
-    if several {
-        tracing::info!(
-            "{}: {kept} of {run} finished starts averaged (within {ENSEMBLE_RATIO}× the best marker residual)",
-            seg.name
-        );
+    let v = layout.view(&p);
+    let z: Vec<f32> = v.motion().iter().map(|x| *x as f32).collect();
+    let mut beta = v.beta_f32();
+    let zt = Tensor::<2>::from_data(TensorData::new(z.clone(), [1, z.len()]), &device);
+    let bt = Tensor::<2>::from_data(TensorData::new(beta.to_vec(), [1, beta.len()]), &device);
+    let mut chi = values(decoder.decode(zt, bt))?;
+    let (mut dyaw, mut dt) = (v.dyaw(), v.dt());
+    let mut marker_offsets = v.placement_f32();
+    if refining {
+        let stage = refine_stage;
+        let ropts = FitOptions {
+            refine_basis: refine::basis_for(opts.refine_basis, filled_slots),
+            ..opts.clone()
+        };
+        // With scans and markers, the markers first (an iteration costs a tenth), then the
+        // scans from there, anchored at the markers' motion.
+        if stage.kind.dense() && first.kind == StageKind::Markers {
+            let (q, refined, free_layout, mut log) =
+                refine::refine(&builder, first, &a, layout, &p, &chi, &ropts)?;
+            p = layout.assemble(layout.view(&p).motion(), &free_layout.view(&q));
+            chi = refined;
+            log.name = "refine (markers)".into();
+            logs.push(log);
+        }
+        let (q, refined, free_layout, log) =
+            refine::refine(&builder, stage, &a, layout, &p, &chi, &ropts)?;
+        let r = free_layout.view(&q);
+        chi = refined;
+        beta = r.beta_f32();
+        (dyaw, dt) = (r.dyaw(), r.dt());
+        marker_offsets = r.placement_f32();
+        logs.push(log);
     }
-    let Member {
-        chi,
-        beta,
-        dyaw,
-        dt,
-        marker_offsets,
-        z,
-        ..
-    } = m;
     report_stops(&logs, &seg.name, warnings);
     let seconds_optimise = t_opt.elapsed().as_secs_f64();
     let yaw = a.yaw + dyaw as f32;

@@ -20,7 +20,6 @@ use crate::error::Error;
 use crate::fit::FitOptions;
 use crate::fit::builder::ObjectiveBuilder;
 use crate::fit::driver::{StageLog, run_rounds};
-use crate::fit::ensemble::ENSEMBLE_STARTS;
 use crate::fit::layout::Layout;
 use crate::fit::lbfgs::Memory;
 use crate::fit::objective::EvalState;
@@ -75,14 +74,11 @@ const STARTS_SPARSE_MARKERS: usize = 3;
 /// Slots with data under which markers count as sparse (see `STARTS_SPARSE_MARKERS`).
 pub const SPARSE_SLOTS: usize = 40;
 
-/// How many of the ranked starts are run: eight when the heading is ambiguous,
-/// [`ENSEMBLE_STARTS`] when they are finished for an ensemble (`ensemble`), three from markers at
-/// few slots (`sparse_markers`), else one.
-pub fn starts_to_run(alignments: usize, sparse_markers: bool, ensemble: bool) -> usize {
+/// How many of the ranked starts are run: eight when the heading is ambiguous, three from markers
+/// at few slots (`sparse_markers`), else one.
+pub fn starts_to_run(alignments: usize, sparse_markers: bool) -> usize {
     if alignments > 1 {
         STARTS_AMBIGUOUS
-    } else if ensemble {
-        ENSEMBLE_STARTS
     } else if sparse_markers {
         STARTS_SPARSE_MARKERS
     } else {
@@ -198,10 +194,10 @@ struct Screened {
 
 /// Runs the first stage from the best `count` ranked starts (with `PER_HEADING`'s quota of
 /// each heading), screening them: after each `(round, keep)` of `SCREENING` only the `keep`
-/// best (lowest cost; after the first step at least the quota of each heading, and never fewer
-/// than `finish`) go on, the best `finish` of them for the rest of the stage's rounds (a single
-/// start runs the whole stage). Returns those results' costs, alignment indices and parameters,
-/// best first (empty without starts); the runs' logs are appended to `logs`.
+/// best (lowest cost; after the first step at least the quota of each heading) go on, the last of them
+/// for the rest of the stage's rounds (a single start runs the whole stage). Returns the best
+/// result's cost, alignment index and parameters, or `None` without starts; the runs' logs are
+/// appended to `logs`.
 ///
 /// # Errors
 /// An evaluation that fails.
@@ -214,9 +210,8 @@ pub fn run_starts(
     count: usize,
     weights: Weights,
     layout: Layout,
-    finish: usize,
     logs: &mut Vec<StageLog>,
-) -> Result<Vec<(f64, usize, Vec<f64>)>, crate::fit::FitError> {
+) -> Result<Option<(f64, usize, Vec<f64>)>, crate::fit::FitError> {
     let rounds = first.plan.rounds.max(1);
     let objective = |a: usize| Arc::new(builder.objective(first, &alignments[a], weights, layout));
     let starts = pick(starts, count, PER_HEADING, |s| s.alignment);
@@ -238,7 +233,7 @@ pub fn run_starts(
         .iter()
         .copied()
         .filter(|_| !single)
-        .chain(std::iter::once((rounds, finish)));
+        .chain(std::iter::once((rounds, 1)));
     for (step, (until, keep)) in steps.enumerate() {
         let until = until.min(rounds);
         for c in &mut live {
@@ -278,13 +273,13 @@ pub fn run_starts(
             .map(|c| c.alignment)
             .collect::<std::collections::BTreeSet<_>>()
             .len();
-        let keep = keep.max(per_heading * headings).max(finish).max(1);
+        let keep = keep.max(per_heading * headings).max(1);
         live = pick(live, keep, per_heading, |c| c.alignment);
     }
     Ok(live
         .into_iter()
-        .map(|c| (c.cost, c.alignment, c.params))
-        .collect())
+        .next()
+        .map(|c| (c.cost, c.alignment, c.params)))
 }
 
 /// The first `keep` of `items` (best first), holding at least `per` of each `group`'s best where
