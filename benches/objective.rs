@@ -61,6 +61,7 @@ fn bench_objective(c: &mut Criterion) {
         joints: ShapeBasis::joints(&model),
         marker_obs: Some(MarkerObs::new(&data, &matched)),
         times_s: data.times_s.clone(),
+        scan_blend: data.scan_blend(),
         up: up_rotation(cap.calib.up),
         robust_m: opts.robust_m,
         placement_ratio: None,
