@@ -87,10 +87,11 @@ impl BodyTerm for Dense {
                     let Some(scan) = obj.scans[k].as_ref() else {
                         continue;
                     };
-                    let blended =
-                        scan_transforms(posed, k, obj.scan_blend.get(k).copied().flatten());
+                    let blended = scan_transforms(posed, k, obj.blend_of(k));
                     let a = &blended[..];
                     skin_frame(&rest, &obj.body.skin, a, &mut verts);
+                    // The pairs' normals are the slot's own (they only orient the point-to-plane
+                    // distance; a slot apart they differ by a few degrees at most).
                     let fresh = (refresh || old[k].is_none()).then(|| {
                         let mut p = pairs(scan, &verts);
                         p.normals = obj.body.posed_normals(&posed.transforms, k);
@@ -116,14 +117,9 @@ impl BodyTerm for Dense {
             for (k, val, d_a, fresh) in slots {
                 dense += val / ns;
                 // The blend's backward: (1 − α) of the gradient to the slot, α to its neighbour.
-                let shares = match obj.scan_blend.get(k).copied().flatten() {
-                    None => [(k, 1.0), (k, 0.0)],
-                    Some((n, alpha)) => [(k, 1.0 - alpha), (n, alpha)],
-                };
-                for (s, share) in shares {
-                    if share == 0.0 {
-                        continue;
-                    }
+                let (n, alpha) = obj.blend_of(k).unwrap_or((k, 0.0));
+                let shares = [(k, 1.0 - alpha), (n, alpha)];
+                for (s, share) in shares.into_iter().filter(|(_, w)| *w != 0.0) {
                     for (dst, src) in grad.transforms[s * NUM_JOINTS..(s + 1) * NUM_JOINTS]
                         .iter_mut()
                         .zip(&d_a)

@@ -243,6 +243,11 @@ impl Objective {
         self.layout.len()
     }
 
+    /// Where slot `k`'s scan lies between slots ([`Objective::scan_blend`]).
+    pub fn blend_of(&self, k: usize) -> Option<(usize, f32)> {
+        self.scan_blend.get(k).copied().flatten()
+    }
+
     /// Cost, gradient and terms at `p` (of [`Objective::layout`]).
     ///
     /// # Errors
