@@ -33,6 +33,7 @@ mod objective_body;
 pub mod options;
 pub mod placement;
 pub mod problem;
+pub mod real_starts;
 pub mod refine;
 mod residual;
 pub mod result;
@@ -61,6 +62,7 @@ use crate::fit::builder::ObjectiveBuilder;
 use crate::fit::data::{MarkerObs, MatchedMarkers, match_markers};
 use crate::fit::driver::{StageLog, Stop, run_stage};
 use crate::fit::objective::values;
+use crate::fit::real_starts::REAL_STARTS_SLOTS;
 use crate::fit::stages::StageKind;
 use crate::fit::starts::{SPARSE_SLOTS, rank_starts, run_starts, start_codes, starts_to_run};
 use crate::fit::weights::{Weights, balanced};
@@ -297,7 +299,16 @@ fn fit_matched(
     let no_start = || FitError::NoStart(seg.name.clone());
     let first = stages.first().ok_or_else(no_start)?;
     let plain = builder.layout(false);
-    let codes = start_codes(decoder, opts, first.kind != StageKind::Markers)?;
+    let filled_slots = (0..NUM_SLOTS)
+        .filter(|&k| data.scans[k].is_some() || data.markers[k].is_some())
+        .count();
+    let sparse_markers = first.kind == StageKind::Markers && filled_slots < SPARSE_SLOTS;
+    let codes = start_codes(
+        decoder,
+        opts,
+        first.kind != StageKind::Markers,
+        first.kind == StageKind::Markers && filled_slots < REAL_STARTS_SLOTS,
+    )?;
     let p_zero = plain.start(&vec![0.0; plain.motion_len()]);
     let mut probe = builder.objective(first, &aligns[0], Weights::ZERO, plain);
     let weights = balanced(
@@ -318,18 +329,12 @@ fn fit_matched(
         t_opt.elapsed().as_secs_f64()
     );
     let mut logs: Vec<StageLog> = Vec::new();
-    let filled_slots = (0..NUM_SLOTS)
-        .filter(|&k| data.scans[k].is_some() || data.markers[k].is_some())
-        .count();
     let best = run_starts(
         &builder,
         first,
         &aligns,
         starts,
-        starts_to_run(
-            aligns.len(),
-            first.kind == StageKind::Markers && filled_slots < SPARSE_SLOTS,
-        ),
+        starts_to_run(aligns.len(), sparse_markers),
         weights,
         plain,
         &mut logs,

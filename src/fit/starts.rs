@@ -87,7 +87,14 @@ pub fn starts_to_run(alignments: usize, sparse_markers: bool) -> usize {
 }
 
 /// The latent codes tried: zero, the gait library's (when the options ask; its mirror images
-/// only when `mirrored`) and prior samples.
+/// only when `mirrored`), the real starts' (when the options ask and `real`) and prior samples.
+///
+/// Real starts are for markers at a handful of slots (fewer than
+/// [`crate::fit::real_starts::REAL_STARTS_SLOTS`]), where the latent fit stays near the gait it
+/// starts from. Elsewhere the data decide and they only crowd the ranking: on 8 generated test
+/// captures, dense only, they put 3 fits on another minimum (7.1 → 31.1 mm mean), and on real
+/// trials at the full rate the subject calibration's held-out markers came out worse ((c)
+/// calibrated, median of 13 trials, 7.6 → 8.8 mm) (README, Completion).
 ///
 /// Mirrored gaits are for captures without markers: there the first stage cannot tell which
 /// foot leads, and a library that begins every cycle on one foot leaves the other phase out of
@@ -101,6 +108,7 @@ pub fn start_codes(
     decoder: &Cvae,
     opts: &FitOptions,
     mirrored: bool,
+    real: bool,
 ) -> Result<Vec<Vec<f64>>, Error> {
     let latent = decoder.config.latent;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ 0x2A);
@@ -111,6 +119,15 @@ pub fn start_codes(
             if crate::fit::start_library::is_mirrored(i) && !mirrored {
                 continue;
             }
+            let z = encode_mean(decoder, chi);
+            zs.push(z.iter().map(|x| *x as f64).collect());
+        }
+        let real_starts: &[Vec<f32>] = if real {
+            crate::fit::real_starts::shipped()?
+        } else {
+            &[]
+        };
+        for chi in real_starts {
             let z = encode_mean(decoder, chi);
             zs.push(z.iter().map(|x| *x as f64).collect());
         }
