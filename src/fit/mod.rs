@@ -302,12 +302,13 @@ fn fit_matched(
     let filled_slots = (0..NUM_SLOTS)
         .filter(|&k| data.scans[k].is_some() || data.markers[k].is_some())
         .count();
-    let sparse_markers = first.kind == StageKind::Markers && filled_slots < SPARSE_SLOTS;
+    let from_markers = first.kind == StageKind::Markers;
+    let sparse_markers = from_markers && filled_slots < SPARSE_SLOTS;
     let codes = start_codes(
         decoder,
         opts,
-        first.kind != StageKind::Markers,
-        first.kind == StageKind::Markers && filled_slots < REAL_STARTS_SLOTS,
+        !from_markers,
+        from_markers && filled_slots < REAL_STARTS_SLOTS,
     )?;
     let p_zero = plain.start(&vec![0.0; plain.motion_len()]);
     let mut probe = builder.objective(first, &aligns[0], Weights::ZERO, plain);

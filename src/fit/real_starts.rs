@@ -137,8 +137,8 @@ pub fn to_bytes(starts: &RealStarts) -> Result<Vec<u8>, Error> {
 /// Parses a real-starts file.
 ///
 /// # Errors
-/// A file that is not one: another array shape, non-finite values, or as many sources as cycles
-/// missing from its metadata.
+/// A file that is not one: another array shape, non-finite values, or metadata that does not
+/// name one clip per cycle.
 pub fn parse(bytes: &[u8], path: &Path) -> Result<RealStarts, Error> {
     let t = TensorFile::parse(bytes, path)?;
     let shape = t.shape("coefficients")?;

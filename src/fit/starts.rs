@@ -115,19 +115,17 @@ pub fn start_codes(
     let mut zs: Vec<Vec<f64>> = vec![vec![0.0; latent]];
     if opts.library_starts {
         let library = crate::fit::start_library::shipped()?;
-        for (i, chi) in library.iter().enumerate() {
-            if crate::fit::start_library::is_mirrored(i) && !mirrored {
-                continue;
-            }
-            let z = encode_mean(decoder, chi);
-            zs.push(z.iter().map(|x| *x as f64).collect());
-        }
         let real_starts: &[Vec<f32>] = if real {
             crate::fit::real_starts::shipped()?
         } else {
             &[]
         };
-        for chi in real_starts {
+        let gaits = library
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| mirrored || !crate::fit::start_library::is_mirrored(*i))
+            .map(|(_, chi)| chi);
+        for chi in gaits.chain(real_starts) {
             let z = encode_mean(decoder, chi);
             zs.push(z.iter().map(|x| *x as f64).collect());
         }
