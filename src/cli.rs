@@ -46,7 +46,7 @@ pub enum Command {
     /// Evaluations that print tables.
     #[command(subcommand)]
     Eval(EvalCmd),
-    /// Train the motion decoder (two phases) on a dataset.
+    /// Train the motion decoder (two phases, and a real-weighted third when configured) on a dataset.
     Train(TrainArgs),
     /// Decode random motions from the latent prior for a body shape.
     Sample(SampleArgs),
@@ -427,6 +427,9 @@ pub struct TrainArgs {
     /// Override the phase-2 epochs.
     #[arg(long)]
     pub epochs_phase2: Option<usize>,
+    /// Override the phase-3 epochs (real-weighted fine-tuning; 0: none).
+    #[arg(long)]
+    pub epochs_phase3: Option<usize>,
 }
 
 /// `synth` arguments.

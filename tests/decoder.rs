@@ -4,7 +4,7 @@ use burn::tensor::{Tensor, TensorData};
 use complete4d::body::BodyModel;
 use complete4d::decoder::load::{ReferenceOutput, load, reference_output, save, shipped};
 use complete4d::decoder::model::{Cvae, DecoderConfig};
-use complete4d::decoder::train::{TrainConfig, train};
+use complete4d::decoder::train::{TrainConfig, read_checkpoint, train};
 use complete4d::motion::chi::{CHI_DIM, NUM_SLOTS};
 use complete4d::motion::dataset::{BuildOptions, build};
 
@@ -137,6 +137,82 @@ fn a_tiny_training_run_lowers_the_loss() {
             .iter()
             .all(|e| e.weights.iter().all(|w| w.is_finite() && *w > 0.0))
     );
+}
+
+#[test]
+fn phase_three_trains_on_real_cycles_and_resumes_as_the_same_run() {
+    // A dataset with real training cycles (02_01 in 2 copies) among generated ones.
+    let model = BodyModel::shipped().unwrap();
+    let opts = BuildOptions {
+        count: 24,
+        seed: 5,
+        calibration_bvh: Vec::new(),
+        real_bvh: vec![complete4d::motion::dataset::BvhSource::File(fixture(
+            "bvh/02_01.bvh",
+        ))],
+        test_subjects: Vec::new(),
+        real_copies: 2,
+        threads: 2,
+    };
+    let (data, _, _) = build(&model, &opts, &|_| {}).unwrap();
+    assert!(data.split(false).iter().any(|&i| data.meta[i].is_real()));
+    let cfg = TrainConfig {
+        model: small(),
+        epochs_phase1: 3,
+        epochs_phase2: 1,
+        epochs_phase3: 2,
+        batch_phase1: 8,
+        batch_phase2: 8,
+        mesh_vertex_stride: 50,
+        checkpoint_every: 1,
+        ..Default::default()
+    };
+    let straight = tempfile::tempdir().unwrap();
+    let (m1, s1) = train(&data, &cfg, straight.path(), None, &|_, _, _, _| {}).unwrap();
+    let p2 = s1.history.iter().rfind(|e| e.phase == 2).unwrap();
+    let p3: Vec<_> = s1.history.iter().filter(|e| e.phase == 3).collect();
+    assert_eq!(p3.len(), 2);
+    // Phase 3 keeps phase 2's final task weights.
+    assert!(p3.iter().all(|e| e.weights == p2.weights), "{p3:?}");
+    assert!(p3.iter().all(|e| e.losses.iter().all(|x| x.is_finite())));
+    // Resumed from phase 2's last checkpoint, phase 3 gives the same weights.
+    let device = complete4d::backend::autodiff_device();
+    let (m, s, c) = read_checkpoint(&straight.path().join("checkpoint_phase2"), &device).unwrap();
+    assert_eq!(s.phase, 2);
+    let before = decode(&m, 0.5);
+    let resumed = tempfile::tempdir().unwrap();
+    let (m2, s2) = train(&data, &c, resumed.path(), Some((m, s)), &|_, _, _, _| {}).unwrap();
+    assert_eq!(s2.history.iter().filter(|e| e.phase == 3).count(), 2);
+    let (a, b) = (decode(&m1, 0.5), decode(&m2, 0.5));
+    let worst = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
+    assert!(
+        worst < 1e-5,
+        "straight and resumed phase 3 differ by {worst}"
+    );
+    let moved = a
+        .iter()
+        .zip(&before)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
+    assert!(
+        moved > 1e-4,
+        "phase 3 left the weights as phase 2 ended ({moved})"
+    );
+    // Without real training cycles phase 3 is refused.
+    let generated = BuildOptions {
+        real_bvh: Vec::new(),
+        ..opts
+    };
+    let (gdata, _, _) = build(&model, &generated, &|_| {}).unwrap();
+    let gdir = tempfile::tempdir().unwrap();
+    let e = train(&gdata, &cfg, gdir.path(), None, &|_, _, _, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("real training segments"), "{e}");
 }
 
 #[test]

@@ -16,6 +16,7 @@ pub fn train(a: cli::TrainArgs, quiet: bool) -> anyhow::Result<()> {
         resume: a.resume,
         epochs_phase1: a.epochs_phase1,
         epochs_phase2: a.epochs_phase2,
+        epochs_phase3: a.epochs_phase3,
         out: a.out,
     };
     let bar = Bar::new("epochs", quiet);

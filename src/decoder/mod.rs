@@ -1,4 +1,4 @@
-//! The motion decoder: the CVAE (model), its training (two phases with GradNorm), the PCA
+//! The motion decoder: the CVAE (model), its training (two phases with GradNorm, a real-weighted third), the PCA
 //! baseline, weight files, evaluation and latent-space uses.
 
 pub mod eval;
@@ -9,5 +9,6 @@ pub mod pca;
 pub mod train;
 mod train_config;
 mod train_job;
+mod train_state;
 
 pub use model::{Cvae, DecoderConfig};

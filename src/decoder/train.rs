@@ -4,7 +4,11 @@
 //! (lr 1e-3, batch 256). Phase 2: `L = ω_spatial ‖M − M̂‖² + ω_time L_time + ω_KL KL` with the
 //! meshes through the body model (metres, a fixed subset of vertices scaled to the full mesh),
 //! Adam (lr 1e-4, batch 16). ω_KL = 0.01. Reconstruction terms are sums over a sequence's values,
-//! averaged over the batch; KL is summed over the latent dimensions.
+//! averaged over the batch; KL is summed over the latent dimensions. Phase 3 (when
+//! `epochs_phase3` > 0): phase 2's loss with its final task weights held, on epochs in which the
+//! real training cycles are `real_share_phase3` of the segments (every real one, generated ones
+//! drawn anew each epoch), Adam (lr `lr_phase3`), its own seeded streams, so that it continues a
+//! phase-2 checkpoint exactly as it continues a run.
 //!
 //! The task weights follow GradNorm (Chen et al. 2018): each term's gradient norm with respect to
 //! the last shared layer (the decoder's second hidden layer) is steered towards the mean norm times
@@ -14,14 +18,13 @@
 //! the body model on a detached χ̂ for the mesh term) and pushed through the network in one backward
 //! pass of `Σ χ̂ · Σ_i ω_i ∂L_i/∂χ̂`.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 
 use crate::body::lbs::BodyTensors;
 use crate::body::model::{BodyModel, NUM_BETAS, NUM_JOINTS};
@@ -31,44 +34,12 @@ use crate::decoder::model::Cvae;
 use crate::error::Error;
 use crate::motion::chi::{CHI_DIM, CHI_JOINTS, NUM_SLOTS, TRANSLATION_SCALE_M};
 use crate::motion::dataset::Dataset;
-use crate::report::plot::{Panel, Series, line_charts};
 
 pub use crate::decoder::train_config::TrainConfig;
 pub use crate::decoder::train_job::{TrainJob, TrainSummary, run_job};
-
-/// Where training is, for checkpoints and resume.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-pub struct TrainState {
-    /// Phase (1 or 2) of the next epoch.
-    pub phase: u8,
-    /// Epochs done in that phase.
-    pub epoch: usize,
-    /// Task weights of phase 1 (pose, trans, time) and 2 (spatial, time).
-    pub weights: Vec<f32>,
-    /// Initial task losses of the phase (GradNorm's reference).
-    pub initial: Vec<f32>,
-    /// Per epoch: phase, epoch, mean loss terms, weights, seconds.
-    pub history: Vec<EpochLog>,
-    /// Total training seconds.
-    pub seconds: f64,
-}
-
-/// One epoch's record.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EpochLog {
-    /// Phase.
-    pub phase: u8,
-    /// Epoch within the phase (1-based).
-    pub epoch: usize,
-    /// Mean task losses (phase 1: pose, trans, time; phase 2: spatial, time).
-    pub losses: Vec<f32>,
-    /// Mean KL.
-    pub kl: f32,
-    /// Task weights at the end of the epoch.
-    pub weights: Vec<f32>,
-    /// Wall time of the epoch (s).
-    pub seconds: f64,
-}
+pub use crate::decoder::train_state::{
+    EpochLog, TrainState, plot_history, read_checkpoint, write_state,
+};
 
 fn batch_tensors(d: &Dataset, idx: &[usize], device: &Device) -> (Tensor<3>, Tensor<2>) {
     let mut chi = Vec::with_capacity(idx.len() * NUM_SLOTS * CHI_DIM);
@@ -170,7 +141,7 @@ pub fn gradnorm_update(
 /// KL term takes over: measured, the mesh loss rose from 5.0·10³ to 6.8·10³ in one epoch.
 pub fn applied_weights(phase: u8, weights: &[f32]) -> Vec<f32> {
     match (phase, weights.first()) {
-        (2, Some(&w0)) if w0 > 0.0 => weights.iter().map(|w| w / w0).collect(),
+        (2 | 3, Some(&w0)) if w0 > 0.0 => weights.iter().map(|w| w / w0).collect(),
         _ => weights.to_vec(),
     }
 }
@@ -210,7 +181,8 @@ pub fn chi_to_pose(chi: Tensor<3>) -> (Tensor<4>, Tensor<2>) {
     (rot, tr)
 }
 
-/// Runs training (both phases, or what remains after a resume). `progress` gets
+/// Runs training (phases 1 and 2, phase 3 when `epochs_phase3` > 0, or what remains after a
+/// resume). `progress` gets
 /// `(phase, epoch, epochs, message)` after every epoch.
 ///
 /// # Errors
@@ -252,6 +224,16 @@ pub fn train(
     let vertex_scale = body_model.num_vertices() as f32 / subset.len() as f32;
     let body = BodyTensors::with_vertices(&body_model, Some(&subset), &device);
     let [m_pose, m_trans, m_time] = masks(&device);
+    let (real_idx, generated_idx): (Vec<usize>, Vec<usize>) =
+        train_idx.iter().partition(|&&i| data.meta[i].is_real());
+    if cfg.epochs_phase3 > 0 && real_idx.is_empty() {
+        return Err(crate::error::DatasetError::format(
+            Path::new("dataset"),
+            "split",
+            "phase 3 (epochs_phase3 > 0) needs real training segments; the dataset has none",
+        )
+        .into());
+    }
     let mut rng =
         ChaCha8Rng::seed_from_u64(cfg.seed ^ ((state.phase as u64) << 32) ^ state.epoch as u64);
     let mut optim = AdamConfig::new().init();
@@ -259,19 +241,39 @@ pub fn train(
         let (phase, epochs, lr, batch) = match state.phase {
             1 => (1u8, cfg.epochs_phase1, cfg.lr_phase1, cfg.batch_phase1),
             2 => (2u8, cfg.epochs_phase2, cfg.lr_phase2, cfg.batch_phase2),
+            3 => (3u8, cfg.epochs_phase3, cfg.lr_phase3, cfg.batch_phase2),
             _ => break,
         };
         if state.epoch >= epochs {
             state.phase += 1;
             state.epoch = 0;
-            state.initial.clear();
-            state.weights = vec![1.0; if state.phase == 2 { 2 } else { 3 }];
+            if state.phase == 2 {
+                state.initial.clear();
+                state.weights = vec![1.0; 2];
+            }
+            // Phase 3 keeps phase 2's final task weights (and does not update them), and starts
+            // its own seeded streams: run on from phase 2 or resumed from its last checkpoint,
+            // it is the same run.
+            if state.phase == 3 {
+                rng = ChaCha8Rng::seed_from_u64(phase3_seed(cfg.seed));
+                device.seed(phase3_seed(cfg.seed));
+            }
             optim = AdamConfig::new().init();
             continue;
         }
+        if phase == 3 && state.epoch == 0 && state.history.last().is_none_or(|h| h.phase != 3) {
+            // A run resumed at the start of phase 3 (from phase 2's last checkpoint).
+            rng = ChaCha8Rng::seed_from_u64(phase3_seed(cfg.seed));
+            device.seed(phase3_seed(cfg.seed));
+        }
         let t0 = std::time::Instant::now();
-        let mut order = train_idx.clone();
-        order.shuffle(&mut rng);
+        let order = if phase == 3 {
+            real_weighted_order(&real_idx, &generated_idx, cfg.real_share_phase3, &mut rng)
+        } else {
+            let mut order = train_idx.clone();
+            order.shuffle(&mut rng);
+            order
+        };
         let n_tasks = state.weights.len();
         let mut sums = vec![0.0f64; n_tasks];
         let mut kl_sum = 0.0f64;
@@ -320,18 +322,20 @@ pub fn train(
             if state.initial.is_empty() {
                 state.initial = losses.clone();
             }
-            let norms: Vec<f32> = grads
-                .iter()
-                .map(|g| grad_norm(&model, g.clone(), &trace))
-                .collect();
-            gradnorm_update(
-                &mut state.weights,
-                &norms,
-                &losses,
-                &state.initial,
-                cfg.gradnorm_alpha,
-                cfg.gradnorm_step,
-            );
+            if phase < 3 {
+                let norms: Vec<f32> = grads
+                    .iter()
+                    .map(|g| grad_norm(&model, g.clone(), &trace))
+                    .collect();
+                gradnorm_update(
+                    &mut state.weights,
+                    &norms,
+                    &losses,
+                    &state.initial,
+                    cfg.gradnorm_alpha,
+                    cfg.gradnorm_step,
+                );
+            }
             let applied = applied_weights(phase, &state.weights);
             let mut total = grads[0].clone().mul_scalar(applied[0]);
             for i in 1..n_tasks {
@@ -388,118 +392,63 @@ pub fn train(
     Ok((model, state))
 }
 
-/// Writes the training state and config beside a checkpoint.
-///
-/// # Errors
-/// Write failures.
-pub fn write_state(dir: &Path, state: &TrainState, cfg: &TrainConfig) -> Result<(), Error> {
-    let text = crate::error::to_json_pretty(
-        &serde_json::json!({ "state": state, "config": cfg }),
-        "train_state.json",
-    )?;
-    crate::io::atomic::write_bytes_atomic(&dir.join("train_state.json"), text.as_bytes())?;
-    Ok(())
+/// The seed of phase 3's shuffles and sampling.
+fn phase3_seed(seed: u64) -> u64 {
+    seed ^ (3u64 << 32)
 }
 
-/// Reads a checkpoint folder for resuming.
-///
-/// # Errors
-/// Missing or invalid files.
-pub fn read_checkpoint(
-    dir: &Path,
-    device: &Device,
-) -> Result<(Cvae, TrainState, TrainConfig), Error> {
-    let (model, _) = crate::decoder::load::load(dir, device)?;
-    let p: PathBuf = dir.join("train_state.json");
-    let text = std::fs::read_to_string(&p).map_err(|e| crate::error::DecoderError::io(&p, e))?;
-    #[derive(Deserialize)]
-    struct Both {
-        state: TrainState,
-        config: TrainConfig,
-    }
-    let both: Both = serde_json::from_str(&text).map_err(|e| {
-        crate::error::DecoderError::format(&p, format!("line {}", e.line()), e.to_string())
-    })?;
-    Ok((model, both.state, both.config))
-}
-
-/// Loss curves (log scale) of a training history.
-///
-/// # Errors
-/// Write failures.
-pub fn plot_history(state: &TrainState, out: &Path) -> Result<(), Error> {
-    let mut panels = Vec::new();
-    for (phase, names) in [
-        (1u8, vec!["pose", "trans", "time"]),
-        (2, vec!["mesh", "time"]),
-    ] {
-        let rows: Vec<&EpochLog> = state.history.iter().filter(|h| h.phase == phase).collect();
-        if rows.is_empty() {
-            continue;
-        }
-        let colors = [
-            (220, 40, 40),
-            (30, 110, 220),
-            (20, 160, 60),
-            (120, 120, 120),
-        ];
-        let mut series: Vec<Series> = names
-            .iter()
-            .enumerate()
-            .map(|(i, n)| Series {
-                name: n.to_string(),
-                color: colors[i],
-                points: rows
-                    .iter()
-                    .map(|h| (h.epoch as f64, h.losses[i] as f64))
-                    .collect(),
-                dots: false,
-            })
-            .collect();
-        series.push(Series {
-            name: "KL".into(),
-            color: colors[3],
-            points: rows.iter().map(|h| (h.epoch as f64, h.kl as f64)).collect(),
-            dots: false,
-        });
-        panels.push(Panel {
-            title: format!("phase {phase} losses"),
-            x_label: "epoch".into(),
-            y_label: "loss (sum per sequence)".into(),
-            series,
-            log_y: true,
-        });
-        let wseries = names
-            .iter()
-            .enumerate()
-            .map(|(i, n)| Series {
-                name: format!("ω {n}"),
-                color: colors[i],
-                points: rows
-                    .iter()
-                    .map(|h| {
-                        let w = applied_weights(phase, &h.weights);
-                        (h.epoch as f64, w.get(i).copied().unwrap_or(0.0) as f64)
-                    })
-                    .collect(),
-                dots: false,
-            })
-            .collect();
-        panels.push(Panel {
-            title: format!("phase {phase} GradNorm weights (applied)"),
-            x_label: "epoch".into(),
-            y_label: "weight".into(),
-            series: wseries,
-            log_y: phase == 2,
-        });
-    }
-    line_charts(out, &panels, 2, (480, 320))?;
-    Ok(())
+/// One phase-3 epoch's segments in order: every real training segment and generated ones drawn
+/// without replacement so that the real ones are `real_share` of the epoch (all generated ones
+/// if there are too few), shuffled together.
+pub fn real_weighted_order(
+    real: &[usize],
+    generated: &[usize],
+    real_share: f32,
+    rng: &mut ChaCha8Rng,
+) -> Vec<usize> {
+    let share = f64::from(real_share.clamp(f32::EPSILON, 1.0));
+    let n_gen = ((real.len() as f64 * (1.0 - share) / share).round() as usize).min(generated.len());
+    let mut gen_pool = generated.to_vec();
+    gen_pool.shuffle(rng);
+    let mut order: Vec<usize> = real
+        .iter()
+        .copied()
+        .chain(gen_pool.into_iter().take(n_gen))
+        .collect();
+    order.shuffle(rng);
+    order
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_phase_three_epoch_holds_every_real_segment_at_the_share() {
+        let real: Vec<usize> = (0..10).collect();
+        let generated: Vec<usize> = (10..100).collect();
+        let draw = |share: f32, seed: u64| {
+            real_weighted_order(
+                &real,
+                &generated,
+                share,
+                &mut ChaCha8Rng::seed_from_u64(seed),
+            )
+        };
+        let o = draw(0.5, 7);
+        assert_eq!(o.len(), 20);
+        let mut sorted = o.clone();
+        sorted.sort_unstable();
+        sorted.dedup();
+        assert_eq!(sorted.len(), 20, "a segment drawn twice: {o:?}");
+        assert!(real.iter().all(|r| o.contains(r)));
+        assert_eq!(o, draw(0.5, 7), "not deterministic");
+        assert_ne!(o, draw(0.5, 8), "the seed changes nothing");
+        assert_eq!(draw(1.0, 7).len(), 10);
+        assert_eq!(draw(0.25, 7).len(), 40);
+        // Too few generated segments for the share: all of them.
+        assert_eq!(draw(0.01, 7).len(), 100);
+    }
 
     #[test]
     fn gradnorm_weights_stay_positive_and_finite() {

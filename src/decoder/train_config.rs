@@ -16,10 +16,18 @@ pub struct TrainConfig {
     pub epochs_phase1: usize,
     /// Phase-2 epochs.
     pub epochs_phase2: usize,
+    /// Phase-3 epochs (0: no phase 3): phase 2's loss and final task weights on epochs in which
+    /// the real training cycles make up `real_share_phase3` of the segments.
+    pub epochs_phase3: usize,
     /// Phase-1 learning rate.
     pub lr_phase1: f64,
     /// Phase-2 learning rate.
     pub lr_phase2: f64,
+    /// Phase-3 learning rate.
+    pub lr_phase3: f64,
+    /// Share of real cycles in a phase-3 epoch: every real training segment, and as many
+    /// generated ones (drawn anew each epoch) as make this share.
+    pub real_share_phase3: f32,
     /// Phase-1 batch size.
     pub batch_phase1: usize,
     /// Phase-2 batch size.
@@ -83,7 +91,11 @@ impl TrainConfig {
                 ),
             ));
         }
-        for (field, v) in [("lr_phase1", self.lr_phase1), ("lr_phase2", self.lr_phase2)] {
+        for (field, v) in [
+            ("lr_phase1", self.lr_phase1),
+            ("lr_phase2", self.lr_phase2),
+            ("lr_phase3", self.lr_phase3),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err((field, format!("{v}: must be positive")));
             }
@@ -97,6 +109,10 @@ impl TrainConfig {
                 return Err((field, format!("{v}: must be a non-negative number")));
             }
         }
+        let share = self.real_share_phase3;
+        if !(share.is_finite() && share > 0.0 && share <= 1.0) {
+            return Err(("real_share_phase3", format!("{share}: must be in (0, 1]")));
+        }
         Ok(())
     }
 }
@@ -107,8 +123,11 @@ impl Default for TrainConfig {
             model: DecoderConfig::default(),
             epochs_phase1: 250,
             epochs_phase2: 10,
+            epochs_phase3: 0,
             lr_phase1: 1e-3,
             lr_phase2: 1e-4,
+            lr_phase3: 1e-4,
+            real_share_phase3: 0.5,
             batch_phase1: 256,
             batch_phase2: 16,
             kl_weight: 0.01,

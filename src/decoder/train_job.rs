@@ -22,6 +22,8 @@ pub struct TrainJob {
     pub epochs_phase1: Option<usize>,
     /// Phase-2 epochs instead of the settings'.
     pub epochs_phase2: Option<usize>,
+    /// Phase-3 epochs instead of the settings'.
+    pub epochs_phase3: Option<usize>,
     /// Output folder (weights, card, loss curves, `checkpoints/`).
     pub out: PathBuf,
 }
@@ -29,7 +31,7 @@ pub struct TrainJob {
 /// What a training run did.
 #[derive(Debug, Clone, Serialize)]
 pub struct TrainSummary {
-    /// Epochs in the history (both phases, resumed ones included).
+    /// Epochs in the history (every phase, resumed ones included).
     pub epochs: usize,
     /// Training wall time (s).
     pub seconds: f64,
@@ -68,8 +70,11 @@ pub fn run_job(job: &TrainJob, progress: &dyn Fn(u64, u64, &str)) -> Result<Trai
     if let Some(e) = job.epochs_phase2 {
         cfg.epochs_phase2 = e;
     }
+    if let Some(e) = job.epochs_phase3 {
+        cfg.epochs_phase3 = e;
+    }
     let data = Dataset::load(&job.dataset)?;
-    let total = (cfg.epochs_phase1 + cfg.epochs_phase2) as u64;
+    let total = (cfg.epochs_phase1 + cfg.epochs_phase2 + cfg.epochs_phase3) as u64;
     let done = std::sync::atomic::AtomicU64::new(
         resume.as_ref().map_or(0, |(_, s)| s.history.len() as u64),
     );
