@@ -521,6 +521,30 @@ fn gait_cycles_are_cut_without_foot_labels() {
 }
 
 #[test]
+fn a_foot_label_without_samples_gives_way_to_the_next() {
+    // A lab lists a left-foot marker it never tracked (gait-raw.c3d's LHEE): the simulated walk's
+    // LANK emptied in every frame, the cycles come from LTOE: as many, of the same length within
+    // 0.1 s (the empty LANK used to give "no two stance onsets of LANK (found 0)").
+    let dir = tempfile::tempdir().unwrap();
+    let cap_dir = simulated_walk(dir.path(), "gen:speed=1.3", 3.5);
+    let known = cycles_from_markers(&markers_of(&cap_dir)).unwrap();
+    let mut cap = markers_of(&cap_dir);
+    let m = cap.markers.as_mut().unwrap();
+    let n = m.labels.len();
+    let j = m.labels.iter().position(|l| l == "LANK").unwrap();
+    for f in 0..m.data.num_frames {
+        m.data.valid[f * n + j] = false;
+    }
+    assert!(m.labels.iter().any(|l| l == "LTOE"));
+    let cut = cycles_from_markers(&cap).unwrap();
+    assert_eq!(known.len(), cut.len(), "{known:?} vs {cut:?}");
+    for (a, b) in known.iter().zip(&cut) {
+        let (da, db) = (a.end_s - a.start_s, b.end_s - b.start_s);
+        assert!((da - db).abs() < 0.1, "{da} vs {db}");
+    }
+}
+
+#[test]
 fn slow_gait_cycles_are_cut_from_the_markers() {
     // A simulated 0.4 m/s walk: cycles over 2 s (2.13 s; the cutter once stopped at 2 s), all
     // found, each within 0.05 s of the simulation's own cycle.

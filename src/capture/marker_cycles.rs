@@ -1,7 +1,7 @@
 //! Gait cycles cut from the markers alone, for calibration and evaluation: between consecutive
 //! stance onsets of the left foot (the first left heel, ankle or metatarsal label the landmark
 //! dictionary knows, else Biogesta's `CG`/`PG`: its horizontal speed falls under 0.3 m/s after
-//! exceeding 0.8 m/s), [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`] apart and at most [`MERGED_RATIO`] times
+//! exceeding 0.8 m/s; a label with no sample gives way to the next), [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`] apart and at most [`MERGED_RATIO`] times
 //! the trial's median cycle (longer is two cycles with an onset missed). A set with no such label
 //! (foot clusters, custom names) is cut at the stance onsets of its lowest marker, a foot marker
 //! of either side, said in the log.
@@ -23,19 +23,42 @@ pub use crate::capture::cycles::{MAX_CYCLE_S, MIN_CYCLE_S};
 pub const MERGED_RATIO: f64 = crate::capture::cycles::SPLIT_FACTOR;
 
 /// The left foot's marker column to cut gait cycles with: a left heel, ankle, fifth or second
-/// metatarsal label (dictionary), else Biogesta's `CG`/`PG`.
-fn left_foot_marker(labels: &[String]) -> Option<usize> {
-    for code in ["HEE", "ANK", "MT5", "TOE"] {
-        if let Some(j) = labels
-            .iter()
-            .position(|l| lookup(l).is_some_and(|(lm, s)| lm.code == code && s == Side::Left))
-        {
-            return Some(j);
-        }
-    }
-    ["CG", "PG"]
+/// metatarsal label (dictionary), else Biogesta's `CG`/`PG`; a label that holds no sample in any
+/// frame (a heel marker a lab lists but never tracked) gives way to the next, said in the log.
+fn left_foot_marker(m: &MarkerTracks, root: &std::path::Path) -> Option<usize> {
+    let labels = &m.labels;
+    let sampled = |j: usize| (0..m.data.num_frames).any(|f| m.position(f, j).is_some());
+    let mut empty = Vec::new();
+    let found = ["HEE", "ANK", "MT5", "TOE"]
         .iter()
-        .find_map(|l| labels.iter().position(|x| x == l))
+        .find_map(|code| {
+            labels.iter().enumerate().find_map(|(j, l)| {
+                let foot = lookup(l).is_some_and(|(lm, s)| lm.code == *code && s == Side::Left);
+                match (foot, foot && sampled(j)) {
+                    (true, true) => Some(j),
+                    (true, false) => {
+                        empty.push(l.as_str());
+                        None
+                    }
+                    _ => None,
+                }
+            })
+        })
+        .or_else(|| {
+            ["CG", "PG"]
+                .iter()
+                .find_map(|l| labels.iter().position(|x| x == l).filter(|&j| sampled(j)))
+        });
+    if let (Some(j), false) = (found, empty.is_empty()) {
+        tracing::warn!(
+            "{}: {} {} no sample; gait cycles cut at the stance onsets of {}",
+            root.display(),
+            empty.join(", "),
+            if empty.len() == 1 { "holds" } else { "hold" },
+            labels[j]
+        );
+    }
+    found
 }
 
 /// The used marker lowest on average along `up` among those observed in at least half the
@@ -97,7 +120,7 @@ pub fn cycles_from_markers(cap: &Capture) -> Result<Vec<Segment>, Error> {
         .markers
         .as_ref()
         .ok_or_else(|| CaptureError::format(&cap.root, "", "no markers"))?;
-    let j = match left_foot_marker(&m.labels) {
+    let j = match left_foot_marker(m, &cap.root) {
         Some(j) => j,
         None => {
             let j = lowest_marker(m, cap.calib.up).ok_or_else(|| {
