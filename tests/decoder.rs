@@ -156,46 +156,65 @@ fn phase_three_trains_on_real_cycles_and_resumes_as_the_same_run() {
     };
     let (data, _, _) = build(&model, &opts, &|_| {}).unwrap();
     assert!(data.split(false).iter().any(|&i| data.meta[i].is_real()));
-    let cfg = TrainConfig {
-        model: small(),
-        epochs_phase1: 3,
-        epochs_phase2: 1,
-        epochs_phase3: 2,
-        batch_phase1: 8,
-        batch_phase2: 8,
-        mesh_vertex_stride: 50,
-        checkpoint_every: 1,
-        ..Default::default()
+    let dir = tempfile::tempdir().unwrap();
+    let dataset = dir.path().join("tiny.safetensors");
+    data.save(&dataset).unwrap();
+    let config = dir.path().join("train.toml");
+    std::fs::write(
+        &config,
+        "epochs_phase1 = 3\nepochs_phase2 = 1\nepochs_phase3 = 2\nbatch_phase1 = 8\n\
+         batch_phase2 = 8\nmesh_vertex_stride = 50\ncheckpoint_every = 1\n\
+         [model]\nlatent = 16\nhidden = [32, 24]\nbasis = 8\n",
+    )
+    .unwrap();
+    // Each run in its own process: the sampling noise comes from the backend's process-wide
+    // generator, which the other tests of this binary draw from too.
+    let run_train = |args: &[&std::ffi::OsStr]| {
+        crate::common::bin()
+            .arg("train")
+            .arg("-q")
+            .arg("--dataset")
+            .arg(&dataset)
+            .args(args)
+            .assert()
+            .success();
     };
-    let straight = tempfile::tempdir().unwrap();
-    let (m1, s1) = train(&data, &cfg, straight.path(), None, &|_, _, _, _| {}).unwrap();
-    let p2 = s1.history.iter().rfind(|e| e.phase == 2).unwrap();
+    let (straight, resumed) = (dir.path().join("straight"), dir.path().join("resumed"));
+    run_train(&[
+        "--config".as_ref(),
+        config.as_os_str(),
+        "-o".as_ref(),
+        straight.as_os_str(),
+    ]);
+    let p2 = straight.join("checkpoints/checkpoint_phase2");
+    run_train(&[
+        "--resume".as_ref(),
+        p2.as_os_str(),
+        "-o".as_ref(),
+        resumed.as_os_str(),
+    ]);
+    let device = complete4d::backend::autodiff_device();
+    let (_, s1, _) =
+        read_checkpoint(&straight.join("checkpoints/checkpoint_phase3"), &device).unwrap();
+    let last2 = s1.history.iter().rfind(|e| e.phase == 2).unwrap();
     let p3: Vec<_> = s1.history.iter().filter(|e| e.phase == 3).collect();
     assert_eq!(p3.len(), 2);
     // Phase 3 keeps phase 2's final task weights.
-    assert!(p3.iter().all(|e| e.weights == p2.weights), "{p3:?}");
+    assert!(p3.iter().all(|e| e.weights == last2.weights), "{p3:?}");
     assert!(p3.iter().all(|e| e.losses.iter().all(|x| x.is_finite())));
-    // Resumed from phase 2's last checkpoint, phase 3 gives the same weights.
-    let device = complete4d::backend::autodiff_device();
-    let (m, s, c) = read_checkpoint(&straight.path().join("checkpoint_phase2"), &device).unwrap();
-    assert_eq!(s.phase, 2);
-    let before = decode(&m, 0.5);
-    let resumed = tempfile::tempdir().unwrap();
-    let (m2, s2) = train(&data, &c, resumed.path(), Some((m, s)), &|_, _, _, _| {}).unwrap();
-    assert_eq!(s2.history.iter().filter(|e| e.phase == 3).count(), 2);
-    let (a, b) = (decode(&m1, 0.5), decode(&m2, 0.5));
-    let worst = a
-        .iter()
-        .zip(&b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0f32, f32::max);
+    // Resumed from phase 2's last checkpoint, phase 3 gives the same weight file.
+    let bytes = |d: &std::path::Path| std::fs::read(d.join("decoder.safetensors")).unwrap();
     assert!(
-        worst < 1e-5,
-        "straight and resumed phase 3 differ by {worst}"
+        bytes(&straight) == bytes(&resumed),
+        "straight and resumed phase 3 differ"
     );
+    // And it moved the weights.
+    let (end2, _) = load(&p2, &device).unwrap();
+    let (end3, _) = load(&straight, &device).unwrap();
+    let (a, b) = (decode(&end2, 0.5), decode(&end3, 0.5));
     let moved = a
         .iter()
-        .zip(&before)
+        .zip(&b)
         .map(|(x, y)| (x - y).abs())
         .fold(0.0f32, f32::max);
     assert!(
@@ -208,8 +227,12 @@ fn phase_three_trains_on_real_cycles_and_resumes_as_the_same_run() {
         ..opts
     };
     let (gdata, _, _) = build(&model, &generated, &|_| {}).unwrap();
-    let gdir = tempfile::tempdir().unwrap();
-    let e = train(&gdata, &cfg, gdir.path(), None, &|_, _, _, _| {})
+    let cfg = TrainConfig {
+        model: small(),
+        epochs_phase3: 1,
+        ..Default::default()
+    };
+    let e = train(&gdata, &cfg, dir.path(), None, &|_, _, _, _| {})
         .unwrap_err()
         .to_string();
     assert!(e.contains("real training segments"), "{e}");
