@@ -33,14 +33,13 @@ fn left_foot_marker(m: &MarkerTracks, root: &std::path::Path) -> Option<usize> {
         .iter()
         .find_map(|code| {
             labels.iter().enumerate().find_map(|(j, l)| {
-                let foot = lookup(l).is_some_and(|(lm, s)| lm.code == *code && s == Side::Left);
-                match (foot, foot && sampled(j)) {
-                    (true, true) => Some(j),
-                    (true, false) => {
-                        empty.push(l.as_str());
-                        None
-                    }
-                    _ => None,
+                if !lookup(l).is_some_and(|(lm, s)| lm.code == *code && s == Side::Left) {
+                    None
+                } else if sampled(j) {
+                    Some(j)
+                } else {
+                    empty.push(l.as_str());
+                    None
                 }
             })
         })

@@ -247,22 +247,17 @@ pub fn train(
         if state.epoch >= epochs {
             state.phase += 1;
             state.epoch = 0;
+            // Phase 3 keeps phase 2's final task weights (and does not update them).
             if state.phase == 2 {
                 state.initial.clear();
                 state.weights = vec![1.0; 2];
-            }
-            // Phase 3 keeps phase 2's final task weights (and does not update them), and starts
-            // its own seeded streams: run on from phase 2 or resumed from its last checkpoint,
-            // it is the same run.
-            if state.phase == 3 {
-                rng = ChaCha8Rng::seed_from_u64(phase3_seed(cfg.seed));
-                device.seed(phase3_seed(cfg.seed));
             }
             optim = AdamConfig::new().init();
             continue;
         }
         if phase == 3 && state.epoch == 0 && state.history.last().is_none_or(|h| h.phase != 3) {
-            // A run resumed at the start of phase 3 (from phase 2's last checkpoint).
+            // Phase 3 starts its own seeded streams: run on from phase 2 or resumed from its
+            // last checkpoint, it is the same run.
             rng = ChaCha8Rng::seed_from_u64(phase3_seed(cfg.seed));
             device.seed(phase3_seed(cfg.seed));
         }

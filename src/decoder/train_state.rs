@@ -14,11 +14,11 @@ use burn::tensor::Device;
 /// Where training is, for checkpoints and resume.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct TrainState {
-    /// Phase (1 or 2) of the next epoch.
+    /// Phase (1, 2 or 3) of the next epoch.
     pub phase: u8,
     /// Epochs done in that phase.
     pub epoch: usize,
-    /// Task weights of phase 1 (pose, trans, time) and 2 (spatial, time).
+    /// Task weights of phase 1 (pose, trans, time) and 2 (spatial, time; held in phase 3).
     pub weights: Vec<f32>,
     /// Initial task losses of the phase (GradNorm's reference).
     pub initial: Vec<f32>,

@@ -117,21 +117,14 @@ pub fn build(dataset: &Dataset) -> Result<RealStarts, Error> {
 /// # Errors
 /// An encoding failure.
 pub fn to_bytes(starts: &RealStarts) -> Result<Vec<u8>, Error> {
-    let flat: Vec<u8> = starts
-        .coefficients
-        .iter()
-        .flatten()
-        .flat_map(|x| x.to_le_bytes())
-        .collect();
-    let view = safetensors::tensor::TensorView::new(
-        safetensors::Dtype::F32,
-        vec![starts.coefficients.len(), COSINES, CHI_DIM],
-        &flat,
-    )
-    .map_err(|e| Error::encode("real starts", e))?;
     let meta = std::collections::HashMap::from([("sources".to_string(), starts.sources.join(","))]);
-    safetensors::serialize([("coefficients".to_string(), view)], Some(meta))
-        .map_err(|e| Error::encode("real starts", e))
+    crate::fit::start_library::f32_rows_to_bytes(
+        "real starts",
+        "coefficients",
+        &starts.coefficients,
+        &[COSINES, CHI_DIM],
+        Some(meta),
+    )
 }
 
 /// Parses a real-starts file.

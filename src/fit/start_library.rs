@@ -95,19 +95,32 @@ fn mirror(chi: &[f32], model: &BodyModel) -> Vec<f32> {
 /// # Errors
 /// An encoding failure.
 pub fn to_bytes(library: &[Vec<f32>]) -> Result<Vec<u8>, Error> {
-    let flat: Vec<u8> = library
+    f32_rows_to_bytes("start library", "chi", library, &[NUM_SLOTS, CHI_DIM], None)
+}
+
+/// One float32 array `name` of shape `[rows.len(), inner…]` (each row flattened) as a
+/// safetensors file, with optional metadata; `what` names the file in an encoding error.
+///
+/// # Errors
+/// An encoding failure (a row whose length is not the inner shape's).
+pub(crate) fn f32_rows_to_bytes(
+    what: &str,
+    name: &str,
+    rows: &[Vec<f32>],
+    inner: &[usize],
+    meta: Option<std::collections::HashMap<String, String>>,
+) -> Result<Vec<u8>, Error> {
+    let flat: Vec<u8> = rows
         .iter()
         .flatten()
         .flat_map(|x| x.to_le_bytes())
         .collect();
-    let view = safetensors::tensor::TensorView::new(
-        safetensors::Dtype::F32,
-        vec![library.len(), NUM_SLOTS, CHI_DIM],
-        &flat,
-    )
-    .map_err(|e| Error::encode("start library", e))?;
-    safetensors::serialize([("chi".to_string(), view)], None)
-        .map_err(|e| Error::encode("start library", e))
+    let shape: Vec<usize> = std::iter::once(rows.len())
+        .chain(inner.iter().copied())
+        .collect();
+    let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape, &flat)
+        .map_err(|e| Error::encode(what, e))?;
+    safetensors::serialize([(name.to_string(), view)], meta).map_err(|e| Error::encode(what, e))
 }
 
 /// Parses a library file.
