@@ -346,7 +346,7 @@ pub struct TuningArgs {
     #[arg(long)]
     pub refine_dense: Option<u64>,
     /// Refinement freedom: a residual in at most this many DCT cosines over the 100 slots (default
-    /// 24, and at most 0.8 of the slots with data; 0: χ free per slot).
+    /// 24, and at most one per slot with data; 0: χ free per slot).
     #[arg(long)]
     pub refine_basis: Option<usize>,
     /// Refinement stop: relative decrease of the cost over the last 25 iterations (with scans: over

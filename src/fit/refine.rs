@@ -148,15 +148,14 @@ pub const SPARSE_BASIS: usize = 8;
 /// The iteration cap of a sparse refinement.
 pub const SPARSE_ITERS: u64 = 600;
 
-/// The cosines a refinement uses with `filled` slots carrying data: at most `k`, and at most 0.8 of
-/// the filled slots (from 5 frames 4 cosines, from 20 frames 16), so that sparse observations are
-/// not interpolated by high frequencies; 0 stays 0 (χ free per slot).
+/// The cosines a refinement uses with `filled` slots carrying data: at most `k`, and at most one
+/// per filled slot (from 5 frames 5 cosines, from 20 frames 20), so that sparse observations are
+/// not interpolated by frequencies they cannot determine; 0 stays 0 (χ free per slot). One more
+/// cosine than frames drifts between them (12 real held-out validation cycles from 5 frames, 10k
+/// points + markers, median per-vertex error: 0.8 of the slots 28.5 mm, one per slot 27.8, 6
+/// cosines 37.2, 8 cosines 61.5; README, Completion).
 pub fn basis_for(k: usize, filled: usize) -> usize {
-    if k == 0 {
-        0
-    } else {
-        k.min((filled * 4).div_ceil(5)).max(1)
-    }
+    if k == 0 { 0 } else { k.min(filled).max(1) }
 }
 
 /// Two consecutive runs' logs as one.
@@ -175,4 +174,20 @@ fn join(mut a: StageLog, b: StageLog) -> StageLog {
     a.decoder_s += b.decoder_s;
     a.history.extend(b.history);
     a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::basis_for;
+
+    #[test]
+    fn the_basis_has_at_most_one_cosine_per_filled_slot() {
+        assert_eq!(basis_for(24, 5), 5);
+        assert_eq!(basis_for(24, 20), 20);
+        assert_eq!(basis_for(24, 100), 24);
+        assert_eq!(basis_for(8, 5), 5);
+        assert_eq!(basis_for(8, 9), 8);
+        assert_eq!(basis_for(24, 0), 1);
+        assert_eq!(basis_for(0, 50), 0);
+    }
 }
