@@ -1,6 +1,7 @@
 //! The binary as a user meets it: from any folder, exit codes, pipes, markers-only captures.
 
 use std::io::Read;
+use std::path::Path;
 use std::process::Stdio;
 
 use predicates::prelude::PredicateBooleanExt;
@@ -172,6 +173,71 @@ fn a_bare_c3d_file_is_a_markers_only_capture() {
     ] {
         assert!(trial.join(f).is_file(), "{f}");
     }
+}
+
+#[test]
+fn a_y_up_c3d_file_is_fitted_standing_up() {
+    // The sample's markers turned to Y up (height along y, the mocap frame's y along −z), as
+    // BTS and some other labs write them: the capture frame is taken as Y-up from the markers,
+    // said in a warning, and the fit follows the markers as it does in the Z-up file.
+    let dir = tempfile::tempdir().unwrap();
+    let data = complete4d::io::c3d::read_c3d(&fixture("sample_capture/markers.c3d")).unwrap();
+    let turned: Vec<[f32; 3]> = data.positions_m.iter().map(|p| [p[0], p[2], -p[1]]).collect();
+    let y_up = dir.path().join("y_up.c3d");
+    complete4d::io::c3d_write::write_c3d(
+        &y_up,
+        &complete4d::io::c3d_write::C3dMarkers {
+            labels: &data.labels,
+            positions_m: &turned,
+            valid: &data.valid,
+            rate_hz: data.rate_hz as f32,
+            first_frame: data.first_frame as u16,
+            company: "test",
+            software: "test",
+        },
+    )
+    .unwrap();
+    bin()
+        .arg("inspect")
+        .arg(&y_up)
+        .assert()
+        .success()
+        .stdout(predicates::str::contains("the markers stand along +y"));
+    let residual = |c3d: &Path, name: &str| -> (f64, Vec<f64>) {
+        let out = dir.path().join(name);
+        bin()
+            .args(["-q", "fit"])
+            .arg(c3d)
+            .args(["--segment", "0.2:1.3", "-o"])
+            .arg(&out)
+            .assert()
+            .success();
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("seg_01/report.json")).unwrap())
+                .unwrap();
+        // The fit's up rotation takes the model's +z to the capture's up: its third column.
+        let up = (0..3)
+            .map(|i| r["fit"]["up"][i][2].as_f64().unwrap())
+            .collect();
+        (r["marker_residual_mean_mm"].as_f64().unwrap(), up)
+    };
+    let (z, z_axis) = residual(&fixture("sample_capture/markers.c3d"), "z");
+    let (y, y_axis) = residual(&y_up, "y");
+    assert!((z_axis[2] - 1.0).abs() < 1e-6, "{z_axis:?}");
+    assert!((y_axis[1] - 1.0).abs() < 1e-6, "{y_axis:?}");
+    eprintln!("marker residual: Z-up file {z:.1} mm, Y-up file {y:.1} mm");
+    assert!((y - z).abs() < 1.5, "Z-up {z} mm, Y-up {y} mm");
+    // Said in the calibration instead, the vertical is not looked for.
+    let cap = dir.path().join("cap");
+    std::fs::create_dir_all(&cap).unwrap();
+    std::fs::copy(&y_up, cap.join("markers.c3d")).unwrap();
+    std::fs::write(cap.join("calib.toml"), "[mocap]\nup_axis = \"+y\"\n").unwrap();
+    bin()
+        .arg("inspect")
+        .arg(&cap)
+        .assert()
+        .success()
+        .stdout(predicates::str::contains("stand along").not());
 }
 
 #[test]

@@ -62,6 +62,18 @@ pub enum Axis {
 }
 
 impl Axis {
+    /// The axis as calib.toml writes it (`+z`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Axis::PosX => "+x",
+            Axis::NegX => "-x",
+            Axis::PosY => "+y",
+            Axis::NegY => "-y",
+            Axis::PosZ => "+z",
+            Axis::NegZ => "-z",
+        }
+    }
+
     /// The unit vector of the axis.
     pub fn vector(self) -> Vec3 {
         match self {
@@ -171,6 +183,10 @@ pub struct MocapToml {
     /// Renames C3D labels to the marker set's labels (`"L.ASIS" = "LASI"`).
     #[serde(default)]
     pub label_map: BTreeMap<String, String>,
+    /// Direction of "up" in the capture frame of a markers-only rig (no `[scanner]` table);
+    /// absent: found from the markers ([`crate::capture::vertical`]), else `+z`.
+    #[serde(default)]
+    pub up_axis: Option<Axis>,
 }
 
 /// The calibration file as written.
@@ -180,7 +196,8 @@ pub struct CalibToml {
     /// Another calibration file this one extends (relative path).
     #[serde(default, skip_serializing)]
     pub include: Option<String>,
-    /// The scanner; absent for a markers-only rig (then the capture frame is Z-up).
+    /// The scanner; absent for a markers-only rig (then `[mocap] up_axis`, else the markers
+    /// say which way is up, else the capture frame is Z-up).
     #[serde(default)]
     pub scanner: Option<ScannerToml>,
     /// The mocap system; absent when the rig has none.
@@ -324,6 +341,13 @@ impl Calibration {
                         "must be finite",
                     ));
                 }
+                if m.up_axis.is_some() && raw.scanner.is_some() {
+                    return Err(ConfigError::format(
+                        path,
+                        "mocap.up_axis",
+                        "a rig with a [scanner] table says which way is up there (scanner.up_axis)",
+                    ));
+                }
                 (iso, m.time_offset_s)
             }
             None => (Iso3::identity(), 0.0),
@@ -339,7 +363,9 @@ impl Calibration {
             up: raw
                 .scanner
                 .as_ref()
-                .map_or(Axis::default(), |s| s.up_axis)
+                .map(|s| s.up_axis)
+                .or(raw.mocap.as_ref().and_then(|m| m.up_axis))
+                .unwrap_or_default()
                 .vector(),
             capture_from_view: views,
             capture_from_mocap,
@@ -410,6 +436,10 @@ mod tests {
                 "include",
             ),
             ("[scanner\nrate_hz = 50.0\n", "calib.toml"),
+            (
+                "[scanner]\nrate_hz = 50.0\n[mocap]\nup_axis = \"+y\"\n",
+                "mocap.up_axis",
+            ),
         ];
         for (text, needle) in cases {
             let p = write(d.path(), "calib.toml", text);

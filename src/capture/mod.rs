@@ -16,6 +16,7 @@ pub mod marker_cycles;
 pub mod resample;
 pub mod segments;
 pub mod span;
+pub mod vertical;
 
 use std::path::{Path, PathBuf};
 
@@ -125,7 +126,7 @@ impl Capture {
             )
             .into());
         }
-        let calib = Calibration::load(&calib_path)?;
+        let mut calib = Calibration::load(&calib_path)?;
         let mut warnings = Warnings::new();
         let scans_dir = root.join("scans");
         let scans = if !opts.skip_scans && scans_dir.is_dir() {
@@ -154,7 +155,9 @@ impl Capture {
         let markers = if !opts.skip_markers && c3d_path.is_file() {
             let data = read_c3d(&c3d_path)?;
             warnings.extend(data.warnings.clone());
-            Some(map_markers(data, &calib, &mut warnings))
+            let m = map_markers(data, &calib, &mut warnings);
+            settle_vertical(&mut calib, &m, &mut warnings);
+            Some(m)
         } else {
             None
         };
@@ -206,7 +209,10 @@ impl Capture {
         let mut warnings = Warnings::new();
         let data = read_c3d(path)?;
         warnings.extend(data.warnings.clone());
-        let markers = Some(map_markers(data, &calib, &mut warnings));
+        let markers = map_markers(data, &calib, &mut warnings);
+        let mut calib = calib;
+        settle_vertical(&mut calib, &markers, &mut warnings);
+        let markers = Some(markers);
         Ok(Self {
             root: path.to_path_buf(),
             calib,
@@ -232,6 +238,34 @@ impl Capture {
             (None, None) => None,
         }
     }
+}
+
+/// A markers-only rig whose calibration does not say which way is up (no `[scanner]` table, no
+/// `[mocap] up_axis`): the markers say it where they can ([`vertical`]), else it stays `+z`. A
+/// vertical other than `+z` is said in the warnings.
+fn settle_vertical(calib: &mut Calibration, markers: &MarkerTracks, warnings: &mut Warnings) {
+    let given = calib.raw.scanner.is_some()
+        || calib.raw.mocap.as_ref().is_some_and(|m| m.up_axis.is_some());
+    if given {
+        return;
+    }
+    let Some(v) = vertical::detect_vertical(markers) else {
+        return;
+    };
+    if v.axis != calib::Axis::PosZ {
+        let [x, y, z] = v.extent_m;
+        warnings.push(
+            markers.data.path.display().to_string(),
+            format!(
+                "the markers stand along {} (median extent per frame {x:.2} / {y:.2} / {z:.2} m along x / y / z, {:.2} m above the origin over {} frames): the capture frame is taken as {}-up (`up_axis` in calib.toml's [mocap] table sets it)",
+                v.axis.name(),
+                v.height_m,
+                v.frames,
+                v.axis.name()
+            ),
+        );
+    }
+    calib.up = v.axis.vector();
 }
 
 fn map_markers(data: MarkerData, calib: &Calibration, warnings: &mut Warnings) -> MarkerTracks {
