@@ -182,7 +182,11 @@ fn a_y_up_c3d_file_is_fitted_standing_up() {
     // said in a warning, and the fit follows the markers as it does in the Z-up file.
     let dir = tempfile::tempdir().unwrap();
     let data = complete4d::io::c3d::read_c3d(&fixture("sample_capture/markers.c3d")).unwrap();
-    let turned: Vec<[f32; 3]> = data.positions_m.iter().map(|p| [p[0], p[2], -p[1]]).collect();
+    let turned: Vec<[f32; 3]> = data
+        .positions_m
+        .iter()
+        .map(|p| [p[0], p[2], -p[1]])
+        .collect();
     let y_up = dir.path().join("y_up.c3d");
     complete4d::io::c3d_write::write_c3d(
         &y_up,

@@ -186,8 +186,8 @@ impl Capture {
         Ok(capture)
     }
 
-    /// A bare C3D file as a markers-only capture: the C3D's own frame and clock (Z up), no
-    /// segments (give them), the marker set from the options of the fit.
+    /// A bare C3D file as a markers-only capture: the C3D's own frame and clock (up from the
+    /// markers, else Z), no segments (give them), the marker set from the options of the fit.
     ///
     /// # Errors
     /// An unreadable or malformed C3D; markers switched off.
@@ -245,7 +245,11 @@ impl Capture {
 /// vertical other than `+z` is said in the warnings.
 fn settle_vertical(calib: &mut Calibration, markers: &MarkerTracks, warnings: &mut Warnings) {
     let given = calib.raw.scanner.is_some()
-        || calib.raw.mocap.as_ref().is_some_and(|m| m.up_axis.is_some());
+        || calib
+            .raw
+            .mocap
+            .as_ref()
+            .is_some_and(|m| m.up_axis.is_some());
     if given {
         return;
     }
