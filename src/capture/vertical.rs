@@ -54,6 +54,9 @@ pub fn detect_vertical(m: &MarkerTracks) -> Option<Vertical> {
     // exported as points) are left out when something moves.
     let range: Vec<f32> = (0..n)
         .map(|j| {
+            if !m.used[j] {
+                return 0.0;
+            }
             let mut lo = [f32::MAX; 3];
             let mut hi = [f32::MIN; 3];
             for p in (0..frames).filter_map(|f| m.position(f, j)) {
@@ -65,7 +68,7 @@ pub fn detect_vertical(m: &MarkerTracks) -> Option<Vertical> {
             (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f32::max)
         })
         .collect();
-    let moving = (0..n).any(|j| m.used[j] && range[j] > MOVING_M);
+    let moving = range.iter().any(|r| *r > MOVING_M);
     let counts = |j: usize| m.used[j] && (!moving || range[j] >= FIXED_M);
     let mut ext: [Vec<f32>; 3] = Default::default();
     let mut centre: [Vec<f32>; 3] = Default::default();
