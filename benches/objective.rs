@@ -66,6 +66,7 @@ fn bench_objective(c: &mut Criterion) {
         robust_m: opts.robust_m,
         placement_ratio: None,
         placement_scale_m: None,
+        placement_weights: Vec::new(),
         beta_mean: [0.0; 8],
     };
     let a = initial_alignments(&data, cap.calib.up)[0];

@@ -9,12 +9,12 @@ use rand::{Rng, SeedableRng};
 
 use complete4d::body::markers::MarkerSet;
 use complete4d::body::{BodyModel, BodyPoints, MarkerPoints, ShapeBasis};
-use complete4d::fit::FreeChi;
 use complete4d::fit::chamfer::ScanSlot;
 use complete4d::fit::data::MarkerObs;
 use complete4d::fit::layout::Layout;
 use complete4d::fit::objective::{EvalState, Objective};
 use complete4d::fit::weights::Weights;
+use complete4d::fit::{FreeChi, RELAXED_PLACEMENT};
 use complete4d::math::Mat3;
 use complete4d::motion::chi::{CHI_DIM, NUM_SLOTS};
 
@@ -96,6 +96,10 @@ fn objective(layout: Layout, free: Option<FreeChi>) -> Objective {
         free,
         placement: Some(0.5),
         placement_scale_m: Some(0.02),
+        // Every third marker relaxed, as a calibration's outliers are.
+        placement_weights: (0..m)
+            .map(|i| if i % 3 == 0 { RELAXED_PLACEMENT } else { 1.0 })
+            .collect(),
     }
 }
 

@@ -235,9 +235,9 @@ fn median(mut v: Vec<f32>) -> f32 {
 
 #[test]
 fn calibration_recovers_markers_placed_off_the_rule() {
-    // Plug-in Gait (39 markers): two passes recover the moved markers to a few mm and keep the
-    // others where they are; one pass leaves the rule's pull (measured: moved median 8.1 mm after
-    // one pass, 4.6 after two; the wand 18.2 → 10.1 mm).
+    // Plug-in Gait (39 markers): the first pass's outliers relaxed, two passes recover every
+    // moved marker to 5 mm and keep the others where they are (measured: moved median 1.8 mm,
+    // worst 4.4, the others' median 1.6; without the relaxation 4.6 / 10.1 (the wand) / 3.6).
     let pg = calibrate_moved_subject("plugin_gait", CALIBRATION_PASSES);
     let moved: Vec<&(String, f32, f32)> = pg.iter().filter(|m| m.1 > 10.0).collect();
     assert_eq!(moved.len(), 5, "{moved:?}");
@@ -247,9 +247,12 @@ fn calibration_recovers_markers_placed_off_the_rule() {
     eprintln!(
         "plugin_gait: moved markers median {moved_median:.1} mm, worst {moved_worst:.1} mm (rule 15–71 mm); others median {still_median:.1} mm"
     );
-    assert!(moved_median < 6.0, "moved median {moved_median} mm");
-    assert!(moved_worst < 15.0, "moved worst {moved_worst} mm");
-    assert!(still_median < 6.0, "other markers median {still_median} mm");
+    assert!(moved_median <= 5.0, "moved median {moved_median} mm");
+    assert!(moved_worst <= 5.0, "moved worst {moved_worst} mm");
+    assert!(
+        still_median <= 5.0,
+        "other markers median {still_median} mm"
+    );
     // qualisys16: one marker on most segments, so a marker's move along the surface is nearly a
     // joint-angle offset; still far nearer than the rule.
     let q16 = calibrate_moved_subject("qualisys16", CALIBRATION_PASSES);
@@ -296,6 +299,10 @@ fn a_subject_file_says_which_markers_the_calibration_moved() {
     let mut top: Vec<&str> = order[..5].iter().map(|(l, _)| l.as_str()).collect();
     top.sort();
     assert_eq!(top, ["LKNE", "LSHO", "RANK", "RKNE", "RTOE"], "{order:?}");
+    // The wand is among the first pass's outliers, and the record says so.
+    let relaxed = &set.calibration.as_ref().unwrap().relaxed;
+    eprintln!("relaxed: {relaxed:?}");
+    assert!(relaxed.iter().any(|l| l == "RKNE"), "{relaxed:?}");
 }
 
 #[test]

@@ -97,6 +97,10 @@ pub struct CalibrationRecord {
     /// stands out. Files written before it: empty.
     #[serde(default)]
     pub moved_mm: std::collections::BTreeMap<String, f64>,
+    /// Labels the first pass found far off where the set put them, calibrated with a relaxed
+    /// placement prior ([`crate::fit::subject::OUTLIER_FACTOR`]). Files written before it: empty.
+    #[serde(default)]
+    pub relaxed: Vec<String>,
 }
 
 fn one_pass() -> usize {

@@ -40,6 +40,8 @@ pub struct ObjectiveBuilder {
     pub placement_ratio: Option<f64>,
     /// Scale of the placement prior's robust form (`None`: quadratic).
     pub placement_scale_m: Option<f64>,
+    /// The placement prior's weight per marker (empty: all 1).
+    pub placement_weights: Vec<f64>,
     /// Mean of the shape prior and the starts' shape (a subject's β, else zero).
     pub beta_mean: [f64; NUM_BETAS],
 }
@@ -86,6 +88,7 @@ impl ObjectiveBuilder {
             free: None,
             placement,
             placement_scale_m: self.placement_scale_m,
+            placement_weights: self.placement_weights.clone(),
             beta_mean: self.beta_mean,
         }
     }

@@ -116,27 +116,45 @@ impl LossTerm for Priors {
 /// the gradient of `w ×` it. Without a scale the value is the mean squared displacement length;
 /// with a finite scale c (m) each marker's squared length s counts as the Geman–McClure c²s / (c² + s):
 /// the same near zero, bounded by c² far from it, so that a few markers far from the centre move
-/// there without the shape and the other markers taking a share of their move.
+/// there without the shape and the other markers taking a share of their move. `weights` (one per
+/// marker; empty: all 1) scales each marker's part, as for the outliers a calibration relaxes.
 pub(crate) fn placement_prior(
     delta: &[f64],
     m: usize,
     w: f64,
     scale_m: Option<f64>,
+    weights: &[f64],
 ) -> (f64, Vec<f64>) {
     let m = m.max(1) as f64;
+    let weight = |i: usize| weights.get(i).copied().unwrap_or(1.0);
     let Some(c2) = scale_m.filter(|c| c.is_finite() && *c > 0.0).map(|c| c * c) else {
-        let value = delta.iter().map(|x| x * x).sum::<f64>() / m;
-        return (value, delta.iter().map(|x| w * 2.0 * x / m).collect());
+        if weights.is_empty() {
+            let value = delta.iter().map(|x| x * x).sum::<f64>() / m;
+            return (value, delta.iter().map(|x| w * 2.0 * x / m).collect());
+        }
+        let value = delta
+            .chunks(3)
+            .enumerate()
+            .map(|(i, d)| weight(i) * d.iter().map(|x| x * x).sum::<f64>())
+            .sum::<f64>()
+            / m;
+        let grad = delta
+            .iter()
+            .enumerate()
+            .map(|(j, x)| w * weight(j / 3) * 2.0 * x / m)
+            .collect();
+        return (value, grad);
     };
     let mut value = 0.0;
     let mut grad = vec![0.0; delta.len()];
-    for (d, g) in delta.chunks(3).zip(grad.chunks_mut(3)) {
-        let s: f64 = d.iter().map(|x| x * x).sum();
+    for (i, (d, g)) in delta.chunks(3).zip(grad.chunks_mut(3)).enumerate() {
+        let k = weight(i);
+        let s: f64 = k * d.iter().map(|x| x * x).sum::<f64>();
         value += c2 * s / (c2 + s);
-        // d/ds of c²s / (c² + s) = c⁴ / (c² + s)².
+        // d/ds of c²s / (c² + s) = c⁴ / (c² + s)²; ds/dx = 2kx.
         let ds = (c2 / (c2 + s)).powi(2);
         for (x, gx) in d.iter().zip(g.iter_mut()) {
-            *gx = w * 2.0 * x * ds / m;
+            *gx = w * 2.0 * k * x * ds / m;
         }
     }
     (value / m, grad)
@@ -181,29 +199,66 @@ mod tests {
     }
 
     #[test]
+    fn a_relaxed_marker_costs_its_weight_and_the_gradient_follows() {
+        let delta = [0.01, -0.02, 0.005, 0.06, 0.0, 0.08];
+        let (plain, g_plain) = placement_prior(&delta, 2, 1.0, None, &[]);
+        let (ones, g_ones) = placement_prior(&delta, 2, 1.0, None, &[1.0, 1.0]);
+        assert!((plain - ones).abs() < 1e-15);
+        assert_eq!(g_plain, g_ones);
+        let (relaxed, _) = placement_prior(&delta, 2, 1.0, None, &[1.0, 0.1]);
+        let first: f64 = delta[..3].iter().map(|x| x * x).sum();
+        let second: f64 = delta[3..].iter().map(|x| x * x).sum();
+        assert!(
+            (relaxed - (first + 0.1 * second) / 2.0).abs() < 1e-12,
+            "{relaxed}"
+        );
+        for scale in [None, Some(0.02)] {
+            let w = 2.0;
+            let weights = [0.1, 1.0];
+            let (_, g) = placement_prior(&delta, 2, w, scale, &weights);
+            for i in 0..delta.len() {
+                let h = 1e-7;
+                let (mut a, mut b) = (delta, delta);
+                a[i] += h;
+                b[i] -= h;
+                let fd = w
+                    * (placement_prior(&a, 2, 1.0, scale, &weights).0
+                        - placement_prior(&b, 2, 1.0, scale, &weights).0)
+                    / (2.0 * h);
+                assert!(
+                    (fd - g[i]).abs() < 1e-6 * (1.0 + fd.abs()),
+                    "{i}: {fd} vs {}",
+                    g[i]
+                );
+            }
+        }
+    }
+
+    #[test]
     fn the_robust_placement_prior_is_the_gaussian_near_zero_and_bounded_far() {
         let c = 0.02;
         // Two markers: one 1 mm off, one 10 cm off.
         let delta = [0.001, 0.0, 0.0, 0.0, 0.06, 0.08];
-        let (gauss, _) = placement_prior(&delta[..3], 1, 1.0, None);
-        let (robust, _) = placement_prior(&delta[..3], 1, 1.0, Some(c));
+        let (gauss, _) = placement_prior(&delta[..3], 1, 1.0, None, &[]);
+        let (robust, _) = placement_prior(&delta[..3], 1, 1.0, Some(c), &[]);
         assert!((robust - gauss).abs() < 0.01 * gauss, "{robust} vs {gauss}");
-        let (far, _) = placement_prior(&delta[3..], 1, 1.0, Some(c));
+        let (far, _) = placement_prior(&delta[3..], 1, 1.0, Some(c), &[]);
         assert!(far < c * c && far > 0.9 * c * c, "{far}");
         assert_eq!(
-            placement_prior(&delta, 2, 1.0, Some(f64::INFINITY)),
-            placement_prior(&delta, 2, 1.0, None)
+            placement_prior(&delta, 2, 1.0, Some(f64::INFINITY), &[]),
+            placement_prior(&delta, 2, 1.0, None, &[])
         );
         // The gradient (of w × the value) against central differences.
         let w = 3.0;
-        let (_, g) = placement_prior(&delta, 2, w, Some(c));
+        let (_, g) = placement_prior(&delta, 2, w, Some(c), &[]);
         for i in 0..delta.len() {
             let h = 1e-7;
             let (mut a, mut b) = (delta, delta);
             a[i] += h;
             b[i] -= h;
             let fd = w
-                * (placement_prior(&a, 2, 1.0, Some(c)).0 - placement_prior(&b, 2, 1.0, Some(c)).0)
+                * (placement_prior(&a, 2, 1.0, Some(c), &[]).0
+                    - placement_prior(&b, 2, 1.0, Some(c), &[]).0)
                 / (2.0 * h);
             assert!(
                 (fd - g[i]).abs() < 1e-6 * (1.0 + fd.abs()),

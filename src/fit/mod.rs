@@ -71,7 +71,7 @@ use crate::warnings::Warnings;
 
 pub use driver::Stop as StageStop;
 pub use loss_priors::FreeChi;
-pub use options::{FIT_PLACEMENT, FitOptions};
+pub use options::{FIT_PLACEMENT, FitOptions, RELAXED_PLACEMENT};
 pub use result::{Rendered, SegmentFit};
 
 /// A fit that could not be set up or run.
@@ -292,6 +292,10 @@ fn fit_matched(
         robust_m: opts.robust_m,
         placement_ratio: opts.placement.filter(|r| *r > 0.0),
         placement_scale_m: opts.placement_scale_m,
+        placement_weights: matched
+            .as_ref()
+            .map(|m| placement::marker_weights(&m.set, &opts.relaxed_markers))
+            .unwrap_or_default(),
         beta_mean: subject_beta.map_or([0.0; NUM_BETAS], |b| b.map(f64::from)),
     };
     let seconds_prepare = seconds_before + t_prep.elapsed().as_secs_f64();

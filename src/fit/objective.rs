@@ -101,6 +101,9 @@ pub struct Objective {
     /// Scale (m) of the placement prior's robust form (`None`: quadratic; see
     /// [`FitOptions::placement_scale_m`](crate::fit::FitOptions::placement_scale_m)).
     pub placement_scale_m: Option<f64>,
+    /// The placement prior's weight per marker (empty: all 1; see
+    /// [`FitOptions::relaxed_markers`](crate::fit::FitOptions::relaxed_markers)).
+    pub placement_weights: Vec<f64>,
     /// Mean of the shape prior ‖β − β̄‖² (a subject's shape, else zero).
     pub beta_mean: [f64; NUM_BETAS],
 }
@@ -357,6 +360,7 @@ impl Objective {
                     self.layout.placed_markers,
                     w,
                     self.placement_scale_m,
+                    &self.placement_weights,
                 );
                 terms.placement = value;
                 g

@@ -69,6 +69,11 @@ pub struct FitOptions {
     /// mm median, worst 7.0, at 20 mm against 4.6 / 10.1); on real trials, where every marker is
     /// off the rule, it let them drift (`eval real` held-out markers 8.0 → 10.2 mm; README).
     pub placement_scale_m: Option<f64>,
+    /// Labels whose placement prior weighs [`RELAXED_PLACEMENT`] of the others': markers a
+    /// calibration found far off where the set puts them (a wand, a misplaced marker), so that
+    /// they move there without the shape, the pose and the other markers taking a share of
+    /// their move ([`crate::fit::subject::OUTLIER_FACTOR`]).
+    pub relaxed_markers: Vec<String>,
     /// Refinement after the prior fit: the most L-BFGS iterations on the markers (0: off); it stops
     /// earlier when the last [`REFINE_BLOCK`] iterations lowered the cost by less than
     /// `refine_tol` of it.
@@ -120,6 +125,10 @@ pub const DENSE_BLOCK: u64 = 50;
 /// slot, every 8th vertex) gained less at the same cost (11.2 at 600, 10.6 at 1200 iterations).
 pub const REFINE_ITERS_SCANS: u64 = 1200;
 
+/// The placement prior's weight of a relaxed marker ([`FitOptions::relaxed_markers`]), against 1
+/// for the others.
+pub const RELAXED_PLACEMENT: f64 = 0.1;
+
 /// Default placement prior of a fit with markers. Hand-placed markers are never where a set's
 /// rule puts them: on the 10 tuned-on real trials of `eval real` the test cycle's fits (markers
 /// calibrated on another cycle) followed the data better with it (every marker from 20 / 5 slots:
@@ -159,6 +168,7 @@ impl Default for FitOptions {
             prior_beta: 2e-4,
             placement: Some(FIT_PLACEMENT),
             placement_scale_m: None,
+            relaxed_markers: Vec::new(),
             refine_iters: 1000,
             refine_iters_scans: REFINE_ITERS_SCANS,
             refine_basis: 24,

@@ -6,10 +6,12 @@
 
 use std::sync::Arc;
 
+use crate::body::markers::MarkerSet;
 use crate::capture::align::Alignment;
 use crate::fit::FitError;
 use crate::fit::builder::ObjectiveBuilder;
 use crate::fit::driver::{StageLog, run_stage};
+use crate::fit::options::RELAXED_PLACEMENT;
 use crate::fit::stages::Stage;
 use crate::fit::weights::{Weights, balanced};
 
@@ -33,4 +35,23 @@ pub fn estimate_placement(
     let obj = builder.objective(first, a, w, placed);
     let p0 = placed.assemble(plain.view(p).motion(), &plain.view(p));
     run_stage(Arc::new(obj), p0, first.plan, "placement")
+}
+
+/// The placement prior's weight per marker of `set`: [`RELAXED_PLACEMENT`] for the labels in
+/// `relaxed`, 1 for the others; empty when none of `set` is relaxed.
+pub fn marker_weights(set: &MarkerSet, relaxed: &[String]) -> Vec<f64> {
+    let is_relaxed = |l: &str| relaxed.iter().any(|r| r == l);
+    if !set.markers.iter().any(|m| is_relaxed(&m.label)) {
+        return Vec::new();
+    }
+    set.markers
+        .iter()
+        .map(|m| {
+            if is_relaxed(&m.label) {
+                RELAXED_PLACEMENT
+            } else {
+                1.0
+            }
+        })
+        .collect()
 }

@@ -114,8 +114,13 @@ pub fn motion_side(
     // Placement prior.
     let g_delta = match obj.placement {
         Some(w) if !delta.is_empty() => {
-            let (v, g) =
-                placement_prior(delta, obj.layout.placed_markers, w, obj.placement_scale_m);
+            let (v, g) = placement_prior(
+                delta,
+                obj.layout.placed_markers,
+                w,
+                obj.placement_scale_m,
+                &obj.placement_weights,
+            );
             terms.placement = v;
             g
         }

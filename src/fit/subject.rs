@@ -22,7 +22,7 @@ use crate::capture::marker_cycles::cycles_from_markers;
 use crate::capture::{Capture, CaptureOptions, Segment};
 use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
-use crate::fit::{FitOptions, Rendered, SegmentFit, fit_segment};
+use crate::fit::{FitOptions, RELAXED_PLACEMENT, Rendered, SegmentFit, fit_segment};
 use crate::math::Vec3;
 use crate::warnings::Warnings;
 
@@ -38,6 +38,14 @@ pub const CALIBRATION_PLACEMENT: f64 = 0.05;
 /// and 8.0 after three (mixed); markers moved 25–45 mm on a simulated Plug-in Gait subject were
 /// recovered to 8.1 mm (median) after one pass and 4.6 after two (README).
 pub const CALIBRATION_PASSES: usize = 2;
+/// A marker that a calibration's first pass moved more than this many times the median move of
+/// the set's markers is an outlier (a wand, a misplaced marker): the first pass is run again with
+/// its placement prior relaxed ([`FitOptions::relaxed_markers`]), and so are the later passes.
+/// The quadratic prior otherwise spreads an outlier's move over the pose, the shape and the
+/// markers near it (a simulated Plug-in Gait subject: the marker on an 80 mm wand 10.1 mm from
+/// its truth, its thigh neighbour 8.2; README, Marker labels).
+pub const OUTLIER_FACTOR: f32 = 3.0;
+
 /// Fewest markers a calibration accepts per segment.
 pub const MIN_MARKERS: usize = 4;
 
@@ -156,11 +164,28 @@ pub fn calibrate_segment(
     warnings: &mut Warnings,
 ) -> Result<SegmentCalibration, Error> {
     let mut opts = opts.clone();
-    let fit = fit_segment(cap, seg, &opts, decoder, model, warnings)?;
+    let mut fit = fit_segment(cap, seg, &opts, decoder, model, warnings)?;
+    let (matched, sources) = (fit.marker_set.clone(), fit.marker_sources.clone());
+    let mut set = calibrated_set(&fit, model, "calibrated");
+    if let (Some(s), Some(m), true) = (&set, &matched, opts.relaxed_markers.is_empty()) {
+        let (relaxed, median) = outliers(s, |l| m.markers.iter().find(|x| x.label == l), model);
+        if !relaxed.is_empty() {
+            say_relaxed(&seg.name, &relaxed, median);
+            // Again from the markers as the first pass placed them (its attachment kept).
+            let again = FitOptions {
+                relaxed_markers: relaxed,
+                marker_set_given: Some(Arc::new(m.clone())),
+                ..opts.clone()
+            };
+            fit = fit_segment(cap, seg, &again, decoder, model, warnings)?;
+            set = calibrated_set(&fit, model, "calibrated");
+            opts.relaxed_markers = again.relaxed_markers;
+        }
+    }
     let mut out = SegmentCalibration {
-        set: calibrated_set(&fit, model, "calibrated"),
-        matched: fit.marker_set.clone(),
-        sources: fit.marker_sources.clone(),
+        set,
+        matched,
+        sources,
         fit,
     };
     for _ in 1..passes {
@@ -237,8 +262,11 @@ pub fn calibrate(
     let mut set: Option<MarkerSet> = None;
     // Each label's marker as the first pass placed it (set rule, dictionary or attachment).
     let mut placed: BTreeMap<String, Marker> = BTreeMap::new();
-    for _ in 0..job.passes.max(1) {
-        let first = set.is_none();
+    let mut pass = 0;
+    // The first pass run again with its outliers relaxed: from its markers, as a first pass.
+    let mut first_again = false;
+    while pass < job.passes.max(1) {
+        let first = set.is_none() || std::mem::take(&mut first_again);
         opts.marker_set_given = set.take().map(Arc::new);
         let mut fits: Vec<(String, SegmentFit)> = Vec::new();
         for (path, cap, segments) in &work {
@@ -253,7 +281,29 @@ pub fn calibrate(
                 fits.push((path.display().to_string(), fit));
             }
         }
-        set = Some(combine(job, &opts, &fits, model));
+        let combined = combine(job, &opts, &fits, model);
+        if first && opts.relaxed_markers.is_empty() {
+            let (relaxed, median) = outliers(&combined, |l| placed.get(l), model);
+            if !relaxed.is_empty() {
+                say_relaxed(&job.name, &relaxed, median);
+                opts.relaxed_markers = relaxed;
+                // Again from the markers as the first pass placed them (its attachment kept).
+                let first_set = MarkerSet::new(
+                    job.name.clone(),
+                    "the first calibration pass's markers".to_string(),
+                    combined
+                        .markers
+                        .iter()
+                        .filter_map(|m| placed.get(&m.label).cloned())
+                        .collect(),
+                );
+                set = Some(first_set);
+                first_again = true;
+                continue;
+            }
+        }
+        set = Some(combined);
+        pass += 1;
     }
     let mut set = set.ok_or_else(|| Error::Usage("no segment to calibrate on".into()))?;
     let moved = moved_mm(&set, &placed, model);
@@ -261,6 +311,47 @@ pub fn calibrate(
         c.moved_mm = moved;
     }
     Ok(set)
+}
+
+/// The labels of `calibrated` placed more than [`OUTLIER_FACTOR`] × the median distance from
+/// where `placed` (by label) put them, both on the rest mesh of `calibrated`'s shape, and that
+/// median (m).
+fn outliers<'a>(
+    calibrated: &MarkerSet,
+    placed: impl Fn(&str) -> Option<&'a Marker>,
+    model: &BodyModel,
+) -> (Vec<String>, f32) {
+    let (rest, _) = model.rest(&calibrated.beta.unwrap_or([0.0; NUM_BETAS]));
+    let moved: Vec<(&str, f32)> = calibrated
+        .markers
+        .iter()
+        .filter_map(|m| {
+            let p = placed(&m.label)?;
+            Some((
+                m.label.as_str(),
+                (m.rest_position(&rest) - p.rest_position(&rest)).norm(),
+            ))
+        })
+        .collect();
+    let mut d: Vec<f32> = moved.iter().map(|(_, d)| *d).collect();
+    d.sort_by(f32::total_cmp);
+    let median = d.get(d.len() / 2).copied().unwrap_or(0.0);
+    let relaxed = moved
+        .iter()
+        .filter(|(_, d)| *d > OUTLIER_FACTOR * median)
+        .map(|(l, _)| l.to_string())
+        .collect();
+    (relaxed, median)
+}
+
+/// Logs the outliers a calibration relaxes.
+fn say_relaxed(name: &str, relaxed: &[String], median_m: f32) {
+    tracing::info!(
+        "{name}: {} moved more than {OUTLIER_FACTOR}× the median marker ({:.1} mm) in the first \
+         calibration pass: it is run again with their placement prior at {RELAXED_PLACEMENT}",
+        relaxed.join(", "),
+        median_m * 1000.0
+    );
 }
 
 /// Per label of `set`, the distance (mm, to 0.1) from where `placed` puts the marker to where
@@ -377,6 +468,7 @@ fn combine(
             .collect(),
         not_used,
         moved_mm: BTreeMap::new(),
+        relaxed: opts.relaxed_markers.clone(),
     });
     set
 }
