@@ -213,24 +213,28 @@ mod tests {
             "{relaxed}"
         );
         for scale in [None, Some(0.02)] {
-            let w = 2.0;
-            let weights = [0.1, 1.0];
-            let (_, g) = placement_prior(&delta, 2, w, scale, &weights);
-            for i in 0..delta.len() {
-                let h = 1e-7;
-                let (mut a, mut b) = (delta, delta);
-                a[i] += h;
-                b[i] -= h;
-                let fd = w
-                    * (placement_prior(&a, 2, 1.0, scale, &weights).0
-                        - placement_prior(&b, 2, 1.0, scale, &weights).0)
-                    / (2.0 * h);
-                assert!(
-                    (fd - g[i]).abs() < 1e-6 * (1.0 + fd.abs()),
-                    "{i}: {fd} vs {}",
-                    g[i]
-                );
-            }
+            check_placement_gradient(&delta, 2.0, scale, &[0.1, 1.0]);
+        }
+    }
+
+    /// The placement prior's gradient (of w × the value) at `delta` (two markers) against
+    /// central differences.
+    fn check_placement_gradient(delta: &[f64; 6], w: f64, scale: Option<f64>, weights: &[f64]) {
+        let (_, g) = placement_prior(delta, 2, w, scale, weights);
+        for i in 0..delta.len() {
+            let h = 1e-7;
+            let (mut a, mut b) = (*delta, *delta);
+            a[i] += h;
+            b[i] -= h;
+            let fd = w
+                * (placement_prior(&a, 2, 1.0, scale, weights).0
+                    - placement_prior(&b, 2, 1.0, scale, weights).0)
+                / (2.0 * h);
+            assert!(
+                (fd - g[i]).abs() < 1e-6 * (1.0 + fd.abs()),
+                "{i}: {fd} vs {}",
+                g[i]
+            );
         }
     }
 
@@ -248,23 +252,6 @@ mod tests {
             placement_prior(&delta, 2, 1.0, Some(f64::INFINITY), &[]),
             placement_prior(&delta, 2, 1.0, None, &[])
         );
-        // The gradient (of w × the value) against central differences.
-        let w = 3.0;
-        let (_, g) = placement_prior(&delta, 2, w, Some(c), &[]);
-        for i in 0..delta.len() {
-            let h = 1e-7;
-            let (mut a, mut b) = (delta, delta);
-            a[i] += h;
-            b[i] -= h;
-            let fd = w
-                * (placement_prior(&a, 2, 1.0, Some(c), &[]).0
-                    - placement_prior(&b, 2, 1.0, Some(c), &[]).0)
-                / (2.0 * h);
-            assert!(
-                (fd - g[i]).abs() < 1e-6 * (1.0 + fd.abs()),
-                "{i}: {fd} vs {}",
-                g[i]
-            );
-        }
+        check_placement_gradient(&delta, 3.0, Some(c), &[]);
     }
 }

@@ -9,7 +9,9 @@
 //! Several segments are combined by averaging: β over the segments, each label's calibrated rest
 //! position over the segments that used it, put back on the mean shape's surface. The whole is
 //! repeated in passes ([`CALIBRATION_PASSES`]), each fitting the segments with the set the pass
-//! before combined as the placement prior's centre and its β held.
+//! before combined as the placement prior's centre and its β held. Markers the first pass moved far
+//! more than the others ([`OUTLIER_FACTOR`]) are relaxed: the first pass runs again from its own
+//! markers with their placement prior weaker, and so do the later passes.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
