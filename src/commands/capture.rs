@@ -326,6 +326,12 @@ pub fn subject(a: cli::SubjectArgs) -> anyhow::Result<()> {
             .collect();
         println!("  moved most from the set's placement: {}", top.join(", "));
     }
+    if let Some(c) = cal.filter(|c| !c.relaxed.is_empty()) {
+        println!(
+            "  outliers of the first pass, placed under a relaxed prior: {}",
+            c.relaxed.join(", ")
+        );
+    }
     Ok(())
 }
 
