@@ -47,6 +47,11 @@ pub const CALIBRATION_PASSES: usize = 2;
 /// markers near it (a simulated Plug-in Gait subject: the marker on an 80 mm wand 10.1 mm from
 /// its truth, its thigh neighbour 8.2; README, Marker labels).
 pub const OUTLIER_FACTOR: f32 = 3.0;
+/// Least move (m) of an outlier, whatever the median: with the placement off, or every marker
+/// where the set puts it, nothing is an outlier. It binds only where the median move is under
+/// 1.7 mm: the simulated subject's first pass has 3.4 mm, the first 8 real trials of `eval real`
+/// 8.6–34 mm.
+pub const OUTLIER_FLOOR_M: f32 = 0.005;
 
 /// Fewest markers a calibration accepts per segment.
 pub const MIN_MARKERS: usize = 4;
@@ -315,8 +320,8 @@ pub fn calibrate(
     Ok(set)
 }
 
-/// The labels of `calibrated` placed more than [`OUTLIER_FACTOR`] × the median distance from
-/// where `placed` (by label) put them, both on the rest mesh of `calibrated`'s shape, and that
+/// The labels of `calibrated` placed more than [`OUTLIER_FACTOR`] × the median distance (and
+/// more than [`OUTLIER_FLOOR_M`]) from where `placed` (by label) put them, both on the rest mesh of `calibrated`'s shape, and that
 /// median (m).
 fn outliers<'a>(
     calibrated: &MarkerSet,
@@ -340,7 +345,7 @@ fn outliers<'a>(
     let median = d.get(d.len() / 2).copied().unwrap_or(0.0);
     let relaxed = moved
         .iter()
-        .filter(|(_, d)| *d > OUTLIER_FACTOR * median)
+        .filter(|(_, d)| *d > (OUTLIER_FACTOR * median).max(OUTLIER_FLOOR_M))
         .map(|(l, _)| l.to_string())
         .collect();
     (relaxed, median)
