@@ -178,15 +178,14 @@ pub fn calibrate_segment(
         let (relaxed, median) = outliers(s, |l| m.markers.iter().find(|x| x.label == l), model);
         if !relaxed.is_empty() {
             say_relaxed(&seg.name, &relaxed, median);
+            opts.relaxed_markers = relaxed;
             // Again from the markers as the first pass placed them (its attachment kept).
             let again = FitOptions {
-                relaxed_markers: relaxed,
                 marker_set_given: Some(Arc::new(m.clone())),
                 ..opts.clone()
             };
             fit = fit_segment(cap, seg, &again, decoder, model, warnings)?;
             set = calibrated_set(&fit, model, "calibrated");
-            opts.relaxed_markers = again.relaxed_markers;
         }
     }
     let mut out = SegmentCalibration {
