@@ -140,6 +140,32 @@ pub enum EvalCmd {
         #[command(flatten)]
         tuning: TuningArgs,
     },
+    /// Gap filling of real trials: seeded artificial gaps filled by complete4d and, in the same
+    /// run, by a cubic spline, the Gløersen–Federolf PCA fill and a rigid-body fill.
+    Gaps {
+        /// Decoder folder; default: the shipped decoder.
+        #[arg(long)]
+        decoder: Option<PathBuf>,
+        /// A trial FILE.c3d or FILE.c3d=MARKER_SET (repeatable); default: the embedded Walk1,
+        /// vicon_zerowire and admarche2 trials.
+        #[arg(long)]
+        trial: Vec<String>,
+        /// Gap lengths (s), comma-separated.
+        #[arg(long, value_delimiter = ',', default_values_t = complete4d::eval::gaps::GAP_LENGTHS_S)]
+        lengths: Vec<f64>,
+        /// Seed of the gaps' places.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Also write every result as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Work folder.
+        #[arg(long, default_value = "target/eval-gaps")]
+        work: PathBuf,
+        /// Fit tuning.
+        #[command(flatten)]
+        tuning: TuningArgs,
+    },
     /// How BVH files import: convention, units, clock, speed and stance-foot travel before and
     /// after retargeting, one row per file.
     Bvh {

@@ -2,7 +2,7 @@
 //!
 //! A capture (multi-view point clouds per frame and/or C3D marker trajectories) is read
 //! ([`io`], [`capture`]) and summarised ([`report`]). Each stage lives in its own module and data
-//! flows one way: io → capture → body/decoder → fit → report.
+//! flows one way: io → capture → body/decoder → fit → fill (gap-filled markers) → report.
 //!
 //! ```
 //! use complete4d::io::ply::{PlyData, encode_ply, parse_ply};
@@ -19,6 +19,7 @@ pub mod capture;
 pub mod decoder;
 pub mod error;
 pub mod eval;
+pub mod fill;
 pub mod fit;
 pub mod io;
 pub mod math;

@@ -10,6 +10,8 @@ use crate::capture::cycles::{self, SegmentPlan};
 use crate::capture::{Capture, CaptureOptions, Segment};
 use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
+use crate::fill::donor::trial_donor;
+use crate::fill::filled_c3d::filled_c3d;
 use crate::fit::{FitOptions, SegmentFit, fit_segment};
 use crate::io::atomic::write_bytes_atomic;
 use crate::report::fit::write_segment;
@@ -154,12 +156,17 @@ fn run_fit_loaded(
         match fit_segment(cap, seg, &job.options, decoder, model, &mut w).and_then(|fit| {
             let rendered = fit.render(model);
             let fitted = fitted_markers(&fit, cap, model);
+            let filled = match trial_donor(cap, &[(&fit, 1.0)], model) {
+                Some(d) => filled_c3d(cap, &d)?,
+                None => None,
+            };
             let (dir, r) = write_segment(
                 &job.out,
                 &fit,
                 &rendered,
                 model,
                 fitted.as_ref(),
+                filled.as_ref(),
                 w.as_slice(),
             )?;
             if plan.is_some() {

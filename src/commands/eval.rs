@@ -72,17 +72,9 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             work,
             tuning,
         } => {
-            use complete4d::eval::real::{RealTrial, run_all, shipped_trials, table};
+            use complete4d::eval::real::{run_all, table};
             let base = tuned(&tuning, FitOptions::default())?;
-            let trials = if trial.is_empty() {
-                shipped_trials()
-            } else {
-                trial
-                    .iter()
-                    .map(|t| RealTrial::parse(t))
-                    .collect::<Result<_, _>>()
-                    .context("--trial")?
-            };
+            let trials = real_trials(&trial)?;
             let device = complete4d::backend::autodiff_device();
             let dec = complete4d::decoder::load::load_or_shipped(decoder.as_deref(), &device)?;
             let bar = Bar::new("trials", quiet);
@@ -93,6 +85,41 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
             print!("{}", table(&rows));
             let ok: Vec<_> = rows.iter().filter_map(|r| r.1.as_ref().ok()).collect();
             write_json(json, &ok, "real-trial results")?;
+        }
+        EvalCmd::Gaps {
+            decoder,
+            trial,
+            lengths,
+            seed,
+            json,
+            work,
+            tuning,
+        } => {
+            use complete4d::eval::gaps::{run_all, table};
+            if lengths.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
+                return Err(super::UsageError(format!(
+                    "--lengths {lengths:?}: every gap length must be a positive number of seconds"
+                ))
+                .into());
+            }
+            let base = tuned(&tuning, FitOptions::default())?;
+            let trials = real_trials(&trial)?;
+            let device = complete4d::backend::autodiff_device();
+            let dec = complete4d::decoder::load::load_or_shipped(decoder.as_deref(), &device)?;
+            let bar = Bar::new("trials", quiet);
+            let rows = run_all(
+                &trials,
+                &dec,
+                &work,
+                &base,
+                &lengths,
+                seed,
+                &|i, n, name| bar.set(i as u64, n as u64, name),
+            );
+            drop(bar);
+            print!("{}", table(&rows));
+            let ok: Vec<_> = rows.iter().filter_map(|r| r.1.as_ref().ok()).collect();
+            write_json(json, &ok, "gap-filling results")?;
         }
         EvalCmd::Bvh { files, bvh, json } => {
             use complete4d::report::inspect_bvh::inspect_bvh;
@@ -158,6 +185,19 @@ pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// The trials of `--trial` (default: the embedded ones).
+fn real_trials(specs: &[String]) -> anyhow::Result<Vec<complete4d::eval::real::RealTrial>> {
+    use complete4d::eval::real::{RealTrial, shipped_trials};
+    if specs.is_empty() {
+        return Ok(shipped_trials());
+    }
+    Ok(specs
+        .iter()
+        .map(|t| RealTrial::parse(t))
+        .collect::<Result<_, _>>()
+        .context("--trial")?)
 }
 
 /// Writes `value` as pretty JSON to `path` when one is given.

@@ -35,6 +35,8 @@ use crate::io::atomic::write_bytes_atomic;
 use crate::report::markers_fitted::fitted_markers;
 use crate::warnings::Warnings;
 
+use super::real_fills::{held_out_fills, temporal_fills};
+
 /// Observed slots of the temporal hold-out (b).
 pub const TEMPORAL_SLOTS: [usize; 2] = [20, 5];
 
@@ -74,6 +76,22 @@ pub struct RealResult {
     pub temporal_20_mm: f64,
     /// (b) The same from 5 slots (mm).
     pub temporal_5_mm: f64,
+    /// (b) 20 slots, complete4d's completion with the observed slots kept: the body plus the
+    /// observed residual splined across (mm).
+    pub temporal_20_fill_mm: f64,
+    /// (b) 20 slots, the cubic spline through the observed slots (mm).
+    pub temporal_20_spline_mm: f64,
+    /// (b) 5 slots, complete4d's completion (mm).
+    pub temporal_5_fill_mm: f64,
+    /// (b) 5 slots, the cubic spline (mm).
+    pub temporal_5_spline_mm: f64,
+    /// (c) calibrated, complete4d's fill: the virtual markers moved by their parts' recorded
+    /// markers (mm); NaN when the trial has one cycle.
+    pub held_out_fill_mm: f64,
+    /// (c) the rigid-body fill from the calibration cycle's samples (mm).
+    pub held_out_rigid_mm: f64,
+    /// (c) the Gløersen–Federolf fill over the calibration and test cycles (mm).
+    pub held_out_gf_mm: f64,
     /// Wall time of the fits (s).
     pub seconds: f64,
 }
@@ -192,26 +210,23 @@ fn fitted_errors(
     (mean(sums[0]), mean(sums[1]))
 }
 
-/// Runs the evaluation on one trial in the folder `work` (a capture folder is laid out there,
-/// with the marker sets of the test cycle's fits: `rule.toml`, `calibrated.toml`), fitting with
-/// `base` (markers only).
+/// Lays `trial` out as a capture folder in `work` (its C3D as `markers.c3d`, a calibration
+/// naming its marker set) and loads it; returns the folder (absolute), the C3D's name and the
+/// capture.
 ///
 /// # Errors
-/// Unreadable C3D, no cycle found, fit failures.
-pub fn run_trial(
+/// Unreadable C3D, write failures.
+pub(crate) fn lay_out_trial(
     trial: &RealTrial,
-    decoder: &Cvae,
     work: &Path,
-    base: &FitOptions,
-) -> Result<RealResult, Error> {
-    let model = BodyModel::shipped()?;
+) -> Result<(PathBuf, String, Capture), Error> {
     std::fs::create_dir_all(work).map_err(|source| crate::error::WriteError {
         path: work.to_path_buf(),
         source,
     })?;
     // The test fits name their marker sets by path: absolute, since a relative one is read
     // against the capture's folder (this one).
-    let work = &std::path::absolute(work).map_err(|source| crate::error::WriteError {
+    let work = std::path::absolute(work).map_err(|source| crate::error::WriteError {
         path: work.to_path_buf(),
         source,
     })?;
@@ -228,7 +243,25 @@ pub fn run_trial(
         None => "[mocap]\n".to_string(),
     };
     write_bytes_atomic(&work.join("calib.toml"), calib.as_bytes())?;
-    let cap = Capture::load(work, &CaptureOptions::default())?;
+    let cap = Capture::load(&work, &CaptureOptions::default())?;
+    Ok((work, c3d_name, cap))
+}
+
+/// Runs the evaluation on one trial in the folder `work` (a capture folder is laid out there,
+/// with the marker sets of the test cycle's fits: `rule.toml`, `calibrated.toml`), fitting with
+/// `base` (markers only).
+///
+/// # Errors
+/// Unreadable C3D, no cycle found, fit failures.
+pub fn run_trial(
+    trial: &RealTrial,
+    decoder: &Cvae,
+    work: &Path,
+    base: &FitOptions,
+) -> Result<RealResult, Error> {
+    let model = BodyModel::shipped()?;
+    let (work, c3d_name, cap) = lay_out_trial(trial, work)?;
+    let work = &work;
     let cycles = cycles_from_markers(&cap)?;
     let cal_seg = cycles[0].clone();
     let test_seg = cycles
@@ -281,6 +314,7 @@ pub fn run_trial(
         o
     };
     let mut results = Vec::new();
+    let mut held_fills = None;
     for (file, set) in [("rule.toml", &rule), ("calibrated.toml", &calibrated)] {
         let path = work.join(file);
         let header = format!(
@@ -296,15 +330,22 @@ pub fn run_trial(
         results.push(fitted_errors(&fit, &cap, &model, |l| {
             held.iter().any(|h| h == l)
         }));
+        if file == "calibrated.toml" && test_seg.start_s != cal_seg.start_s {
+            held_fills = held_out_fills(&fit, &cap, &model, &held, cal_seg.start_s);
+        }
     }
     // (b) Test cycle from K slots, calibrated markers: error of every marker at every frame.
     let mut temporal = Vec::new();
+    let mut temporal_fills_mm = Vec::new();
     for k in TEMPORAL_SLOTS {
         let mut o = test_opts(&work.join("calibrated.toml"));
         o.selection.frames = Some(k);
         let fit = fit_segment(&cap, &test_seg, &o, decoder, &model, &mut w)?;
         temporal.push(fitted_errors(&fit, &cap, &model, |_| true).0);
+        temporal_fills_mm
+            .push(temporal_fills(&fit, &cap, &model, k)?.unwrap_or((f64::NAN, f64::NAN)));
     }
+    let [held_fill, held_rigid, held_gf] = held_fills.unwrap_or([f64::NAN; 3]);
     let seconds = t0.elapsed().as_secs_f64();
     let labels = cap
         .markers
@@ -326,6 +367,13 @@ pub fn run_trial(
         test_residual_mm: results[1].1,
         temporal_20_mm: temporal[0],
         temporal_5_mm: temporal[1],
+        temporal_20_fill_mm: temporal_fills_mm[0].0,
+        temporal_20_spline_mm: temporal_fills_mm[0].1,
+        temporal_5_fill_mm: temporal_fills_mm[1].0,
+        temporal_5_spline_mm: temporal_fills_mm[1].1,
+        held_out_fill_mm: held_fill,
+        held_out_rigid_mm: held_rigid,
+        held_out_gf_mm: held_gf,
         seconds,
     })
 }
@@ -412,6 +460,47 @@ pub fn table(rows: &[(RealTrial, Result<RealResult, String>)]) -> String {
         med(&|r| r.held_out_calibrated_mm),
         med(&|r| r.temporal_20_mm),
         med(&|r| r.temporal_5_mm)
+    );
+    s.push_str(&fills_table(&ok));
+    s
+}
+
+/// The data-consistent completion beside the fills a lab would use, per trial, and the medians
+/// of the per-trial ratios.
+fn fills_table(ok: &[&RealResult]) -> String {
+    use std::fmt::Write as _;
+    let mut s = format!(
+        "\n{:<40} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
+        "observed kept", "(b)20 ours", "spline", "(b)5 ours", "spline", "(c) ours", "rigid", "G-F"
+    );
+    for r in ok {
+        let _ = writeln!(
+            s,
+            "{:<40} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
+            r.file,
+            r.temporal_20_fill_mm,
+            r.temporal_20_spline_mm,
+            r.temporal_5_fill_mm,
+            r.temporal_5_spline_mm,
+            r.held_out_fill_mm,
+            r.held_out_rigid_mm,
+            r.held_out_gf_mm
+        );
+    }
+    let ratio = |f: &dyn Fn(&RealResult) -> f64| {
+        let v: Vec<f64> = ok.iter().map(|r| f(r)).filter(|x| x.is_finite()).collect();
+        crate::math::median(&v).unwrap_or(f64::NAN)
+    };
+    let _ = writeln!(
+        s,
+        "median of per-trial ratios: (b)20 ours/spline {:.2}, (b)5 ours/spline {:.2}, (c) ours/rigid {:.2}, (c) ours/G-F {:.2}; (b)20 as fitted/spline {:.2}, (b)5 {:.2}, (c) {:.2}",
+        ratio(&|r| r.temporal_20_fill_mm / r.temporal_20_spline_mm),
+        ratio(&|r| r.temporal_5_fill_mm / r.temporal_5_spline_mm),
+        ratio(&|r| r.held_out_fill_mm / r.held_out_rigid_mm),
+        ratio(&|r| r.held_out_fill_mm / r.held_out_gf_mm),
+        ratio(&|r| r.temporal_20_mm / r.temporal_20_spline_mm),
+        ratio(&|r| r.temporal_5_mm / r.temporal_5_spline_mm),
+        ratio(&|r| r.held_out_calibrated_mm / r.held_out_rigid_mm),
     );
     s
 }

@@ -9,7 +9,10 @@
 //! - `fit.png`: cost per evaluation of every stage and the per-slot residuals;
 //! - `markers_fitted.c3d` (captures with markers): the fitted body's virtual markers at the input
 //!   C3D's frames over the segment, every label of the fit's marker set, no gaps
-//!   ([`crate::report::markers_fitted`]).
+//!   ([`crate::report::markers_fitted`]);
+//! - `markers_filled.c3d` (captures with markers): the input C3D with its marker gaps filled by
+//!   the body over the segment, every recorded sample and every other part of the file kept
+//!   ([`crate::fill::filled_c3d`]); `report.json`'s `markers_filled` lists what was filled.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -18,6 +21,7 @@ use serde::Serialize;
 
 use crate::body::model::BodyModel;
 use crate::error::{Error, WriteError};
+use crate::fill::filled_c3d::{FillReport, FilledC3d};
 use crate::fit::chamfer::scan_to_model_distances;
 use crate::fit::{Rendered, SegmentFit};
 use crate::io::atomic::{Replace, write_bytes_atomic, write_dir_atomic};
@@ -60,6 +64,9 @@ pub struct SegmentReport<'a> {
     pub scan_residuals: Vec<SlotResidual>,
     /// Marker residuals per slot with observed markers.
     pub marker_residuals_per_slot: Vec<SlotMarkerResidual>,
+    /// What `markers_filled.c3d` filled and left open, per label.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub markers_filled: Option<&'a FillReport>,
     /// Warnings of this segment.
     pub warnings: Vec<Warning>,
 }
@@ -222,6 +229,7 @@ pub fn write_segment(
     rendered: &Rendered,
     model: &BodyModel,
     fitted: Option<&FittedMarkers>,
+    filled: Option<&FilledC3d>,
     warnings: &[Warning],
 ) -> Result<(PathBuf, Residuals), Error> {
     let name = &fit.segment.name;
@@ -287,12 +295,16 @@ pub fn write_segment(
                 marker_residual_mean_mm: mean,
                 scan_residuals: scans.clone(),
                 marker_residuals_per_slot: slot_marker_residuals(fit, rendered),
+                markers_filled: filled.map(|f| &f.report),
                 warnings: warnings.to_vec(),
             };
             let text = crate::error::to_json_pretty(&report, "report.json")?;
             write_bytes_atomic(&tmp.join("report.json"), text.as_bytes())?;
             if let Some(fm) = fitted {
                 write_fitted_markers(&tmp.join("markers_fitted.c3d"), fm)?;
+            }
+            if let Some(f) = filled {
+                write_bytes_atomic(&tmp.join("markers_filled.c3d"), &f.bytes)?;
             }
             // Picture: cost per evaluation and per-slot residuals.
             let colors = [(220, 40, 40), (30, 110, 220), (20, 160, 60), (200, 120, 0)];

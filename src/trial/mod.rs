@@ -9,7 +9,10 @@
 //!                             joints [N,22,3], beta [8]
 //!   trial.glb                 the animated skinned body (glTF 2.0, opens in Blender and viewers)
 //!   trial.bvh                 the skeleton animation (MotionBuilder joint names, cm, Y up)
-//!   trial.json                frames, segments, shape spread, largest joint jump, what was left out
+//!   markers_filled.c3d        the input C3D, its marker gaps filled over the fitted frames
+//!                             (captures with markers; see crate::fill::filled_c3d)
+//!   trial.json                frames, segments, shape spread, largest joint jump, what was left
+//!                             out, what markers_filled.c3d filled
 //!   preview.png               a filmstrip: six frames in the x–up and y–up planes, scan points and markers
 //!                             coloured by their distance to the mesh
 //! ```
@@ -27,6 +30,8 @@ use crate::capture::Capture;
 use crate::capture::align::up_rotation;
 use crate::capture::cycles::SegmentPlan;
 use crate::error::Error;
+use crate::fill::donor::trial_donor;
+use crate::fill::filled_c3d::{FillReport, filled_c3d};
 use crate::fit::SegmentFit;
 use crate::io::atomic::{Replace, write_bytes_atomic, write_dir_atomic};
 use crate::io::scans::ScanSequence;
@@ -145,6 +150,23 @@ pub struct TrialReport {
     pub bvh_rate_hz: f64,
     /// Joint names (params.npz order).
     pub joint_names: Vec<&'static str>,
+    /// What `markers_filled.c3d` filled and left open, per label (captures with markers).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub markers_filled: Option<FillReport>,
+}
+
+/// Each fit with its blending priority: whole gait cycles outweigh the edge windows and non-gait
+/// parts in long overlaps.
+pub fn priorities<'a>(plan: &SegmentPlan, fits: &[&'a SegmentFit]) -> Vec<(&'a SegmentFit, f64)> {
+    fits.iter()
+        .map(|&f| {
+            let cycle = plan.segments.iter().any(|p| {
+                p.segment.name == f.segment.name
+                    && matches!(p.kind, crate::capture::cycles::SegmentKind::Cycle { .. })
+            });
+            (f, if cycle { 1.0 } else { OTHER_PRIORITY })
+        })
+        .collect()
 }
 
 /// Stitches the fits of a planned trial and writes `out/trial/` (atomically). `clock` gives the
@@ -184,17 +206,7 @@ pub fn write_trial(
         .map(|f| f.segment.end_s)
         .fold(f64::NEG_INFINITY, f64::max);
     let (times, clock) = frame_times(clock, cap, lo, hi, rate);
-    // Whole gait cycles outweigh the edge windows and non-gait parts in long overlaps.
-    let weighted: Vec<(&SegmentFit, f64)> = fits
-        .iter()
-        .map(|&f| {
-            let cycle = plan.segments.iter().any(|p| {
-                p.segment.name == f.segment.name
-                    && matches!(p.kind, crate::capture::cycles::SegmentKind::Cycle { .. })
-            });
-            (f, if cycle { 1.0 } else { OTHER_PRIORITY })
-        })
-        .collect();
+    let weighted = priorities(&plan, fits);
     let motion = stitch(&weighted, model, &times);
     if motion.frames.is_empty() {
         return Err(Error::Usage(format!(
@@ -269,6 +281,10 @@ pub fn write_trial(
     }
     let bvh_poses = files::fill_uncovered(&bvh_times, &bvh_motion);
     let up = to_y_up(cap.calib.up);
+    let filled = match trial_donor(cap, &weighted, model) {
+        Some(d) => filled_c3d(cap, &d)?,
+        None => None,
+    };
     let report = TrialReport {
         dir: out.join("trial"),
         clock,
@@ -290,6 +306,7 @@ pub fn write_trial(
         plan,
         bvh_rate_hz: 1.0 / dt,
         joint_names: JOINT_NAMES.to_vec(),
+        markers_filled: filled.as_ref().map(|f| f.report.clone()),
     };
     let dir = out.join("trial");
     write_dir_atomic(&dir, Replace::Ours, |tmp| {
@@ -346,6 +363,9 @@ pub fn write_trial(
         })
         .map_err(|e| Error::encode("trial.bvh", e))?;
         write_bytes_atomic(&tmp.join("trial.bvh"), bvh.as_bytes())?;
+        if let Some(f) = &filled {
+            write_bytes_atomic(&tmp.join("markers_filled.c3d"), &f.bytes)?;
+        }
         crate::report::preview::write_preview(
             &tmp.join("preview.png"),
             &files::preview_frames(cap, &motion, model, &rest_v, &rest_j),

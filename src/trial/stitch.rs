@@ -243,6 +243,11 @@ mod tests {
     }
 
     #[test]
+    fn the_marker_donor_hands_over_where_the_motion_does() {
+        assert_eq!(super::BLEND_S, crate::fill::donor::HANDOVER_S);
+    }
+
+    #[test]
     fn blending_moves_rotations_and_translation_continuously() {
         let a = Pose::default();
         let mut b = Pose::default();

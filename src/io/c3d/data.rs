@@ -56,6 +56,23 @@ pub struct MarkerData {
     pub events: Vec<C3dEvent>,
     /// What the read had to guess, skip or repair.
     pub warnings: Warnings,
+    /// Where and how the samples are stored (to rewrite them in place).
+    pub storage_layout: StorageLayout,
+}
+
+/// Where and how a C3D file stores its point samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StorageLayout {
+    /// First byte of the data block.
+    pub start: usize,
+    /// Bytes per frame (points and analog samples).
+    pub frame_bytes: usize,
+    /// Float (else integer) storage.
+    pub is_float: bool,
+    /// Integer scale factor (file units per count).
+    pub scale: f64,
+    /// File units to metres.
+    pub to_m: f64,
 }
 
 impl MarkerData {

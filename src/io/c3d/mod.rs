@@ -16,11 +16,13 @@
 //!   cannot be decided the read fails with an error naming the file and both values.
 //!
 //! Sample `k` (0-based in the file) is at `(first_frame − 1 + k) / rate_hz` on the C3D clock.
-//! Writing goes through c3dio (see `synth`), which is also this reader's test oracle.
+//! New files are written through c3dio (see `synth`), which is also this reader's test oracle;
+//! [`patch_samples`] rewrites samples of a file in place, every other byte kept.
 
 mod data;
 mod events;
 mod params;
+mod patch;
 mod points;
 
 use std::path::Path;
@@ -29,9 +31,10 @@ use serde::Serialize;
 
 use crate::error::C3dError;
 use crate::warnings::Warnings;
-pub use data::{MarkerData, PointKind};
+pub use data::{MarkerData, PointKind, StorageLayout};
 pub use events::C3dEvent;
 use params::parse_params;
+pub use patch::{SampleEdit, patch_samples};
 
 /// CPU that wrote the file (decides byte order and float format).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -55,6 +58,29 @@ impl Processor {
 
     fn i16(self, b: [u8; 2]) -> i16 {
         self.u16(b) as i16
+    }
+
+    /// The bytes of a 16-bit integer.
+    fn i16_bytes(self, v: i16) -> [u8; 2] {
+        match self {
+            Processor::Mips => v.to_be_bytes(),
+            _ => v.to_le_bytes(),
+        }
+    }
+
+    /// The bytes of a float (the inverse of [`Processor::f32`]).
+    fn f32_bytes(self, v: f32) -> [u8; 4] {
+        match self {
+            Processor::Intel => v.to_le_bytes(),
+            Processor::Mips => v.to_be_bytes(),
+            Processor::Dec => {
+                if v == 0.0 {
+                    return [0; 4];
+                }
+                let w = (v * 4.0).to_le_bytes();
+                [w[2], w[3], w[0], w[1]]
+            }
+        }
     }
 
     fn f32(self, b: [u8; 4]) -> f32 {
@@ -425,6 +451,13 @@ pub fn parse_c3d(bytes: &[u8], path: &Path) -> Result<MarkerData, C3dError> {
         subjects,
         events,
         warnings,
+        storage_layout: StorageLayout {
+            start: dstart,
+            frame_bytes: bpf(num_points),
+            is_float,
+            scale,
+            to_m,
+        },
     })
 }
 
