@@ -13,6 +13,7 @@ mod bvh_import;
 mod c3d_files;
 mod capture_folder;
 mod decoder;
+mod fill;
 mod fit;
 mod fit_gradient;
 mod marker_labels;

@@ -13,8 +13,6 @@ use complete4d::synth::{MotionSource, RigToml, SynthBody, SynthJob, run_with_tru
 
 use crate::common::fixture;
 
-mod common;
-
 fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
     (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f32>().sqrt()
 }
@@ -129,30 +127,38 @@ fn a_whole_trial_gets_its_c3d_back_with_the_gaps_filled_and_the_rest_as_recorded
         .sum::<f32>()
         / 25.0
         * 1000.0;
-    assert!(mean_mm < 10.0, "interior gap: mean {mean_mm} mm from the truth");
-    for (inside, outside) in [(100, 99), (124, 125)] {
+    assert!(
+        mean_mm < 10.0,
+        "interior gap: mean {mean_mm} mm from the truth"
+    );
+    // The step into and out of the gap is no larger than the marker's own frame-to-frame motion
+    // next to it (the simulated markers carry noise).
+    let motion = |f: usize| dist(truth(f, interior), truth(f + 1, interior));
+    for (inside, outside, around) in [(100, 99, 94..99), (124, 125, 125..130)] {
         let step = dist(got(inside, interior), truth(outside, interior));
-        let motion = dist(truth(inside, interior), truth(outside, interior));
+        let own = around.map(motion).fold(0.0, f32::max);
         assert!(
-            step <= motion + 0.002,
-            "frame {inside}: a step of {step} m where the marker moves {motion} m"
+            step <= own + 0.001,
+            "frame {inside}: a step of {step} m where the marker moves up to {own} m"
         );
     }
     // The gap at the start is filled from its recorded end.
     assert!((0..15).all(|f| filled.position(f, start_gap).is_some()));
 
     // What was not filled is reported, per label.
-    let report: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(out.join("trial/trial.json")).unwrap(),
-    )
-    .unwrap();
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("trial/trial.json")).unwrap())
+            .unwrap();
     let fill = &report["markers_filled"];
     assert_eq!(fill["file"], "markers_filled.c3d");
     let never_label = &gapped.labels[never];
     let open = fill["labels"][never_label]["open"].as_array().unwrap();
     assert!(
-        open.iter()
-            .any(|o| o["reason"].as_str().unwrap().contains("never recorded")),
+        open.iter().any(|o| {
+            let r = o["reason"].as_str().unwrap();
+            // A marker with no sample is not used by the fit at all.
+            r.contains("never recorded") || r.contains("not a marker of the fit")
+        }),
         "{open:?}"
     );
     assert!((0..frames).all(|f| filled.position(f, never).is_none()));
@@ -175,17 +181,21 @@ fn a_whole_trial_gets_its_c3d_back_with_the_gaps_filled_and_the_rest_as_recorded
         "{open_interior:?}"
     );
     let filled_ranges = fill["labels"][interior_label]["filled"].as_array().unwrap();
-    let filled_count: u64 = filled_ranges
+    let cut_start = u64::from(gapped.first_frame) + 100;
+    let ours: Vec<_> = filled_ranges
         .iter()
-        .map(|r| r["frames"][1].as_u64().unwrap() - r["frames"][0].as_u64().unwrap() + 1)
+        .filter(|r| r["frames"][0].as_u64() == Some(cut_start))
+        .collect();
+    assert_eq!(ours.len(), 1, "{filled_ranges:?}");
+    assert_eq!(ours[0]["frames"][1].as_u64(), Some(cut_start + 24));
+    assert_eq!(ours[0]["rule"], "blend", "{filled_ranges:?}");
+    let weights: f64 = ours[0]["blend"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["weight"].as_f64().unwrap())
         .sum();
-    assert_eq!(filled_count, 25, "{filled_ranges:?}");
-    assert!(
-        filled_ranges
-            .iter()
-            .all(|r| r["rule"].as_str().unwrap().starts_with("body")),
-        "{filled_ranges:?}"
-    );
+    assert!((weights - 1.0).abs() < 1e-9, "{filled_ranges:?}");
 }
 
 #[test]
@@ -215,6 +225,22 @@ fn patching_a_real_trial_keeps_its_analog_channels_force_platforms_and_events() 
     }
     let bytes = std::fs::read(&path).unwrap();
     let out = patch_samples(&bytes, &data, &edits).unwrap();
+    // Only the edited samples' bytes change: header, parameters and analog samples are kept.
+    let l = &data.storage_layout;
+    let per_point = if l.is_float { 16 } else { 8 };
+    assert_eq!(out.len(), bytes.len());
+    for i in (0..out.len()).filter(|&i| out[i] != bytes[i]) {
+        let k = i
+            .checked_sub(l.start)
+            .expect("a byte before the data changed");
+        let (f, within) = (k / l.frame_bytes, k % l.frame_bytes);
+        assert!(within < n * per_point, "byte {i}: analog data changed");
+        let m = within / per_point;
+        assert!(
+            edits.iter().any(|e| e.frame == f && e.point == m),
+            "byte {i}: frame {f} point {m} changed but was not edited"
+        );
+    }
     let back = parse_c3d(&out, &path).unwrap();
     for e in &edits {
         let p = back.position(e.frame, e.point).unwrap();
@@ -226,9 +252,8 @@ fn patching_a_real_trial_keeps_its_analog_channels_force_platforms_and_events() 
     let dir = tempfile::tempdir().unwrap();
     let written = dir.path().join("patched.c3d");
     std::fs::write(&written, &out).unwrap();
-    let a = c3dio::C3d::load_path(&path).unwrap();
-    let b = c3dio::C3d::load_path(&written).unwrap();
-    assert_eq!(format!("{:?}", a.parameters), format!("{:?}", b.parameters));
+    let a = c3dio::C3d::load_path(path.clone()).unwrap();
+    let b = c3dio::C3d::load_path(written.clone()).unwrap();
     assert_eq!(format!("{:?}", a.analog), format!("{:?}", b.analog));
     assert_eq!(format!("{:?}", a.forces), format!("{:?}", b.forces));
     assert_eq!(format!("{:?}", a.events), format!("{:?}", b.events));

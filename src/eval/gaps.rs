@@ -23,11 +23,14 @@ use crate::capture::Capture;
 use crate::capture::cycles;
 use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
+use crate::fill::blend::{Candidate, VALIDATIONS, validated_fill};
 use crate::fill::body::{BodyFillOptions, Bridge};
 use crate::fill::donor::{Donor, trial_donor};
 use crate::fill::filled_c3d::fill_markers;
-use crate::fill::pca::{PcaOptions, pca_fill, pca_fill_weighted_by};
+use crate::fill::pca::{PcaOptions, pca_fill, pca_fill_markers};
 use crate::fill::rigid::rigid_fill;
+use crate::fill::rigid::rigid_fill_markers;
+use crate::fill::spline::spline_fill_markers;
 use crate::fill::spline::{MIN_SIDE_FRAMES, spline_fill};
 use crate::fill::{Trajectories, dist3};
 use crate::fit::{FitOptions, fit_segment};
@@ -134,8 +137,12 @@ fn with_gaps(cap: &Capture, cut: &[(usize, usize)]) -> Capture {
 /// Variants of complete4d's fill measured beside it (from the same fit): the name and the
 /// body fill's options; `None` is the body's virtual marker alone.
 fn variants() -> Vec<(&'static str, Option<BodyFillOptions>)> {
-    let d = BodyFillOptions::default();
+    let d = BodyFillOptions {
+        blend: false,
+        ..BodyFillOptions::default()
+    };
     vec![
+        ("body_fill", Some(d)),
         (
             "linear_bridge",
             Some(BodyFillOptions {
@@ -334,18 +341,19 @@ pub fn run_trial(
                 score(name, &gaps, &cap, &|f, m| map.get(&(f, m)).copied(), secs)
             })
             .collect();
-        if let Some(d) = donor.as_ref() {
-            let virt = donor_window(d, &used, lo, hi);
-            for (name, filled) in [
-                ("gf_body_columns", gf_body_columns(&window, &virt)),
-                ("gf_residual", gf_residual(&window, &virt)),
-            ] {
+        if donor.is_some() {
+            // The blend without the body: what the body adds to it.
+            let t0 = Instant::now();
+            let without_body =
+                validated_fill(&window, &conventional_candidates(), false, VALIDATIONS).0;
+            let secs = t0.elapsed().as_secs_f64();
+            for (name, filled) in [("blend_without_body", without_body)] {
                 variant_results.push(score(
                     name,
                     &gaps,
                     &cap,
                     &|f, m| column(m).and_then(|c| filled.get(f - lo, c)),
-                    0.0,
+                    secs,
                 ));
             }
         }
@@ -400,73 +408,22 @@ pub fn run_trial(
     })
 }
 
-/// The donor's virtual markers of the `used` points over file frames `[lo, hi)`.
-fn donor_window(d: &Donor, used: &[usize], lo: usize, hi: usize) -> Trajectories {
-    let mut t = Trajectories::empty(hi - lo, used.len());
-    for f in lo..hi {
-        let Some(k) = f.checked_sub(d.first).filter(|&k| k < d.positions.frames) else {
-            continue;
-        };
-        for (c, &m) in used.iter().enumerate() {
-            if let Some(p) = d.positions.get(k, m) {
-                t.set(f - lo, c, p);
-            }
-        }
-    }
-    t
-}
-
-/// The Gløersen–Federolf fill with the body's virtual markers as extra columns.
-fn gf_body_columns(x: &Trajectories, v: &Trajectories) -> Trajectories {
-    let n = x.markers;
-    let mut both = Trajectories::empty(x.frames, 2 * n);
-    for f in 0..x.frames {
-        for m in 0..n {
-            if let Some(p) = x.get(f, m) {
-                both.set(f, m, p);
-            }
-            if let Some(p) = v.get(f, m) {
-                both.set(f, n + m, p);
-            }
-        }
-    }
-    let filled = pca_fill(&both, &PcaOptions::default());
-    let mut out = x.clone();
-    for f in 0..x.frames {
-        for m in 0..n {
-            if let Some(p) = filled.get(f, m) {
-                out.set(f, m, p);
-            }
-        }
-    }
-    out
-}
-
-/// The body plus the Gløersen–Federolf fill of the residuals (recorded − virtual), weighted by
-/// the markers' distances.
-fn gf_residual(x: &Trajectories, v: &Trajectories) -> Trajectories {
-    let mut r = Trajectories::empty(x.frames, x.markers);
-    let mut placed = Trajectories::empty(x.frames, x.markers);
-    for f in 0..x.frames {
-        for m in 0..x.markers {
-            if let (Some(a), Some(b)) = (x.get(f, m), v.get(f, m)) {
-                r.set(f, m, std::array::from_fn(|c| a[c] - b[c]));
-            }
-            if let Some(p) = x.get(f, m).or(v.get(f, m)) {
-                placed.set(f, m, p);
-            }
-        }
-    }
-    let filled = pca_fill_weighted_by(&r, &placed, &PcaOptions::default());
-    let mut out = x.clone();
-    for f in 0..x.frames {
-        for m in 0..x.markers {
-            if let (None, Some(e), Some(b)) = (x.get(f, m), filled.get(f, m), v.get(f, m)) {
-                out.set(f, m, std::array::from_fn(|c| b[c] + e[c]));
-            }
-        }
-    }
-    out
+/// The conventional fills as candidates of the validated blend.
+fn conventional_candidates() -> Vec<Candidate<'static>> {
+    vec![
+        Candidate {
+            name: "gloersen_federolf",
+            fill: Box::new(|t: &Trajectories, m| pca_fill_markers(t, &[m], &PcaOptions::default())),
+        },
+        Candidate {
+            name: "rigid_body",
+            fill: Box::new(|t: &Trajectories, m| rigid_fill_markers(t, &[m])),
+        },
+        Candidate {
+            name: "spline",
+            fill: Box::new(|t: &Trajectories, m| spline_fill_markers(t, &[m])),
+        },
+    ]
 }
 
 /// The `used` points of the capture's C3D over file frames `[lo, hi)`, in the file's frame.

@@ -41,6 +41,9 @@ pub struct BodyFillOptions {
     pub end_fade_frames: Option<f64>,
     /// How a gap's residual is carried across it.
     pub bridge: Bridge,
+    /// Interior gaps of a capture's markers take the validated blend of this fill and the
+    /// conventional ones ([`super::blend`]; used by [`super::filled_c3d::fill_markers`]).
+    pub blend: bool,
 }
 
 impl Default for BodyFillOptions {
@@ -49,6 +52,7 @@ impl Default for BodyFillOptions {
             part_correction: true,
             end_fade_frames: None,
             bridge: Bridge::Spline,
+            blend: true,
         }
     }
 }

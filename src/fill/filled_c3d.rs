@@ -7,8 +7,12 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
+use super::blend::{Candidate, VALIDATIONS, validated_fill};
 use super::body::{BodyFillOptions, fill_from_body};
 use super::donor::Donor;
+use super::pca::{PcaOptions, pca_fill_markers};
+use super::rigid::rigid_fill_markers;
+use super::spline::spline_fill_markers;
 use super::{FillRule, Trajectories};
 use crate::capture::Capture;
 use crate::error::{C3dError, Error};
@@ -24,6 +28,20 @@ pub struct FilledRange {
     pub frames: [u32; 2],
     /// The rule that filled it.
     pub rule: &'static str,
+    /// A blend's fills: weight and validation error (mm) of each.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub blend: Vec<BlendShare>,
+}
+
+/// One fill's share of a blended gap.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BlendShare {
+    /// The fill.
+    pub fill: &'static str,
+    /// Its weight.
+    pub weight: f64,
+    /// Its mean error on the validation gaps (mm).
+    pub validation_mm: f64,
 }
 
 /// A gap left open: C3D frame numbers (inclusive) and why.
@@ -149,7 +167,19 @@ pub fn fill_markers(cap: &Capture, donor: &Donor, o: &BodyFillOptions) -> Option
             }
         }
     }
-    let body = fill_from_body(&recorded, &virt, &donor.parts, o);
+    let mut body = fill_from_body(&recorded, &virt, &donor.parts, o);
+    let shares = if o.blend {
+        blend_interior_gaps(
+            &recorded,
+            &virt,
+            donor,
+            tracks,
+            &frame_has_marker,
+            &mut body,
+        )
+    } else {
+        BTreeMap::new()
+    };
     let mut edits = Vec::new();
     let mut labels: BTreeMap<String, LabelFill> = BTreeMap::new();
     let number = |f: usize| data.first_frame + f as u32;
@@ -195,6 +225,11 @@ pub fn fill_markers(cap: &Capture, donor: &Donor, o: &BodyFillOptions) -> Option
                 Ok(r) => entry.filled.push(FilledRange {
                     frames: [number(a), number(b)],
                     rule: r.name(),
+                    blend: a
+                        .checked_sub(lo)
+                        .and_then(|k| shares.get(&(m, k)))
+                        .cloned()
+                        .unwrap_or_default(),
                 }),
                 Err(reason) => entry.open.push(OpenRange {
                     frames: [number(a), number(b)],
@@ -214,6 +249,87 @@ pub fn fill_markers(cap: &Capture, donor: &Donor, o: &BodyFillOptions) -> Option
         },
         edits,
     })
+}
+
+/// The interior gaps of the used markers filled by the validated blend of the body fill (in
+/// `body`) and the conventional fills, over the span's used markers; gaps that hold a frame
+/// where no marker is recorded keep the body's rule. Returns the shares of each blended gap by
+/// (point, first frame in the span).
+fn blend_interior_gaps(
+    recorded: &Trajectories,
+    virt: &Trajectories,
+    donor: &Donor,
+    tracks: &crate::capture::MarkerTracks,
+    frame_has_marker: &[bool],
+    body: &mut super::body::BodyFill,
+) -> BTreeMap<(usize, usize), Vec<BlendShare>> {
+    let n = recorded.markers;
+    let used: Vec<usize> = (0..n).filter(|&m| tracks.used[m]).collect();
+    let select = |t: &Trajectories| {
+        let mut out = Trajectories::empty(t.frames, used.len());
+        for f in 0..t.frames {
+            for (c, &m) in used.iter().enumerate() {
+                if let Some(p) = t.get(f, m) {
+                    out.set(f, c, p);
+                }
+            }
+        }
+        out
+    };
+    let (window, virt_used) = (select(recorded), select(virt));
+    let parts: Vec<Option<usize>> = used.iter().map(|&m| donor.parts[m]).collect();
+    let candidates = blend_candidates(&virt_used, &parts);
+    let (blended, gaps) = validated_fill(&window, &candidates, false, VALIDATIONS);
+    let mut shares = BTreeMap::new();
+    for gb in gaps {
+        let (g, m) = (gb.gap, used[gb.gap.marker]);
+        if (g.start..g.end).any(|f| !frame_has_marker[f]) {
+            continue;
+        }
+        for f in g.start..g.end {
+            if let Some(p) = blended.get(f, gb.gap.marker) {
+                body.filled.set(f, m, p);
+                body.rules[f * n + m] = Some(FillRule::Blend);
+            }
+        }
+        let list = candidates
+            .iter()
+            .zip(&gb.weights)
+            .filter(|(_, (_, w))| *w > 0.0)
+            .map(|(c, (e, w))| BlendShare {
+                fill: c.name,
+                weight: *w,
+                validation_mm: e.unwrap_or(f64::NAN),
+            })
+            .collect();
+        shares.insert((m, g.start), list);
+    }
+    shares
+}
+
+/// The fills the blend weighs: the body's (on `virt`, the body's virtual markers) and the
+/// conventional ones.
+fn blend_candidates<'a>(virt: &'a Trajectories, parts: &'a [Option<usize>]) -> Vec<Candidate<'a>> {
+    vec![
+        Candidate {
+            name: "body",
+            fill: Box::new(move |t: &Trajectories, _| {
+                fill_from_body(t, virt, parts, &BodyFillOptions::default()).filled
+            }),
+        },
+        Candidate {
+            name: "gloersen_federolf",
+            fill: Box::new(|t: &Trajectories, m| pca_fill_markers(t, &[m], &PcaOptions::default())),
+        },
+        Candidate {
+            name: "rigid_body",
+            fill: Box::new(|t: &Trajectories, m| rigid_fill_markers(t, &[m])),
+        },
+        Candidate {
+            name: "spline",
+            fill: Box::new(|t: &Trajectories, m| spline_fill_markers(t, &[m])),
+        },
+    ]
 }
 
 /// Consecutive frames with the same outcome, as inclusive ranges.

@@ -7,6 +7,7 @@
 //! sample. A fill never changes a recorded sample and never fills from nothing: a gap that a rule
 //! cannot bridge stays a gap.
 
+pub mod blend;
 pub mod body;
 pub mod donor;
 pub mod filled_c3d;
@@ -134,6 +135,9 @@ impl Gap {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FillRule {
+    /// The fills of [`blend`] (the body's, Gløersen–Federolf, rigid body, spline) weighted by
+    /// how well each fills this marker's own samples cut out at the gap's length.
+    Blend,
     /// The body's virtual marker with the marker's own residual carried across the gap,
     /// blended between its two ends.
     BodyBridge,
@@ -151,6 +155,7 @@ impl FillRule {
     /// The name used in reports.
     pub fn name(self) -> &'static str {
         match self {
+            FillRule::Blend => "blend",
             FillRule::BodyBridge => "body_bridge",
             FillRule::BodyEnd => "body_end",
             FillRule::BodyPart => "body_part",

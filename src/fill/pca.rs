@@ -44,14 +44,20 @@ impl Default for PcaOptions {
 /// moving frame) and frames where the gapped marker and its kept neighbours are all recorded;
 /// gaps it cannot fill stay gaps.
 pub fn pca_fill(t: &Trajectories, o: &PcaOptions) -> Trajectories {
-    pca_fill_weighted_by(t, t, o)
+    fill_some(t, t, None, o)
 }
 
-/// [`pca_fill`] of `t` with the markers' distances (the weights) taken from `positions` (the
-/// same frames and markers): for trajectories that are not positions, such as residuals.
-pub fn pca_fill_weighted_by(
+/// [`pca_fill`] of the gaps of `markers` only (the other gapped markers are treated as R2
+/// treats them).
+pub fn pca_fill_markers(t: &Trajectories, markers: &[usize], o: &PcaOptions) -> Trajectories {
+    fill_some(t, t, Some(markers), o)
+}
+
+/// The fill of the gapped markers in `only` (all when `None`).
+fn fill_some(
     t: &Trajectories,
     positions: &Trajectories,
+    only: Option<&[usize]>,
     o: &PcaOptions,
 ) -> Trajectories {
     let mut out = t.clone();
@@ -85,7 +91,7 @@ pub fn pca_fill_weighted_by(
         Some(p) => p[col % 3] * 1000.0,
         None => f64::NAN,
     });
-    for &i in &gapped {
+    for &i in gapped.iter().filter(|i| only.is_none_or(|o| o.contains(i))) {
         let dist = mean_distances(&placed, i);
         let Some(rows) = reconstruct_marker(&data, i, &dist, &gapped, o) else {
             continue;

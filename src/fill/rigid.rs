@@ -73,15 +73,24 @@ fn distance_spread(t: &Trajectories, m: usize, k: usize) -> Option<f64> {
 /// Fills every gap of `t` that three donors span, the donors chosen per gap. Gaps without such
 /// donors, or without a frame where the marker and its donors are all recorded, stay gaps.
 pub fn rigid_fill(t: &Trajectories) -> Trajectories {
+    rigid_fill_markers(t, &(0..t.markers).collect::<Vec<_>>())
+}
+
+/// [`rigid_fill`] of the gaps of `markers` only.
+pub fn rigid_fill_markers(t: &Trajectories, markers: &[usize]) -> Trajectories {
     let mut out = t.clone();
     let spreads: Vec<Vec<Option<f64>>> = (0..t.markers)
         .map(|m| {
             (0..t.markers)
-                .map(|k| (k != m).then(|| distance_spread(t, m, k)).flatten())
+                .map(|k| {
+                    (k != m && markers.contains(&m))
+                        .then(|| distance_spread(t, m, k))
+                        .flatten()
+                })
                 .collect()
         })
         .collect();
-    for g in t.gaps() {
+    for g in t.gaps().into_iter().filter(|g| markers.contains(&g.marker)) {
         let m = g.marker;
         let mut candidates: Vec<(f64, usize)> = (0..t.markers)
             .filter(|&k| (g.start..g.end).all(|f| t.get(f, k).is_some()))

@@ -85,8 +85,13 @@ fn second_derivatives(t: &[f64], y: &[[f64; 3]]) -> Option<DMatrix<f64>> {
 /// through the recorded samples within the gap's length (at least [`MIN_SIDE_FRAMES`]) on each
 /// side. Returns the filled trajectories; gaps it cannot bridge stay gaps.
 pub fn spline_fill(t: &Trajectories) -> Trajectories {
+    spline_fill_markers(t, &(0..t.markers).collect::<Vec<_>>())
+}
+
+/// [`spline_fill`] of the gaps of `markers` only.
+pub fn spline_fill_markers(t: &Trajectories, markers: &[usize]) -> Trajectories {
     let mut out = t.clone();
-    for g in t.gaps() {
+    for g in t.gaps().into_iter().filter(|g| markers.contains(&g.marker)) {
         if !g.interior(t.frames) {
             continue;
         }
