@@ -75,6 +75,8 @@ pub struct LengthResult {
     pub ratio_to_best: f64,
     /// Variants of complete4d's fill from the same fit (`body_alone`: the virtual marker).
     pub variants: Vec<MethodResult>,
+    /// Why no gap of this length was cut, when none was.
+    pub skipped: Option<String>,
 }
 
 /// One trial's results.
@@ -313,6 +315,18 @@ pub fn run_trial(
             gaps.push((m, a, a + len));
         }
         if gaps.is_empty() {
+            lengths.push(LengthResult {
+                length_s,
+                frames: len,
+                gaps: 0,
+                methods: Vec::new(),
+                ratio_to_best: f64::NAN,
+                variants: Vec::new(),
+                skipped: Some(format!(
+                    "a gap of {len} frames with {margin} recorded frames on each side does not fit in the span of {} frames",
+                    hi - lo
+                )),
+            });
             continue;
         }
         let cut: Vec<(usize, usize)> = gaps
@@ -394,6 +408,7 @@ pub fn run_trial(
             ratio_to_best: methods[0].mean_mm / best,
             methods,
             variants: variant_results,
+            skipped: None,
         });
     }
     Ok(GapsResult {
@@ -495,6 +510,10 @@ pub fn table(rows: &[(RealTrial, Result<GapsResult, String>)]) -> String {
             Ok(r) => {
                 for l in &r.lengths {
                     let m = &l.methods;
+                    if let Some(why) = &l.skipped {
+                        let _ = writeln!(s, "{:<40} {:>6.2} skipped: {why}", t.name(), l.length_s);
+                        continue;
+                    }
                     let _ = writeln!(
                         s,
                         "{:<40} {:>6.2} {:>5} {:>11} {:>9} {:>9} {:>9} {:>7.2} {:>9.2} {:>8.1}",
@@ -530,7 +549,11 @@ pub fn table(rows: &[(RealTrial, Result<GapsResult, String>)]) -> String {
     for len in lengths {
         let of: Vec<&LengthResult> = ok
             .iter()
-            .flat_map(|r| r.lengths.iter().filter(move |l| l.length_s == len))
+            .flat_map(|r| {
+                r.lengths
+                    .iter()
+                    .filter(move |l| l.length_s == len && l.skipped.is_none())
+            })
             .collect();
         let med = |f: &dyn Fn(&LengthResult) -> f64| {
             let v: Vec<f64> = of.iter().map(|l| f(l)).filter(|x| x.is_finite()).collect();

@@ -1,7 +1,8 @@
 //! Fills combined by self-validation: for each gap, every candidate fill's error on this marker
 //! at this gap length is measured by cutting gaps of the same length into the marker's own
 //! recorded samples away from the gap and filling them the same way; the gap is then filled with
-//! the candidates' fills weighted by 1 / error². Which fill is best differs from trial to trial
+//! the candidates' fills weighted by 1 / error², each moved to meet the data at the gap's ends
+//! ([`fill_meeting`]). Which fill is best differs from trial to trial
 //! and marker to marker (a cluster favours the rigid body, a lone foot marker the PCA), and
 //! fills with different errors average to a smaller one.
 
@@ -31,8 +32,8 @@ pub struct GapBlend {
 
 /// The validated combination of `candidates` over the interior gaps of `t` (the others are left
 /// as they are); `best_only` takes the candidate with the smallest validation error instead of
-/// the weighted mean. Gaps with no validation place (the marker recorded a gap's length and its
-/// margins away from the gap) are left as gaps.
+/// the weighted mean. A gap with no validation place (the marker recorded a gap's length and its
+/// margins away from the gap) takes the first candidate that fills it, in the order given.
 pub fn validated_fill(
     t: &Trajectories,
     candidates: &[Candidate<'_>],
@@ -60,12 +61,13 @@ pub fn validated_fill(
                 v
             }
         };
-        if places == 0 {
-            continue;
-        }
+        let fallback = places == 0;
         // Each candidate's fill of the gap itself, once per marker.
         if by_marker[m].is_empty() {
-            by_marker[m] = candidates.iter().map(|c| Some((c.fill)(t, m))).collect();
+            by_marker[m] = candidates
+                .iter()
+                .map(|c| Some(fill_meeting(c, t, m)))
+                .collect();
         }
         let fills = &by_marker[m];
         let covers = |c: usize| {
@@ -76,7 +78,7 @@ pub fn validated_fill(
         let errs: Vec<Option<f64>> = (0..candidates.len())
             .map(|c| {
                 errors[c]
-                    .filter(|_| covers(c))
+                    .filter(|_| covers(c) && !fallback)
                     .map(|e| (e / places as f64).max(1e-3))
             })
             .collect();
@@ -84,6 +86,12 @@ pub fn validated_fill(
             .iter()
             .map(|e| e.map_or(0.0, |e| 1.0 / (e * e)))
             .collect();
+        if fallback {
+            // No room to validate: the first candidate that fills the gap.
+            if let Some(c) = (0..candidates.len()).find(|&c| covers(c)) {
+                weights[c] = 1.0;
+            }
+        }
         if best_only {
             let best = (0..weights.len()).max_by(|&a, &b| weights[a].total_cmp(&weights[b]));
             for (c, w) in weights.iter_mut().enumerate() {
@@ -113,7 +121,7 @@ pub fn validated_fill(
                 p
             })
             .collect();
-        for (f, p) in (g.start..g.end).zip(meet_the_data(t, g, mixed)) {
+        for (f, p) in (g.start..g.end).zip(mixed) {
             out.set(f, m, p);
         }
         blends.push(GapBlend {
@@ -127,39 +135,42 @@ pub fn validated_fill(
     (out, blends)
 }
 
-/// `fill` of the interior gap `g` moved so that its first and last samples continue the recorded
-/// samples beyond them at their own velocity (one frame extrapolated; the sample itself where a
-/// second one is missing), the offsets blended linearly across the gap: a fill that is not
-/// continuous with the data at its ends (a PCA fill, a mean of fills) meets it without a step.
-fn meet_the_data(t: &Trajectories, g: Gap, mut fill: Vec<[f64; 3]>) -> Vec<[f64; 3]> {
-    let m = g.marker;
-    let continued = |edge: usize, next: Option<usize>| -> Option<[f64; 3]> {
-        let a = t.get(edge, m)?;
-        Some(match next.and_then(|k| t.get(k, m)) {
-            Some(b) => std::array::from_fn(|c| 2.0 * a[c] - b[c]),
-            None => a,
-        })
-    };
-    let (Some(start), Some(end)) = (
-        continued(g.start - 1, g.start.checked_sub(2)),
-        continued(g.end, Some(g.end + 1).filter(|&k| k < t.frames)),
-    ) else {
-        return fill;
-    };
-    let last = fill.len() - 1;
-    let off_start: [f64; 3] = std::array::from_fn(|c| start[c] - fill[0][c]);
-    let off_end: [f64; 3] = std::array::from_fn(|c| end[c] - fill[last][c]);
-    for (i, p) in fill.iter_mut().enumerate() {
-        let u = if last == 0 {
-            0.5
-        } else {
-            i as f64 / last as f64
-        };
-        for c in 0..3 {
-            p[c] += off_start[c] * (1.0 - u) + off_end[c] * u;
+/// Candidate `cand`'s fill of marker `m` moved to meet the data: the marker's gaps widened by
+/// one recorded frame on each side are filled, the fill's offsets from the recorded samples at
+/// those two frames are blended linearly across the gap and taken off, so every fill (a PCA
+/// fill, a rigid one, the body's) continues the data at both ends without a step; a gap side
+/// whose widened frame the fill leaves open keeps its fill as it is.
+fn fill_meeting(cand: &Candidate<'_>, t: &Trajectories, m: usize) -> Trajectories {
+    let gaps: Vec<Gap> = t.gaps().into_iter().filter(|g| g.marker == m).collect();
+    let mut wide = t.clone();
+    for g in &gaps {
+        if g.start > 0 {
+            wide.clear(g.start - 1, m);
+        }
+        if g.end < t.frames {
+            wide.clear(g.end, m);
         }
     }
-    fill
+    let filled = (cand.fill)(&wide, m);
+    let mut out = t.clone();
+    for g in gaps {
+        let offset = |f: Option<usize>| -> [f64; 3] {
+            f.and_then(|f| Some((t.get(f, m)?, filled.get(f, m)?)))
+                .map_or([0.0; 3], |(x, p)| std::array::from_fn(|c| x[c] - p[c]))
+        };
+        let before = offset(g.start.checked_sub(1));
+        let after = offset(Some(g.end).filter(|&e| e < t.frames));
+        for f in g.start..g.end {
+            let Some(p) = filled.get(f, m) else { continue };
+            let u = (f + 1 - g.start) as f64 / (g.len() + 1) as f64;
+            out.set(
+                f,
+                m,
+                std::array::from_fn(|c| p[c] + before[c] * (1.0 - u) + after[c] * u),
+            );
+        }
+    }
+    out
 }
 
 /// Cuts validation gaps of `g`'s length into its marker's recorded samples and fills them with
@@ -181,7 +192,7 @@ fn validate(
         }
         for (c, cand) in candidates.iter().enumerate() {
             let Some(sum) = errors[c] else { continue };
-            let filled = (cand.fill)(&cut, m);
+            let filled = fill_meeting(cand, &cut, m);
             let e: Option<f64> = (s..s + g.len())
                 .map(|f| Some(dist3(filled.get(f, m)?, t.get(f, m)?)))
                 .sum();
@@ -236,11 +247,11 @@ fn validation_places(t: &Trajectories, g: Gap, count: usize) -> Vec<usize> {
 mod tests {
     use super::*;
 
-    /// A candidate that is exact on the truth, and one that is 10 mm off: the blend weighs the
-    /// exact one by 1e4 times more.
+    /// A candidate that is exact on the truth, and one that wobbles by 10 mm (an error that
+    /// meeting the data at the ends does not take off): the blend takes the exact one.
     #[test]
     fn the_candidate_that_validates_better_dominates() {
-        let truth = |f: usize| [f as f64 * 0.01, (f as f64 * 0.1).sin(), 1.0];
+        let truth = |f: usize| [f as f64 * 0.01, (f as f64 * 0.02).sin(), 1.0];
         let mut t = Trajectories::empty(200, 1);
         for f in (0..200).filter(|f| !(100..110).contains(f)) {
             t.set(f, 0, truth(f));
@@ -259,7 +270,7 @@ mod tests {
             for f in 0..x.frames {
                 if o.get(f, m).is_none() {
                     let p = truth(f);
-                    o.set(f, m, [p[0] + 0.01, p[1], p[2]]);
+                    o.set(f, m, [p[0] + 0.01 * (0.5 * f as f64).sin(), p[1], p[2]]);
                 }
             }
             o
@@ -277,10 +288,10 @@ mod tests {
         let (filled, blends) = validated_fill(&t, &cands, false, VALIDATIONS);
         assert_eq!(blends.len(), 1);
         let w = &blends[0].weights;
-        assert!((w[0].0.expect("validated") - 10.0).abs() < 1e-6, "{w:?}");
+        assert!(w[0].0.expect("validated") > 2.0, "{w:?}");
         assert!(w[1].1 > 0.999, "{w:?}");
         for f in 100..110 {
-            assert!(dist3(filled.get(f, 0).expect("filled"), truth(f)) < 1e-5);
+            assert!(dist3(filled.get(f, 0).expect("filled"), truth(f)) < 1e-4);
         }
         // Recorded samples as they were.
         for f in (0..200).filter(|f| !(100..110).contains(f)) {

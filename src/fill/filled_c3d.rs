@@ -307,16 +307,11 @@ fn blend_interior_gaps(
     shares
 }
 
-/// The fills the blend weighs: the body's (on `virt`, the body's virtual markers) and the
-/// conventional ones.
+/// The fills the blend weighs: the conventional ones and the body's (on `virt`, the body's
+/// virtual markers), in the order a gap too long to validate takes the first that fills it
+/// (Gløersen–Federolf fills 1 s gaps best in `eval gaps`).
 fn blend_candidates<'a>(virt: &'a Trajectories, parts: &'a [Option<usize>]) -> Vec<Candidate<'a>> {
     vec![
-        Candidate {
-            name: "body",
-            fill: Box::new(move |t: &Trajectories, _| {
-                fill_from_body(t, virt, parts, &BodyFillOptions::default()).filled
-            }),
-        },
         Candidate {
             name: "gloersen_federolf",
             fill: Box::new(|t: &Trajectories, m| pca_fill_markers(t, &[m], &PcaOptions::default())),
@@ -324,6 +319,12 @@ fn blend_candidates<'a>(virt: &'a Trajectories, parts: &'a [Option<usize>]) -> V
         Candidate {
             name: "rigid_body",
             fill: Box::new(|t: &Trajectories, m| rigid_fill_markers(t, &[m])),
+        },
+        Candidate {
+            name: "body",
+            fill: Box::new(move |t: &Trajectories, _| {
+                fill_from_body(t, virt, parts, &BodyFillOptions::default()).filled
+            }),
         },
         Candidate {
             name: "spline",

@@ -281,10 +281,19 @@ pub fn write_trial(
     }
     let bvh_poses = files::fill_uncovered(&bvh_times, &bvh_motion);
     let up = to_y_up(cap.calib.up);
+    let fill_clock = std::time::Instant::now();
     let filled = match trial_donor(cap, &weighted, model) {
         Some(d) => filled_c3d(cap, &d)?,
         None => None,
     };
+    if let Some(f) = &filled {
+        tracing::info!(
+            "markers_filled.c3d: {} samples filled, {} left open ({:.2} s)",
+            f.report.filled_samples,
+            f.report.open_samples,
+            fill_clock.elapsed().as_secs_f64()
+        );
+    }
     let report = TrialReport {
         dir: out.join("trial"),
         clock,
