@@ -360,7 +360,7 @@ pub struct TuningArgs {
     /// Robust placement prior: a marker displaced by d costs c²d² / (c² + d²) with this scale c in
     /// mm, so a few markers far from the set's placement (a wand, a misplaced marker) move there
     /// without pulling the shape and the other markers with them (default: Gaussian; `inf`:
-    /// Gaussian). Worse on real trials where every marker is off the rule (README).
+    /// Gaussian). Worse on real trials where every marker is off the rule (docs/method.md).
     #[arg(long, value_name = "MM")]
     pub placement_scale: Option<f64>,
     /// After the prior fit, refine the motion for at most this many L-BFGS iterations on the

@@ -1,5 +1,5 @@
 //! Fit settings: data selection, stage sizes, priors, placement and refinement, each checked when
-//! it is set ([`FitOptions::validate`]); the defaults are the measured ones of the README.
+//! it is set ([`FitOptions::validate`]); the defaults are the measured ones of the docs/method.md.
 
 use std::sync::Arc;
 
@@ -67,7 +67,7 @@ pub struct FitOptions {
     /// infinite: the Gaussian, the default). Where a few markers are far off a rule that fits the
     /// rest it recovers them better (a simulated Plug-in Gait subject's five moved markers: 3.0
     /// mm median, worst 7.0, at 20 mm against 4.6 / 10.1); on real trials, where every marker is
-    /// off the rule, it let them drift (`eval real` held-out markers 8.0 → 10.2 mm; README).
+    /// off the rule, it let them drift (`eval real` held-out markers 8.0 → 10.2 mm; docs/method.md).
     pub placement_scale_m: Option<f64>,
     /// Labels whose placement prior weighs [`RELAXED_PLACEMENT`] of the others': markers a
     /// calibration found far off where the set puts them (a wand, a misplaced marker), so that

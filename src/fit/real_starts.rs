@@ -6,14 +6,14 @@
 //! from. With the first [`PER_CLIP`] training cycles of each real clip added to the starts (from
 //! markers at fewer than [`REAL_STARTS_SLOTS`] slots), the 16
 //! real held-out test cycles (CMU subjects 07 and 09, never in training) completed from 5 frames
-//! with 10,000 points and markers went 24.0 → 22.2 mm mean per-vertex error (README,
+//! with 10,000 points and markers went 24.0 → 22.2 mm mean per-vertex error (docs/method.md,
 //! Completion). Only training cycles are taken, so the test subjects stay unseen.
 //!
 //! Shipped in `models/motion/real_starts.safetensors` (embedded): each cycle's χ on the first
 //! [`COSINES`] orthonormal DCT-II cosines over the 100 slots (the decoder's encoder reads the
 //! first 20; a χ is read back as its cosines' sum), and the cycles' clips in the metadata.
 //! `cargo run --release --example real_starts -- DATASET` writes it from the dataset the
-//! decoder was trained on (the README's `dataset build` command).
+//! decoder was trained on (the docs/method.md's `dataset build` command).
 
 use std::path::Path;
 use std::sync::OnceLock;

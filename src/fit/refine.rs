@@ -153,7 +153,7 @@ pub const SPARSE_ITERS: u64 = 600;
 /// not interpolated by frequencies they cannot determine; 0 stays 0 (χ free per slot). One more
 /// cosine than frames drifts between them (12 real held-out validation cycles from 5 frames, 10k
 /// points + markers, median per-vertex error: 0.8 of the slots 28.5 mm, one per slot 27.8, 6
-/// cosines 37.2, 8 cosines 61.5; README, Completion).
+/// cosines 37.2, 8 cosines 61.5; docs/method.md, Completion).
 pub fn basis_for(k: usize, filled: usize) -> usize {
     if k == 0 { 0 } else { k.min(filled).max(1) }
 }

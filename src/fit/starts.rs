@@ -94,7 +94,7 @@ pub fn starts_to_run(alignments: usize, sparse_markers: bool) -> usize {
 /// starts from. Elsewhere the data decide and they only crowd the ranking: on 8 generated test
 /// captures, dense only, they put 3 fits on another minimum (7.1 → 31.1 mm mean), and on real
 /// trials at the full rate the subject calibration's held-out markers came out worse ((c)
-/// calibrated, median of 13 trials, 7.6 → 8.8 mm) (README, Completion).
+/// calibrated, median of 13 trials, 7.6 → 8.8 mm) (docs/method.md, Completion).
 ///
 /// Mirrored gaits are for captures without markers: there the first stage cannot tell which
 /// foot leads, and a library that begins every cycle on one foot leaves the other phase out of

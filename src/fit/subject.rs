@@ -31,21 +31,21 @@ use crate::warnings::Warnings;
 /// Placement prior of a calibration: weaker than a fit's ([`crate::fit::FIT_PLACEMENT`]), since
 /// placing the markers is what a calibration is for. On the 10 tuned-on real trials of `eval real`
 /// the calibrated markers of a later cycle were 11.1 mm from the held-out data at 0.05 and 12.5 at
-/// 0.1 (the test fits at the same weight), 14.5 at 0.2; weaker than 0.05 overfits (README).
+/// 0.1 (the test fits at the same weight), 14.5 at 0.2; weaker than 0.05 overfits (docs/method.md).
 pub const CALIBRATION_PLACEMENT: f64 = 0.05;
 /// Calibration passes: each fits the segments again with the placement prior centred on the set
 /// the pass before calibrated (and its shape held), so the prior's pull toward the set's rule
 /// weakens pass by pass. On the 10 tuned-on real trials of `eval real` the calibrated markers of a
 /// later cycle were 9.6 mm from the held-out data after one pass, 8.0 after two (better on all 10)
 /// and 8.0 after three (mixed); markers moved 25–45 mm on a simulated Plug-in Gait subject were
-/// recovered to 8.1 mm (median) after one pass and 4.6 after two (README).
+/// recovered to 8.1 mm (median) after one pass and 4.6 after two (docs/method.md).
 pub const CALIBRATION_PASSES: usize = 2;
 /// A marker that a calibration's first pass moved more than this many times the median move of
 /// the set's markers is an outlier (a wand, a misplaced marker): the first pass is run again with
 /// its placement prior relaxed ([`FitOptions::relaxed_markers`]), and so are the later passes.
 /// The quadratic prior otherwise spreads an outlier's move over the pose, the shape and the
 /// markers near it (a simulated Plug-in Gait subject: the marker on an 80 mm wand 10.1 mm from
-/// its truth, its thigh neighbour 8.2; README, Marker labels).
+/// its truth, its thigh neighbour 8.2; docs/method.md, Marker labels).
 pub const OUTLIER_FACTOR: f32 = 3.0;
 /// Least move (m) of an outlier, whatever the median: with the placement off, or every marker
 /// where the set puts it, nothing is an outlier. It binds only where the median move is under
