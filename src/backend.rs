@@ -22,7 +22,13 @@ impl Backend {
         match std::env::var("COMPLETE4D_BACKEND").ok().as_deref() {
             Some("flex") => Backend::Flex,
             Some("ndarray") => Backend::Ndarray,
-            _ => Backend::Flex,
+            None => Backend::Flex,
+            Some(other) => {
+                tracing::warn!(
+                    "COMPLETE4D_BACKEND={other:?} is not a backend (flex, ndarray): using flex"
+                );
+                Backend::Flex
+            }
         }
     }
 

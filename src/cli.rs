@@ -55,6 +55,17 @@ pub enum Command {
     /// Build, summarise or look at motion datasets.
     #[command(subcommand)]
     Dataset(DatasetCmd),
+    /// Print a shell completion script (source it, or put it where the shell looks).
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
+    /// Print the man page, or write one page per command into a folder.
+    Man {
+        /// Folder for complete4d.1 and a page per subcommand (complete4d-fit.1, …).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 /// `eval` subcommands.

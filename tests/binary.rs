@@ -358,3 +358,25 @@ fn an_unreadable_file_names_its_cause_once() {
     assert!(stderr.contains("nowhere.ply"), "{stderr}");
     assert_eq!(stderr.matches("(os error 2)").count(), 1, "{stderr}");
 }
+
+#[test]
+fn shell_completions_and_the_man_page_come_from_the_cli() {
+    let out = bin().args(["completions", "bash"]).assert().success();
+    let script = String::from_utf8(out.get_output().stdout.clone()).unwrap();
+    assert!(
+        script.contains("complete4d") && script.contains("markers"),
+        "{script:.200}"
+    );
+    let out = bin().arg("man").assert().success();
+    let page = String::from_utf8(out.get_output().stdout.clone()).unwrap();
+    assert!(page.contains(".TH") && page.contains("fit"), "{page:.200}");
+    let dir = tempfile::tempdir().unwrap();
+    bin()
+        .args(["man", "--out"])
+        .arg(dir.path())
+        .assert()
+        .success();
+    assert!(dir.path().join("complete4d.1").is_file());
+    assert!(dir.path().join("complete4d-fit.1").is_file());
+    bin().args(["completions", "nosuchshell"]).assert().code(2);
+}

@@ -1,10 +1,11 @@
 //! One function per subcommand: typed arguments → the library call → printed results. Files by
 //! side: `capture` (inspect, body, synth, fit, batch), `eval` (the evaluations), `model` (datasets,
-//! training, sampling, interpolation).
+//! training, sampling, interpolation), `shell` (completions, man pages).
 
 mod capture;
 mod eval;
 mod model;
+mod shell;
 
 use anyhow::Context;
 
@@ -32,6 +33,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Sample(a) => model::sample(a),
         Command::Interpolate(a) => model::interpolate(a),
         Command::Dataset(c) => model::dataset(c, quiet),
+        Command::Completions { shell } => shell::completions(shell),
+        Command::Man { out } => shell::man(out),
     }
 }
 

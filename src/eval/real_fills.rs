@@ -16,10 +16,9 @@ use crate::fill::{Trajectories, dist3};
 use crate::fit::SegmentFit;
 
 /// (b) from the slots a `--frames K` fit observes: mean error (mm) at every recorded frame of
-/// the segment of complete4d's completion (the body's virtual markers with the residual at the
-/// observed slots splined across, blended with the spline through the observations by how well
-/// each predicts an observed slot left out) and of the cubic spline through the observed slots;
-/// `None` where the fit places no marker.
+/// the segment of the body's virtual markers with the residual at the observed slots splined
+/// across (complete4d), and of the cubic spline through the observed slots; `None` where the
+/// fit places no marker.
 ///
 /// # Errors
 /// The segment cannot be resampled.
@@ -72,17 +71,12 @@ pub(crate) fn temporal_fills(
         ) else {
             continue;
         };
-        let virt_at_slots: Vec<[f64; 3]> = times
-            .iter()
-            .map(|&t| virtual_at(&fm, fcol, (t - frame_times[0]) * data.rate_hz))
-            .collect();
-        let [w_body, w_spline] = leave_one_out_weights(&times, &obs, &virt_at_slots);
         for i in 0..fm.frames {
             let Some(truth) = data.position(first + i, col).map(|p| p.map(f64::from)) else {
                 continue;
             };
             let v = virtual_at(&fm, fcol, i as f64);
-            let fill = std::array::from_fn(|c| w_body * (v[c] + r[i][c]) + w_spline * x[i][c]);
+            let fill = std::array::from_fn(|c| v[c] + r[i][c]);
             ours.0 += dist3(fill, truth) * 1000.0;
             ours.1 += 1;
             spline.0 += dist3(x[i], truth) * 1000.0;
@@ -91,37 +85,6 @@ pub(crate) fn temporal_fills(
     }
     let mean = |(s, n): (f64, usize)| if n > 0 { s / n as f64 } else { f64::NAN };
     Ok(Some((mean(ours), mean(spline))))
-}
-
-/// The weights (1 / error², normalised) of the body with the residual splined across and of the
-/// spline through the observations, each error that of predicting every inner observed slot
-/// from the others (the blend of [`crate::fill::blend`] on the slots).
-fn leave_one_out_weights(times: &[f64], obs: &[[f64; 3]], virt: &[[f64; 3]]) -> [f64; 2] {
-    let n = times.len();
-    let mut err = [0.0f64; 2];
-    for i in 1..n.saturating_sub(1) {
-        let keep: Vec<usize> = (0..n).filter(|&k| k != i).collect();
-        let t: Vec<f64> = keep.iter().map(|&k| times[k]).collect();
-        let x: Vec<[f64; 3]> = keep.iter().map(|&k| obs[k]).collect();
-        let r: Vec<[f64; 3]> = keep
-            .iter()
-            .map(|&k| std::array::from_fn(|c| obs[k][c] - virt[k][c]))
-            .collect();
-        let (Some(ps), Some(pr)) = (
-            spline_through(&t, &x, &[times[i]]),
-            spline_through(&t, &r, &[times[i]]),
-        ) else {
-            return [1.0, 0.0];
-        };
-        let body = std::array::from_fn(|c| virt[i][c] + pr[0][c]);
-        err[0] += dist3(body, obs[i]);
-        err[1] += dist3(ps[0], obs[i]);
-    }
-    if n < 3 {
-        return [1.0, 0.0];
-    }
-    let w = err.map(|e| 1.0 / (e / (n - 2) as f64).max(1e-6).powi(2));
-    [w[0] / (w[0] + w[1]), w[1] / (w[0] + w[1])]
 }
 
 /// Marker `j` of `fm` at fractional frame `x` (from its first frame), linear between frames.

@@ -167,7 +167,8 @@ pub fn build(
             .collect();
         handles
             .into_iter()
-            .map(|h| h.join().unwrap_or_default())
+            // A worker that panicked is a bug: raise it here rather than lose its samples.
+            .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
             .collect()
     });
     // Interleave back into index order (deterministic whatever the thread timing).
