@@ -193,11 +193,11 @@ fn real_trials(specs: &[String]) -> anyhow::Result<Vec<complete4d::eval::real::R
     if specs.is_empty() {
         return Ok(shipped_trials());
     }
-    Ok(specs
+    specs
         .iter()
         .map(|t| RealTrial::parse(t))
         .collect::<Result<_, _>>()
-        .context("--trial")?)
+        .context("--trial")
 }
 
 /// Writes `value` as pretty JSON to `path` when one is given.

@@ -36,6 +36,7 @@ use crate::report::markers_fitted::fitted_markers;
 use crate::warnings::Warnings;
 
 use super::real_fills::{held_out_fills, temporal_fills};
+pub use super::real_table::table;
 
 /// Observed slots of the temporal hold-out (b).
 pub const TEMPORAL_SLOTS: [usize; 2] = [20, 5];
@@ -261,7 +262,6 @@ pub fn run_trial(
 ) -> Result<RealResult, Error> {
     let model = BodyModel::shipped()?;
     let (work, c3d_name, cap) = lay_out_trial(trial, work)?;
-    let work = &work;
     let cycles = cycles_from_markers(&cap)?;
     let cal_seg = cycles[0].clone();
     let test_seg = cycles
@@ -335,26 +335,23 @@ pub fn run_trial(
         }
     }
     // (b) Test cycle from K slots, calibrated markers: error of every marker at every frame.
-    let mut temporal = Vec::new();
-    let mut temporal_fills_mm = Vec::new();
-    for k in TEMPORAL_SLOTS {
-        let mut o = test_opts(&work.join("calibrated.toml"));
-        o.selection.frames = Some(k);
-        let fit = fit_segment(&cap, &test_seg, &o, decoder, &model, &mut w)?;
-        temporal.push(fitted_errors(&fit, &cap, &model, |_| true).0);
-        temporal_fills_mm
-            .push(temporal_fills(&fit, &cap, &model, k)?.unwrap_or((f64::NAN, f64::NAN)));
-    }
+    let (temporal, temporal_fills_mm) = temporal_holdout(
+        &cap,
+        &test_seg,
+        &test_opts(&work.join("calibrated.toml")),
+        decoder,
+        &model,
+        &mut w,
+    )?;
     let [held_fill, held_rigid, held_gf] = held_fills.unwrap_or([f64::NAN; 3]);
     let seconds = t0.elapsed().as_secs_f64();
-    let labels = cap
-        .markers
-        .as_ref()
-        .map_or(0, |m| m.used.iter().filter(|u| **u).count());
     Ok(RealResult {
         file: c3d_name,
         marker_set: rule.name.clone(),
-        labels,
+        labels: cap
+            .markers
+            .as_ref()
+            .map_or(0, |m| m.used.iter().filter(|u| **u).count()),
         calibration_cycle: [cal_seg.start_s, cal_seg.end_s],
         test_cycle: [test_seg.start_s, test_seg.end_s],
         test_is_other_cycle: test_seg.start_s != cal_seg.start_s,
@@ -378,6 +375,33 @@ pub fn run_trial(
     })
 }
 
+/// (b) per slot count: the fitted errors, and the completions' (ours, spline).
+type Temporal = (Vec<f64>, Vec<(f64, f64)>);
+
+/// (b) per count of [`TEMPORAL_SLOTS`]: the fit's error at every marker and frame, and the
+/// data-consistent and spline completions' errors ([`temporal_fills`]).
+///
+/// # Errors
+/// A fit that fails.
+fn temporal_holdout(
+    cap: &Capture,
+    seg: &crate::capture::Segment,
+    base: &FitOptions,
+    decoder: &Cvae,
+    model: &BodyModel,
+    w: &mut Warnings,
+) -> Result<Temporal, Error> {
+    let (mut fitted, mut fills) = (Vec::new(), Vec::new());
+    for k in TEMPORAL_SLOTS {
+        let mut o = base.clone();
+        o.selection.frames = Some(k);
+        let fit = fit_segment(cap, seg, &o, decoder, model, w)?;
+        fitted.push(fitted_errors(&fit, cap, model, |_| true).0);
+        fills.push(temporal_fills(&fit, cap, model, k)?.unwrap_or((f64::NAN, f64::NAN)));
+    }
+    Ok((fitted, fills))
+}
+
 /// Runs every trial in `work/<name>/`; a trial that fails is reported in its row.
 pub fn run_all(
     trials: &[RealTrial],
@@ -398,109 +422,4 @@ pub fn run_all(
             (t.clone(), r)
         })
         .collect()
-}
-
-/// The results as a table, with the medians over the trials that ran.
-pub fn table(rows: &[(RealTrial, Result<RealResult, String>)]) -> String {
-    use std::fmt::Write as _;
-    let mut s = format!(
-        "{:<40} {:<12} {:>6} {:>6} {:>5} {:>8} {:>5} {:>9} {:>9} {:>8} {:>7} {:>7} {:>7}\n",
-        "trial",
-        "labels via",
-        "labels",
-        "used",
-        "att.",
-        "(a) mm",
-        "held",
-        "(c) rule",
-        "(c) cal.",
-        "test mm",
-        "(b) 20",
-        "(b) 5",
-        "time s"
-    );
-    for (t, r) in rows {
-        let _ = match r {
-            Ok(r) => writeln!(
-                s,
-                "{:<40} {:<12} {:>6} {:>6} {:>5} {:>8.1} {:>5} {:>9.1} {:>9.1} {:>8.1} {:>7.1} {:>7.1} {:>7.1}{}",
-                t.name(),
-                r.marker_set,
-                r.labels,
-                r.used,
-                r.attached,
-                r.calibration_residual_mm,
-                r.held_out,
-                r.held_out_rule_mm,
-                r.held_out_calibrated_mm,
-                r.test_residual_mm,
-                r.temporal_20_mm,
-                r.temporal_5_mm,
-                r.seconds,
-                if r.test_is_other_cycle {
-                    ""
-                } else {
-                    "  (one cycle: tested on it)"
-                }
-            ),
-            Err(e) => writeln!(s, "{:<40} failed: {e}", t.name()),
-        };
-    }
-    let ok: Vec<&RealResult> = rows.iter().filter_map(|(_, r)| r.as_ref().ok()).collect();
-    let med = |f: &dyn Fn(&RealResult) -> f64| {
-        let v: Vec<f64> = ok.iter().map(|r| f(r)).filter(|x| x.is_finite()).collect();
-        crate::math::median(&v).unwrap_or(f64::NAN)
-    };
-    let _ = writeln!(
-        s,
-        "median over {} trials: (a) {:.1} mm, (c) rule {:.1} mm, (c) calibrated {:.1} mm, (b) 20 slots {:.1} mm, 5 slots {:.1} mm",
-        ok.len(),
-        med(&|r| r.calibration_residual_mm),
-        med(&|r| r.held_out_rule_mm),
-        med(&|r| r.held_out_calibrated_mm),
-        med(&|r| r.temporal_20_mm),
-        med(&|r| r.temporal_5_mm)
-    );
-    s.push_str(&fills_table(&ok));
-    s
-}
-
-/// The data-consistent completion beside the fills a lab would use, per trial, and the medians
-/// of the per-trial ratios.
-fn fills_table(ok: &[&RealResult]) -> String {
-    use std::fmt::Write as _;
-    let mut s = format!(
-        "\n{:<40} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}\n",
-        "observed kept", "(b)20 ours", "spline", "(b)5 ours", "spline", "(c) ours", "rigid", "G-F"
-    );
-    for r in ok {
-        let _ = writeln!(
-            s,
-            "{:<40} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
-            r.file,
-            r.temporal_20_fill_mm,
-            r.temporal_20_spline_mm,
-            r.temporal_5_fill_mm,
-            r.temporal_5_spline_mm,
-            r.held_out_fill_mm,
-            r.held_out_rigid_mm,
-            r.held_out_gf_mm
-        );
-    }
-    let ratio = |f: &dyn Fn(&RealResult) -> f64| {
-        let v: Vec<f64> = ok.iter().map(|r| f(r)).filter(|x| x.is_finite()).collect();
-        crate::math::median(&v).unwrap_or(f64::NAN)
-    };
-    let _ = writeln!(
-        s,
-        "median of per-trial ratios: (b)20 ours/spline {:.2}, (b)5 ours/spline {:.2}, (c) ours/rigid {:.2}, (c) ours/G-F {:.2}; (b)20 as fitted/spline {:.2}, (b)5 {:.2}, (c) {:.2}",
-        ratio(&|r| r.temporal_20_fill_mm / r.temporal_20_spline_mm),
-        ratio(&|r| r.temporal_5_fill_mm / r.temporal_5_spline_mm),
-        ratio(&|r| r.held_out_fill_mm / r.held_out_rigid_mm),
-        ratio(&|r| r.held_out_fill_mm / r.held_out_gf_mm),
-        ratio(&|r| r.temporal_20_mm / r.temporal_20_spline_mm),
-        ratio(&|r| r.temporal_5_mm / r.temporal_5_spline_mm),
-        ratio(&|r| r.held_out_calibrated_mm / r.held_out_rigid_mm),
-    );
-    s
 }

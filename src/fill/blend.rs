@@ -9,13 +9,19 @@
 use super::spline::MIN_SIDE_FRAMES;
 use super::{Gap, Trajectories, dist3};
 
+/// A fill of one marker's gaps: the trajectories and the marker → the trajectories filled.
+pub type MarkerFill<'a> = Box<dyn Fn(&Trajectories, usize) -> Trajectories + 'a>;
+
 /// A candidate fill: fills the gaps of one marker of the trajectories it is given.
 pub struct Candidate<'a> {
     /// Name, for reports.
     pub name: &'static str,
     /// The fill of marker `m`'s gaps.
-    pub fill: Box<dyn Fn(&Trajectories, usize) -> Trajectories + 'a>,
+    pub fill: MarkerFill<'a>,
 }
+
+/// A validation: the places cut and each candidate's summed error (mm).
+type Validation = (usize, Vec<Option<f64>>);
 
 /// Validation gaps cut per gap.
 pub const VALIDATIONS: usize = 6;
@@ -43,7 +49,7 @@ pub fn validated_fill(
     let mut out = t.clone();
     let mut blends = Vec::new();
     let mut by_marker: Vec<Vec<Option<Trajectories>>> = vec![Vec::new(); t.markers];
-    let mut validated: std::collections::BTreeMap<(usize, usize), (usize, Vec<Option<f64>>)> =
+    let mut validated: std::collections::BTreeMap<(usize, usize), Validation> =
         std::collections::BTreeMap::new();
     for g in t.gaps() {
         if !g.interior(t.frames) {
@@ -181,7 +187,7 @@ fn validate(
     g: Gap,
     candidates: &[Candidate<'_>],
     validations: usize,
-) -> (usize, Vec<Option<f64>>) {
+) -> Validation {
     let m = g.marker;
     let places = validation_places(t, g, validations);
     let mut errors: Vec<Option<f64>> = vec![Some(0.0); candidates.len()];

@@ -25,6 +25,9 @@ pub struct Donor {
     pub parts: Vec<Option<usize>>,
 }
 
+/// A fit covering a frame: its priority, start (s), ramp weight and positions per file point.
+type Covering = (f64, f64, f64, Vec<Option<[f64; 3]>>);
+
 /// The donor of `fits` (each with its priority in (0, 1]); `None` when the capture has no
 /// markers or no fit gives a virtual marker of a file point.
 pub fn trial_donor(cap: &Capture, fits: &[(&SegmentFit, f64)], model: &BodyModel) -> Option<Donor> {
@@ -52,7 +55,7 @@ pub fn trial_donor(cap: &Capture, fits: &[(&SegmentFit, f64)], model: &BodyModel
     for f in lo..hi {
         let t = tracks.time_s(f);
         // (priority, ramp, positions) of the fits covering this frame, lowest priority first.
-        let mut covering: Vec<(f64, f64, f64, Vec<Option<[f64; 3]>>)> = per_fit
+        let mut covering: Vec<Covering> = per_fit
             .iter()
             .filter(|p| f >= p.2 && f < p.2 + p.3.frames)
             .map(|(fit, priority, first, fm, cols)| {
@@ -85,7 +88,7 @@ pub fn trial_donor(cap: &Capture, fits: &[(&SegmentFit, f64)], model: &BodyModel
 
 /// Point `m` joined over the covering fits (sorted by priority): equal priorities averaged by
 /// their ramps, a higher priority taking over from the lower ones along its ramp.
-fn blend_point(covering: &[(f64, f64, f64, Vec<Option<[f64; 3]>>)], m: usize) -> Option<[f64; 3]> {
+fn blend_point(covering: &[Covering], m: usize) -> Option<[f64; 3]> {
     let mut out: Option<[f64; 3]> = None;
     let mut k = 0;
     while k < covering.len() {
