@@ -154,11 +154,8 @@ fn a_whole_trial_gets_its_c3d_back_with_the_gaps_filled_and_the_rest_as_recorded
     let never_label = &gapped.labels[never];
     let open = fill["labels"][never_label]["open"].as_array().unwrap();
     assert!(
-        open.iter().any(|o| {
-            let r = o["reason"].as_str().unwrap();
-            // A marker with no sample is not used by the fit at all.
-            r.contains("never recorded") || r.contains("not a marker of the fit")
-        }),
+        open.iter()
+            .any(|o| o["reason"].as_str().unwrap().contains("never recorded")),
         "{open:?}"
     );
     assert!((0..frames).all(|f| filled.position(f, never).is_none()));

@@ -323,3 +323,22 @@ pub fn run_all(
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_gap_longer_than_the_span_is_reported_not_cut() {
+        let why = place_gaps(&[0, 3], 10, 60, 100, 1).expect_err("does not fit");
+        assert!(why.contains("100 frames") && why.contains("50 frames"), "{why}");
+        let gaps = place_gaps(&[0, 3], 0, 200, 20, 1).expect("fits");
+        assert_eq!(gaps.len(), 2);
+        for (m, a, b) in gaps {
+            assert!([0, 3].contains(&m) && b - a == 20);
+            // Room for the spline's samples on both sides.
+            assert!(a >= 21 && b + 21 <= 200, "{a}..{b}");
+        }
+        assert_eq!(place_gaps(&[0, 3], 0, 200, 20, 1), place_gaps(&[0, 3], 0, 200, 20, 1));
+    }
+}

@@ -91,6 +91,7 @@ pub struct FilledC3d {
 /// Why a missing sample is not filled.
 fn open_reason(
     cap_kind: PointKind,
+    recorded_in_file: bool,
     used: bool,
     in_span: bool,
     has_donor: bool,
@@ -100,6 +101,7 @@ fn open_reason(
     match () {
         _ if cap_kind == PointKind::ModelOutput => "a model output, not a marker",
         _ if cap_kind == PointKind::Unlabelled => "an unlabelled point",
+        _ if !recorded_in_file => "never recorded: the file has no sample of it",
         _ if !used => "not a marker of the fit",
         _ if !in_span => "outside the frames the body is fitted over",
         _ if !has_donor => "no body point: the fit's marker set does not place it",
@@ -184,6 +186,9 @@ pub fn fill_markers(cap: &Capture, donor: &Donor, o: &BodyFillOptions) -> Option
     let mut labels: BTreeMap<String, LabelFill> = BTreeMap::new();
     let number = |f: usize| data.first_frame + f as u32;
     let mut open_samples = 0;
+    let recorded_in_file: Vec<bool> = (0..n)
+        .map(|m| (0..data.num_frames).any(|f| data.valid[f * n + m]))
+        .collect();
     for m in 0..n {
         let mut runs: Vec<(usize, Result<FillRule, &'static str>)> = Vec::new();
         for f in 0..data.num_frames {
@@ -206,6 +211,7 @@ pub fn fill_markers(cap: &Capture, donor: &Donor, o: &BodyFillOptions) -> Option
                     open_samples += 1;
                     Err(open_reason(
                         data.kinds[m],
+                        recorded_in_file[m],
                         tracks.used[m],
                         inside,
                         (0..frames).any(|k| donor.positions.get(k, m).is_some()),
