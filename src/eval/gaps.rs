@@ -331,7 +331,10 @@ mod tests {
     #[test]
     fn a_gap_longer_than_the_span_is_reported_not_cut() {
         let why = place_gaps(&[0, 3], 10, 60, 100, 1).expect_err("does not fit");
-        assert!(why.contains("100 frames") && why.contains("50 frames"), "{why}");
+        assert!(
+            why.contains("100 frames") && why.contains("50 frames"),
+            "{why}"
+        );
         let gaps = place_gaps(&[0, 3], 0, 200, 20, 1).expect("fits");
         assert_eq!(gaps.len(), 2);
         for (m, a, b) in gaps {
@@ -339,6 +342,9 @@ mod tests {
             // Room for the spline's samples on both sides.
             assert!(a >= 21 && b + 21 <= 200, "{a}..{b}");
         }
-        assert_eq!(place_gaps(&[0, 3], 0, 200, 20, 1), place_gaps(&[0, 3], 0, 200, 20, 1));
+        assert_eq!(
+            place_gaps(&[0, 3], 0, 200, 20, 1),
+            place_gaps(&[0, 3], 0, 200, 20, 1)
+        );
     }
 }
