@@ -1,7 +1,7 @@
 //! Fills combined by self-validation: for each gap, every candidate fill's error on this marker
 //! at this gap length is measured by cutting gaps of the same length into the marker's own
 //! recorded samples away from the gap and filling them the same way; the gap is then filled with
-//! the candidates' fills weighted by 1 / error², each moved to meet the data at the gap's ends
+//! the candidates' fills weighted by 1 / error⁴, each moved to meet the data at the gap's ends
 //! ([`fill_meeting`]). Which fill is best differs from trial to trial
 //! and marker to marker (a cluster favours the rigid body, a lone foot marker the PCA), and
 //! fills with different errors average to a smaller one.
@@ -22,6 +22,11 @@ pub struct Candidate<'a> {
 
 /// A validation: the places cut and each candidate's summed error (mm).
 type Validation = (usize, Vec<Option<f64>>);
+
+/// A candidate weighs 1 / error^WEIGHT_POWER: sharper than inverse variance, since the
+/// validation errors are measured (`eval gaps` on the tuning trials: 2 and 8 both worse than 4,
+/// docs/experiments/2026-12-25-gap-filling.md).
+const WEIGHT_POWER: i32 = 4;
 
 /// Validation gaps cut per gap.
 pub const VALIDATIONS: usize = 6;
@@ -90,7 +95,7 @@ pub fn validated_fill(
             .collect();
         let mut weights: Vec<f64> = errs
             .iter()
-            .map(|e| e.map_or(0.0, |e| 1.0 / (e * e)))
+            .map(|e| e.map_or(0.0, |e| 1.0 / e.powi(WEIGHT_POWER)))
             .collect();
         if fallback {
             // No room to validate: the first candidate that fills the gap.
