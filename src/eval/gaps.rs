@@ -17,8 +17,7 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
 use super::gaps_fills::{
-    body_fill, complete4d_donor, conventional_candidates, planned_frames, score, span_trajectories,
-    variants, with_gaps,
+    body_fill, complete4d_donor, planned_frames, score, span_trajectories, variants, with_gaps,
 };
 pub use super::gaps_table::table;
 use super::real::{RealTrial, lay_out_trial};
@@ -27,7 +26,7 @@ use crate::capture::Capture;
 use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
 use crate::fill::Trajectories;
-use crate::fill::blend::{VALIDATIONS, validated_fill};
+use crate::fill::blend::{VALIDATIONS, conventional_candidates, validated_fill};
 use crate::fill::body::BodyFillOptions;
 use crate::fill::pca::{PcaOptions, pca_fill};
 use crate::fill::rigid::rigid_fill;

@@ -10,13 +10,9 @@ use crate::capture::Capture;
 use crate::capture::cycles;
 use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
-use crate::fill::blend::Candidate;
 use crate::fill::body::{BodyFillOptions, Bridge};
 use crate::fill::donor::{Donor, trial_donor};
 use crate::fill::filled_c3d::fill_markers;
-use crate::fill::pca::{PcaOptions, pca_fill_markers};
-use crate::fill::rigid::rigid_fill_markers;
-use crate::fill::spline::spline_fill_markers;
 use crate::fill::{Trajectories, dist3};
 use crate::fit::{FitOptions, fit_segment};
 use crate::warnings::Warnings;
@@ -187,24 +183,6 @@ pub(super) fn score(
         step_excess_p95_mm: crate::math::quantile(&excess, 0.95).unwrap_or(f64::NAN),
         seconds,
     }
-}
-
-/// The conventional fills as candidates of the validated blend.
-pub(super) fn conventional_candidates() -> Vec<Candidate<'static>> {
-    vec![
-        Candidate {
-            name: "gloersen_federolf",
-            fill: Box::new(|t: &Trajectories, m| pca_fill_markers(t, &[m], &PcaOptions::default())),
-        },
-        Candidate {
-            name: "rigid_body",
-            fill: Box::new(|t: &Trajectories, m| rigid_fill_markers(t, &[m])),
-        },
-        Candidate {
-            name: "spline",
-            fill: Box::new(|t: &Trajectories, m| spline_fill_markers(t, &[m])),
-        },
-    ]
 }
 
 /// The `used` points of the capture's C3D over file frames `[lo, hi)`, in the file's frame.

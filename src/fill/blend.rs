@@ -6,7 +6,9 @@
 //! and marker to marker (a cluster favours the rigid body, a lone foot marker the PCA), and
 //! fills with different errors average to a smaller one.
 
-use super::spline::MIN_SIDE_FRAMES;
+use super::pca::{PcaOptions, pca_fill_markers};
+use super::rigid::rigid_fill_markers;
+use super::spline::{MIN_SIDE_FRAMES, spline_fill_markers};
 use super::{Gap, Trajectories, dist3};
 
 /// A fill of one marker's gaps: the trajectories and the marker → the trajectories filled.
@@ -27,6 +29,25 @@ type Validation = (usize, Vec<Option<f64>>);
 /// validation errors are measured (`eval gaps` on the tuning trials: 2 and 8 both worse than 4,
 /// docs/experiments/2026-12-25-gap-filling.md).
 const WEIGHT_POWER: i32 = 4;
+
+/// The conventional fills as candidates, in the order a gap too long to validate tries them:
+/// Gløersen–Federolf, rigid body, spline.
+pub fn conventional_candidates() -> Vec<Candidate<'static>> {
+    vec![
+        Candidate {
+            name: "gloersen_federolf",
+            fill: Box::new(|t: &Trajectories, m| pca_fill_markers(t, &[m], &PcaOptions::default())),
+        },
+        Candidate {
+            name: "rigid_body",
+            fill: Box::new(|t: &Trajectories, m| rigid_fill_markers(t, &[m])),
+        },
+        Candidate {
+            name: "spline",
+            fill: Box::new(|t: &Trajectories, m| spline_fill_markers(t, &[m])),
+        },
+    ]
+}
 
 /// Validation gaps cut per gap.
 pub const VALIDATIONS: usize = 6;

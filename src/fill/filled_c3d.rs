@@ -7,12 +7,9 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use super::blend::{Candidate, VALIDATIONS, validated_fill};
+use super::blend::{Candidate, VALIDATIONS, conventional_candidates, validated_fill};
 use super::body::{BodyFillOptions, fill_from_body};
 use super::donor::Donor;
-use super::pca::{PcaOptions, pca_fill_markers};
-use super::rigid::rigid_fill_markers;
-use super::spline::spline_fill_markers;
 use super::{FillRule, Trajectories};
 use crate::capture::Capture;
 use crate::error::{C3dError, Error};
@@ -317,26 +314,17 @@ fn blend_interior_gaps(
 /// virtual markers), in the order a gap too long to validate takes the first that fills it
 /// (Gløersen–Federolf fills 1 s gaps best in `eval gaps`).
 fn blend_candidates<'a>(virt: &'a Trajectories, parts: &'a [Option<usize>]) -> Vec<Candidate<'a>> {
-    vec![
-        Candidate {
-            name: "gloersen_federolf",
-            fill: Box::new(|t: &Trajectories, m| pca_fill_markers(t, &[m], &PcaOptions::default())),
-        },
-        Candidate {
-            name: "rigid_body",
-            fill: Box::new(|t: &Trajectories, m| rigid_fill_markers(t, &[m])),
-        },
+    let mut c = conventional_candidates();
+    c.insert(
+        2,
         Candidate {
             name: "body",
             fill: Box::new(move |t: &Trajectories, _| {
                 fill_from_body(t, virt, parts, &BodyFillOptions::default()).filled
             }),
         },
-        Candidate {
-            name: "spline",
-            fill: Box::new(|t: &Trajectories, m| spline_fill_markers(t, &[m])),
-        },
-    ]
+    );
+    c
 }
 
 /// Consecutive frames with the same outcome, as inclusive ranges.
