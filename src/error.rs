@@ -105,6 +105,67 @@ impl From<BodyError> for DatasetError {
     }
 }
 
+/// A fit that could not be set up or run.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum FitError {
+    /// A fit option out of range.
+    #[error("fit option {option}: {message}")]
+    Option {
+        /// The option (field of [`crate::fit::FitOptions`]).
+        option: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+    /// A parameter vector of the wrong length.
+    #[error("parameter vector of length {got}, the layout has {expected}")]
+    Layout {
+        /// Expected length.
+        expected: usize,
+        /// Given length.
+        got: usize,
+    },
+    /// A non-finite value where the optimiser needs a finite one.
+    #[error("non-finite {what} at evaluation {evaluation}")]
+    NonFinite {
+        /// What (cost, gradient).
+        what: &'static str,
+        /// Evaluation number.
+        evaluation: usize,
+    },
+    /// A worker thread stopped (a bug).
+    #[error("a {0} worker stopped")]
+    Worker(&'static str),
+    /// Tensor data could not be read (a bug).
+    #[error("tensor data: {0}")]
+    Tensor(String),
+    /// The optimiser could not be set up.
+    #[error("optimiser: {0}")]
+    Optimiser(String),
+    /// A free-χ layout without the refinement's anchor (a bug).
+    #[error("a refinement objective without its anchor")]
+    MissingAnchor,
+    /// No start of the first stage could be run.
+    #[error("segment {0}: no start could be evaluated")]
+    NoStart(String),
+}
+
+impl FitError {
+    /// Whether the error is the caller's (bad options) rather than the fit's.
+    pub fn is_usage(&self) -> bool {
+        matches!(self, FitError::Option { .. })
+    }
+}
+
+/// Formats a toml error on one line.
+pub(crate) fn toml_msg(e: &toml::de::Error) -> String {
+    let mut m = e.to_string().replace('\n', " ");
+    while m.contains("  ") {
+        m = m.replace("  ", " ");
+    }
+    m.trim().to_string()
+}
+
 /// Writing an output file failed (the partial file has been removed).
 #[derive(Debug, thiserror::Error)]
 #[error("cannot write {}: {source}", path.display())]
@@ -143,9 +204,9 @@ pub enum Error {
     /// See [`BvhError`].
     #[error(transparent)]
     Bvh(#[from] BvhError),
-    /// See [`crate::fit::FitError`].
+    /// See [`FitError`].
     #[error(transparent)]
-    Fit(#[from] crate::fit::FitError),
+    Fit(#[from] FitError),
     /// See [`WriteError`].
     #[error(transparent)]
     Write(#[from] WriteError),

@@ -26,6 +26,7 @@ pub mod math;
 pub mod motion;
 pub mod pipeline;
 pub mod report;
+pub mod subject;
 pub mod synth;
 pub mod trial;
 pub mod warnings;

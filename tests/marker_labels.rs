@@ -7,11 +7,11 @@ use complete4d::body::BodyModel;
 use complete4d::body::markers::MarkerSet;
 use complete4d::body::surface::closest_point;
 use complete4d::capture::marker_cycles::cycles_from_markers;
-use complete4d::fit::subject::{
-    CALIBRATION_PASSES, CALIBRATION_PLACEMENT, SubjectJob, calibrate, calibrate_segment,
-};
 use complete4d::fit::{FitOptions, SegmentFit, fit_segment};
 use complete4d::math::Vec3;
+use complete4d::subject::{
+    CALIBRATION_PASSES, CALIBRATION_PLACEMENT, SubjectJob, calibrate, calibrate_segment,
+};
 use complete4d::synth::{MotionSource, RigToml, SynthBody, SynthJob, run_with_truth};
 use complete4d::warnings::Warnings;
 use complete4d::{Capture, CaptureOptions};

@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::capture::Segment;
-use crate::capture::calib::toml_msg;
+use crate::error::toml_msg;
 use crate::error::{ConfigError, Error};
 
 /// Fit settings of an entry (each optional; unset ones keep the fit's defaults).

@@ -12,8 +12,8 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::body::model::{NUM_BETAS, NUM_JOINTS, Skeleton, SkinWeights, skin};
-use crate::capture::calib::toml_msg;
 use crate::error::BodyError;
+use crate::error::toml_msg;
 use crate::math::Vec3;
 
 /// One marker.
@@ -98,7 +98,7 @@ pub struct CalibrationRecord {
     #[serde(default)]
     pub moved_mm: std::collections::BTreeMap<String, f64>,
     /// Labels the first pass found far off where the set put them, calibrated with a relaxed
-    /// placement prior ([`crate::fit::subject::OUTLIER_FACTOR`]). Files written before it: empty.
+    /// placement prior ([`crate::subject::OUTLIER_FACTOR`]). Files written before it: empty.
     #[serde(default)]
     pub relaxed: Vec<String>,
 }

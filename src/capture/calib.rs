@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::ConfigError;
+use crate::error::{ConfigError, toml_msg};
 use crate::math::{Iso3, Mat3, Vec3, iso_from_parts};
 
 /// Length unit of a file's coordinates.
@@ -283,15 +283,6 @@ fn load_rec(path: &Path, chain: &mut Vec<PathBuf>) -> Result<toml::Value, Config
     };
     chain.pop();
     Ok(result)
-}
-
-/// Formats a toml error on one line.
-pub(crate) fn toml_msg(e: &toml::de::Error) -> String {
-    let mut m = e.to_string().replace('\n', " ");
-    while m.contains("  ") {
-        m = m.replace("  ", " ");
-    }
-    m.trim().to_string()
 }
 
 impl Calibration {

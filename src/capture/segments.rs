@@ -11,8 +11,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::capture::calib::toml_msg;
 use crate::error::ConfigError;
+use crate::error::toml_msg;
 
 /// One segment to reconstruct.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -165,7 +165,7 @@ pub struct SubjectArgs {
     pub cycles: usize,
     /// Calibration passes, each with the placement prior centred on the pass before's
     /// placement (1: one fit per segment).
-    #[arg(long, default_value_t = complete4d::fit::subject::CALIBRATION_PASSES,
+    #[arg(long, default_value_t = complete4d::subject::CALIBRATION_PASSES,
           value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=10))]
     pub passes: usize,
     /// Marker set for the labels (name or TOML path); default as for `fit`.

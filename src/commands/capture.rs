@@ -273,7 +273,7 @@ pub fn batch(a: cli::BatchArgs, quiet: bool) -> anyhow::Result<()> {
 }
 
 pub fn subject(a: cli::SubjectArgs) -> anyhow::Result<()> {
-    use complete4d::fit::subject::{CALIBRATION_PLACEMENT, SubjectJob, calibrate};
+    use complete4d::subject::{CALIBRATION_PLACEMENT, SubjectJob, calibrate};
     let segments = cli_segments(&a.segment)?;
     let base = FitOptions {
         marker_set: a.marker_set.map(checked_marker_set).transpose()?,

@@ -56,7 +56,7 @@ impl TrainConfig {
         use crate::error::ConfigError;
         let text = std::fs::read_to_string(path).map_err(|e| ConfigError::io(path, e))?;
         let cfg: TrainConfig = toml::from_str(&text)
-            .map_err(|e| ConfigError::format(path, "", crate::capture::calib::toml_msg(&e)))?;
+            .map_err(|e| ConfigError::format(path, "", crate::error::toml_msg(&e)))?;
         cfg.validate()
             .map_err(|(field, m)| ConfigError::format(path, field, m))?;
         Ok(cfg)

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::decoder::model::Cvae;
 use crate::decoder::train::{TrainConfig, applied_weights};
 use crate::error::Error;
-use crate::report::plot::{Panel, Series, line_charts};
+use crate::io::plot::{Panel, Series, line_charts};
 use burn::tensor::Device;
 
 /// Where training is, for checkpoints and resume.

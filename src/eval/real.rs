@@ -6,7 +6,7 @@
 //!
 //! - (a) calibration: the first cycle with every marker, unknown labels attached and the
 //!   placement estimated in the subject calibration's passes
-//!   ([`crate::fit::subject::CALIBRATION_PASSES`]); residual of all markers used at every
+//!   ([`crate::subject::CALIBRATION_PASSES`]); residual of all markers used at every
 //!   recorded frame, of the last pass's fit (mm);
 //! - (c) marker hold-out: the next cycle with every fourth label of the calibrated set left out
 //!   of the fit, once with the markers as the set, dictionary and attachment place them (rule)
@@ -27,12 +27,12 @@ pub use crate::capture::marker_cycles::{cycle_from_markers, cycles_from_markers}
 use crate::capture::{Capture, CaptureOptions};
 use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
-use crate::fit::subject::{
-    CALIBRATION_PASSES, CALIBRATION_PLACEMENT, SegmentCalibration, calibrate_segment,
-};
 use crate::fit::{FitOptions, SegmentFit, fit_segment};
 use crate::io::atomic::write_bytes_atomic;
 use crate::report::markers_fitted::fitted_markers;
+use crate::subject::{
+    CALIBRATION_PASSES, CALIBRATION_PLACEMENT, SegmentCalibration, calibrate_segment,
+};
 use crate::warnings::Warnings;
 
 use super::real_fills::{held_out_fills, temporal_fills};

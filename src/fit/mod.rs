@@ -41,7 +41,6 @@ pub mod stages;
 pub mod stall;
 pub mod start_library;
 pub mod starts;
-pub mod subject;
 pub mod weights;
 
 use std::sync::Arc;
@@ -69,62 +68,11 @@ use crate::fit::weights::{Weights, balanced};
 use crate::motion::chi::NUM_SLOTS;
 use crate::warnings::Warnings;
 
+pub use crate::error::FitError;
 pub use driver::Stop as StageStop;
 pub use loss_priors::FreeChi;
 pub use options::{FIT_PLACEMENT, FitOptions, RELAXED_PLACEMENT};
 pub use result::{Rendered, SegmentFit};
-
-/// A fit that could not be set up or run.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum FitError {
-    /// A fit option out of range.
-    #[error("fit option {option}: {message}")]
-    Option {
-        /// The option (field of [`FitOptions`]).
-        option: &'static str,
-        /// What is wrong.
-        message: String,
-    },
-    /// A parameter vector of the wrong length.
-    #[error("parameter vector of length {got}, the layout has {expected}")]
-    Layout {
-        /// Expected length.
-        expected: usize,
-        /// Given length.
-        got: usize,
-    },
-    /// A non-finite value where the optimiser needs a finite one.
-    #[error("non-finite {what} at evaluation {evaluation}")]
-    NonFinite {
-        /// What (cost, gradient).
-        what: &'static str,
-        /// Evaluation number.
-        evaluation: usize,
-    },
-    /// A worker thread stopped (a bug).
-    #[error("a {0} worker stopped")]
-    Worker(&'static str),
-    /// Tensor data could not be read (a bug).
-    #[error("tensor data: {0}")]
-    Tensor(String),
-    /// The optimiser could not be set up.
-    #[error("optimiser: {0}")]
-    Optimiser(String),
-    /// A free-χ layout without the refinement's anchor (a bug).
-    #[error("a refinement objective without its anchor")]
-    MissingAnchor,
-    /// No start of the first stage could be run.
-    #[error("segment {0}: no start could be evaluated")]
-    NoStart(String),
-}
-
-impl FitError {
-    /// Whether the error is the caller's (bad options) rather than the fit's.
-    pub fn is_usage(&self) -> bool {
-        matches!(self, FitError::Option { .. })
-    }
-}
 
 /// Fits one segment. Labels that neither the marker set nor the landmark dictionary knows are
 /// attached to the body after a first fit on the known ones (`FitOptions::attach`), and the

@@ -72,7 +72,7 @@ pub struct FitOptions {
     /// Labels whose placement prior weighs [`RELAXED_PLACEMENT`] of the others': markers a
     /// calibration found far off where the set puts them (a wand, a misplaced marker), so that
     /// they move there without the shape, the pose and the other markers taking a share of
-    /// their move ([`crate::fit::subject::OUTLIER_FACTOR`]).
+    /// their move ([`crate::subject::OUTLIER_FACTOR`]).
     pub relaxed_markers: Vec<String>,
     /// Refinement after the prior fit: the most L-BFGS iterations on the markers (0: off); it stops
     /// earlier when the last [`REFINE_BLOCK`] iterations lowered the cost by less than

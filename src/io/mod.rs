@@ -2,11 +2,10 @@
 
 pub mod atomic;
 pub mod bvh;
-pub mod bvh_write;
 pub mod c3d;
 pub mod c3d_write;
-pub mod glb;
 pub mod params;
+pub mod plot;
 pub mod ply;
 pub mod scans;
 pub mod tensors;

@@ -5,8 +5,8 @@ use std::path::Path;
 
 use crate::capture::{Capture, CaptureOptions};
 use crate::error::{CaptureError, Error};
+use crate::io::plot::{Panel, Series, line_charts};
 use crate::io::ply::read_ply;
-use crate::report::plot::{Panel, Series, line_charts};
 
 /// Writes the picture of scanner frame `frame`.
 ///

@@ -27,11 +27,11 @@ use crate::fit::{Rendered, SegmentFit};
 use crate::io::atomic::{Replace, write_bytes_atomic, write_dir_atomic};
 use crate::io::c3d_write::{C3dMarkers, encode_c3d};
 use crate::io::params::write_npz;
+use crate::io::plot::{Panel, Series, line_charts};
 use crate::io::ply::write_mesh;
 use crate::math::{median, quantile};
 use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
 use crate::report::markers_fitted::FittedMarkers;
-use crate::report::plot::{Panel, Series, line_charts};
 use crate::warnings::Warning;
 
 /// Scan-to-mesh distances of one slot (mm).

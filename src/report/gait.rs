@@ -5,11 +5,11 @@ use std::path::Path;
 
 use crate::body::BodyModel;
 use crate::error::Error;
+use crate::io::plot::{Panel, Series, line_charts};
 use crate::motion::clip::{Motion, sagittal_angles};
 use crate::motion::dataset::real_cycles;
 use crate::motion::gait::{GaitParams, GaitTemplate, generate};
 use crate::motion::segment::Lead;
-use crate::report::plot::{Panel, Series, line_charts};
 
 fn curves(m: &Motion, model: &BodyModel) -> [Vec<(f64, f64)>; 3] {
     let sk = m.skeletons(model);

@@ -7,7 +7,6 @@ pub mod inspect;
 pub mod inspect_bvh;
 mod inspect_text;
 pub mod markers_fitted;
-pub mod plot;
 pub mod preview;
 
 pub use inspect::{Inspection, inspect};

@@ -9,7 +9,7 @@ use std::path::Path;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 use crate::error::WriteError;
-use crate::report::plot::{Panel, Series, line_charts};
+use crate::io::plot::{Panel, Series, line_charts};
 
 /// One frame to draw.
 #[derive(Debug, Clone)]

@@ -7,8 +7,9 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::capture::calib::{RigidToml, toml_msg};
+use crate::capture::calib::RigidToml;
 use crate::error::ConfigError;
+use crate::error::toml_msg;
 use crate::math::{Mat3, Point3, Vec3};
 
 /// The cameras.

@@ -17,7 +17,9 @@
 //!                             coloured by their distance to the mesh
 //! ```
 
+pub(crate) mod bvh_write;
 mod files;
+pub(crate) mod glb;
 pub mod stitch;
 
 use std::path::{Path, PathBuf};
@@ -344,7 +346,7 @@ pub fn write_trial(
             .iter()
             .map(|f| (f.time_s - t0) as f32)
             .collect();
-        let glb = crate::io::glb::encode_glb(&crate::io::glb::SkinnedAnimation {
+        let glb = glb::encode_glb(&glb::SkinnedAnimation {
             vertices: &rest_v,
             faces: &model.faces,
             joints: &rest_j,
@@ -362,7 +364,7 @@ pub fn write_trial(
         .map_err(|e| Error::encode("trial.glb", e))?;
         write_bytes_atomic(&tmp.join("trial.glb"), &glb)?;
         let names = crate::motion::retarget::MOTIONBUILDER_NAMES;
-        let bvh = crate::io::bvh_write::encode_bvh(&crate::io::bvh_write::BvhMotion {
+        let bvh = bvh_write::encode_bvh(&bvh_write::BvhMotion {
             names: &names,
             parents: &PARENTS,
             joints: &rest_j,
