@@ -124,8 +124,64 @@ fn bounds3(p: &[[f32; 3]]) -> (Vec<f32>, Vec<f32>) {
 /// # Errors
 /// A message when the inputs disagree (counts, times not increasing, non-finite values).
 pub fn encode_glb(a: &SkinnedAnimation) -> Result<Vec<u8>, String> {
-    use json::accessor::{ComponentType as C, Type as T};
-    use json::buffer::Target;
+    check(a)?;
+    let mut root = json::Root {
+        asset: json::Asset {
+            generator: Some(format!("complete4d {}", env!("CARGO_PKG_VERSION"))),
+            version: "2.0".into(),
+            copyright: None,
+            extensions: None,
+            extras: serde_json::value::to_raw_value(&a.extras).ok(),
+            min_version: None,
+        },
+        ..Default::default()
+    };
+    let mut bin: Vec<u8> = Vec::new();
+    let mesh = push_mesh(&mut root, &mut bin, a);
+    let (body_node, capture_node, roots) = push_skeleton(&mut root, &mut bin, a, mesh);
+    push_animation(&mut root, &mut bin, a, &roots);
+    root.push(json::Scene {
+        extensions: None,
+        extras: Default::default(),
+        name: Some("trial".into()),
+        nodes: vec![body_node, capture_node],
+    });
+    root.scene = Some(json::Index::new(0));
+    while !bin.len().is_multiple_of(4) {
+        bin.push(0);
+    }
+    root.push(json::Buffer {
+        byte_length: USize64::from(bin.len()),
+        name: None,
+        uri: None,
+        extensions: None,
+        extras: Default::default(),
+    });
+    pack(root, bin)
+}
+
+/// The glTF JSON and its binary buffer as one GLB.
+fn pack(root: json::Root, bin: Vec<u8>) -> Result<Vec<u8>, String> {
+    let text = json::serialize::to_vec(&root).map_err(|e| e.to_string())?;
+    let glb = gltf::binary::Glb {
+        header: gltf::binary::Header {
+            magic: *b"glTF",
+            version: 2,
+            length: 0,
+        },
+        json: std::borrow::Cow::Owned(text),
+        bin: Some(std::borrow::Cow::Owned(bin)),
+    };
+    glb.to_vec().map_err(|e| e.to_string())
+}
+
+/// Joint `j`'s node.
+fn joint_node(j: usize) -> json::Index<json::Node> {
+    json::Index::new((2 + j) as u32)
+}
+
+/// The inputs agree: counts, increasing times, finite poses.
+fn check(a: &SkinnedAnimation) -> Result<(), String> {
     let nj = a.joints.len();
     if a.parents.len() != nj || a.names.len() != nj {
         return Err("joints, parents and names differ in length".into());
@@ -146,21 +202,20 @@ pub fn encode_glb(a: &SkinnedAnimation) -> Result<Vec<u8>, String> {
     if !finite {
         return Err("a pose holds a non-finite value".into());
     }
-    let mut root = json::Root {
-        asset: json::Asset {
-            generator: Some(format!("complete4d {}", env!("CARGO_PKG_VERSION"))),
-            version: "2.0".into(),
-            copyright: None,
-            extensions: None,
-            extras: serde_json::value::to_raw_value(&a.extras).ok(),
-            min_version: None,
-        },
-        ..Default::default()
-    };
-    let mut bin = Vec::new();
+    Ok(())
+}
+
+/// The skinned mesh: positions, joints, weights and indices.
+fn push_mesh(
+    root: &mut json::Root,
+    bin: &mut Vec<u8>,
+    a: &SkinnedAnimation,
+) -> json::Index<json::Mesh> {
+    use json::accessor::{ComponentType as C, Type as T};
+    use json::buffer::Target;
     let positions = accessor(
-        &mut root,
-        &mut bin,
+        root,
+        bin,
         &f32_bytes(a.vertices.iter().flatten().copied()),
         a.vertices.len(),
         C::F32,
@@ -174,8 +229,8 @@ pub fn encode_glb(a: &SkinnedAnimation) -> Result<Vec<u8>, String> {
         .flat_map(|(j, _)| j.iter().flat_map(|x| x.to_le_bytes()))
         .collect();
     let joints0 = accessor(
-        &mut root,
-        &mut bin,
+        root,
+        bin,
         &joints_bytes,
         a.vertices.len(),
         C::U16,
@@ -184,8 +239,8 @@ pub fn encode_glb(a: &SkinnedAnimation) -> Result<Vec<u8>, String> {
         None,
     );
     let weights0 = accessor(
-        &mut root,
-        &mut bin,
+        root,
+        bin,
         &f32_bytes(a.skin.iter().flat_map(|(_, w)| *w)),
         a.vertices.len(),
         C::F32,
@@ -200,8 +255,8 @@ pub fn encode_glb(a: &SkinnedAnimation) -> Result<Vec<u8>, String> {
         .flat_map(|i| i.to_le_bytes())
         .collect();
     let indices = accessor(
-        &mut root,
-        &mut bin,
+        root,
+        bin,
         &index_bytes,
         a.faces.len() * 3,
         C::U32,
@@ -209,18 +264,11 @@ pub fn encode_glb(a: &SkinnedAnimation) -> Result<Vec<u8>, String> {
         Some(Target::ElementArrayBuffer),
         None,
     );
-    // Column-major translation by −J_j.
-    let ibm = f32_bytes(a.joints.iter().flat_map(|j| {
-        [
-            1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -j[0], -j[1], -j[2], 1.0,
-        ]
-    }));
-    let ibm = accessor(&mut root, &mut bin, &ibm, nj, C::F32, T::Mat4, None, None);
     let mut attributes = std::collections::BTreeMap::new();
     attributes.insert(Valid(json::mesh::Semantic::Positions), positions);
     attributes.insert(Valid(json::mesh::Semantic::Joints(0)), joints0);
     attributes.insert(Valid(json::mesh::Semantic::Weights(0)), weights0);
-    let mesh = root.push(json::Mesh {
+    root.push(json::Mesh {
         extensions: None,
         extras: Default::default(),
         name: Some("body".into()),
@@ -234,10 +282,27 @@ pub fn encode_glb(a: &SkinnedAnimation) -> Result<Vec<u8>, String> {
             targets: None,
         }],
         weights: None,
-    });
-    // Nodes: 0 the skinned mesh, 1 the capture frame, 2 + j the joints.
+    })
+}
+
+/// The nodes (0 the skinned mesh, 1 the capture frame, 2 + j the joints, posed as the first
+/// keyframe) and the skin; returns the body and capture nodes and the root joints.
+fn push_skeleton(
+    root: &mut json::Root,
+    bin: &mut Vec<u8>,
+    a: &SkinnedAnimation,
+    mesh: json::Index<json::Mesh>,
+) -> (json::Index<json::Node>, json::Index<json::Node>, Vec<usize>) {
+    use json::accessor::{ComponentType as C, Type as T};
+    let nj = a.joints.len();
+    // Column-major translation by −J_j.
+    let ibm = f32_bytes(a.joints.iter().flat_map(|j| {
+        [
+            1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -j[0], -j[1], -j[2], 1.0,
+        ]
+    }));
+    let ibm = accessor(root, bin, &ibm, nj, C::F32, T::Mat4, None, None);
     let first = a.poses[0].clone();
-    let joint_node = |j: usize| json::Index::<json::Node>::new((2 + j) as u32);
     let body_node = root.push(json::Node {
         mesh: Some(mesh),
         skin: Some(json::Index::new(0)),
@@ -273,10 +338,17 @@ pub fn encode_glb(a: &SkinnedAnimation) -> Result<Vec<u8>, String> {
         name: Some("body".into()),
         skeleton: roots.first().map(|&j| joint_node(j)),
     });
+    (body_node, capture_node, roots)
+}
+
+/// The animation: a rotation channel per joint, a translation channel per root joint.
+fn push_animation(root: &mut json::Root, bin: &mut Vec<u8>, a: &SkinnedAnimation, roots: &[usize]) {
+    use json::accessor::{ComponentType as C, Type as T};
+    let nj = a.joints.len();
     let t_max = *a.times_s.last().unwrap_or(&0.0);
     let input = accessor(
-        &mut root,
-        &mut bin,
+        root,
+        bin,
         &f32_bytes(a.times_s.iter().copied()),
         a.times_s.len(),
         C::F32,
@@ -315,19 +387,19 @@ pub fn encode_glb(a: &SkinnedAnimation) -> Result<Vec<u8>, String> {
     for j in 0..nj {
         let q = f32_bytes(a.poses.iter().flat_map(|p| quat(&p.rotations[j])));
         channel(
-            &mut root,
-            &mut bin,
+            root,
+            bin,
             j,
             q,
             T::Vec4,
             json::animation::Property::Rotation,
         );
     }
-    for &j in &roots {
+    for &j in roots {
         let t = f32_bytes(a.poses.iter().flat_map(|p| translation_of(a, j, p)));
         channel(
-            &mut root,
-            &mut bin,
+            root,
+            bin,
             j,
             t,
             T::Vec3,
@@ -341,34 +413,6 @@ pub fn encode_glb(a: &SkinnedAnimation) -> Result<Vec<u8>, String> {
         name: Some("trial".into()),
         samplers,
     });
-    root.push(json::Scene {
-        extensions: None,
-        extras: Default::default(),
-        name: Some("trial".into()),
-        nodes: vec![body_node, capture_node],
-    });
-    root.scene = Some(json::Index::new(0));
-    while !bin.len().is_multiple_of(4) {
-        bin.push(0);
-    }
-    root.push(json::Buffer {
-        byte_length: USize64::from(bin.len()),
-        name: None,
-        uri: None,
-        extensions: None,
-        extras: Default::default(),
-    });
-    let text = json::serialize::to_vec(&root).map_err(|e| e.to_string())?;
-    let glb = gltf::binary::Glb {
-        header: gltf::binary::Header {
-            magic: *b"glTF",
-            version: 2,
-            length: 0,
-        },
-        json: std::borrow::Cow::Owned(text),
-        bin: Some(std::borrow::Cow::Owned(bin)),
-    };
-    glb.to_vec().map_err(|e| e.to_string())
 }
 
 /// A joint node's translation: the rest offset to its parent, or for a root its rest position

@@ -21,6 +21,7 @@
 
 mod data;
 mod events;
+mod header;
 mod params;
 mod patch;
 mod points;
@@ -33,6 +34,7 @@ use crate::error::C3dError;
 use crate::warnings::Warnings;
 pub use data::{MarkerData, PointKind, StorageLayout};
 pub use events::C3dEvent;
+use header::{Layout, read_header};
 use params::parse_params;
 pub use patch::{SampleEdit, patch_samples};
 
@@ -143,261 +145,38 @@ pub fn parse_c3d(bytes: &[u8], path: &Path) -> Result<MarkerData, C3dError> {
     let r = Reader { bytes, path };
     let mut warnings = Warnings::new();
     let src = path.display().to_string();
-    if bytes.is_empty() {
-        return Err(r.err(
-            "",
-            "file is empty (0 bytes); a C3D file starts with a 512-byte header",
-        ));
-    }
-    if bytes.len() < 512 {
-        return Err(r.err(
-            "header",
-            format!(
-                "file is {} bytes, shorter than the 512-byte header",
-                bytes.len()
-            ),
-        ));
-    }
-    if bytes[1] != 0x50 {
-        return Err(r.err(
-            "header",
-            format!(
-                "not a C3D file: header byte 2 is 0x{:02x}, expected 0x50",
-                bytes[1]
-            ),
-        ));
-    }
-    let param_block = bytes[0] as usize;
-    if param_block < 2 {
-        return Err(r.err(
-            "header",
-            format!("parameter section starts at block {param_block}; it must be 2 or later"),
-        ));
-    }
-    let pstart = (param_block - 1) * 512;
-    let phead: [u8; 4] = r.get(pstart, "parameter section")?;
-    let processor = match phead[3] {
-        84 => Processor::Intel,
-        85 => Processor::Dec,
-        86 => Processor::Mips,
-        other => {
-            return Err(r.err(
-                "parameter section",
-                format!("unknown processor type {other} (expected 84, 85 or 86)"),
-            ));
-        }
+    let h = read_header(&r)?;
+    let p = h.processor;
+    let params = parse_params(
+        &r,
+        p,
+        h.param_start + 4,
+        h.param_end(bytes.len()),
+        &mut warnings,
+    )?;
+    let lay = Layout {
+        r: &r,
+        h: &h,
+        params: &params,
+        src: &src,
     };
-    let p = processor;
-    let w = |word: usize| -> Result<u16, C3dError> {
-        Ok(p.u16(r.get((word - 1) * 2, &format!("header word {word}"))?))
-    };
-    let h_points = w(2)? as usize;
-    let h_analog_total = w(3)? as usize;
-    let h_first = w(4)? as u32;
-    let h_last = w(5)? as u32;
-    let h_scale = p.f32(r.get(12, "header scale")?) as f64;
-    let h_data_start = w(9)? as usize;
-    let h_rate = p.f32(r.get(20, "header rate")?) as f64;
-
-    // Parameter section.
-    let num_blocks = phead[2] as usize;
-    // The parameters end where the data starts (the block count in the parameter header is
-    // wrong in some files); without a valid data start, trust the block count.
-    let pend = if h_data_start > param_block {
-        (h_data_start - 1) * 512
-    } else {
-        pstart + num_blocks.max(1) * 512
-    };
-    let pend = pend.min(bytes.len());
-    let params = parse_params(&r, p, pstart + 4, pend, &mut warnings)?;
-    let get = |g: &str, n: &str| params.get(&(g.to_string(), n.to_string()));
-
-    // Storage and scale.
-    let param_scale = get("POINT", "SCALE").and_then(|x| x.first_float(p));
-    let is_float = h_scale < 0.0;
-    if let Some(ps) = param_scale
-        && (ps < 0.0) != is_float
-        && ps != 0.0
-    {
-        warnings.push(
-                &src,
-                format!("header scale {h_scale} and POINT:SCALE {ps} disagree in sign; the header's {} storage is used", if is_float { "float" } else { "integer" }),
-            );
-    }
-    let scale = match param_scale {
-        Some(ps) if (ps.abs() - h_scale.abs()).abs() > 1e-6 * h_scale.abs().max(1e-12) => {
-            if !is_float {
-                return Err(r.err(
-                    "POINT:SCALE",
-                    format!("header scale factor {:.6} disagrees with POINT:SCALE {:.6}; integer coordinates cannot be scaled reliably", h_scale.abs(), ps.abs()),
-                ));
-            }
-            warnings.push(
-                &src,
-                format!(
-                    "header scale {} disagrees with POINT:SCALE {}; only residuals use it",
-                    h_scale.abs(),
-                    ps.abs()
-                ),
-            );
-            ps.abs()
-        }
-        Some(ps) => ps.abs(),
-        None => h_scale.abs(),
-    };
+    let (is_float, scale) = lay.storage(&mut warnings)?;
     let word_size = if is_float { 4 } else { 2 };
-
-    // Rate.
-    let param_rate = get("POINT", "RATE").and_then(|x| x.first_float(p));
-    let rate_hz = match param_rate {
-        Some(pr) if pr.is_finite() && pr > 0.0 => {
-            if (pr - h_rate).abs() > 1e-3 * pr {
-                warnings.push(&src, format!("header rate {h_rate} Hz disagrees with POINT:RATE {pr} Hz; POINT:RATE is used"));
-            }
-            pr
-        }
-        _ if h_rate.is_finite() && h_rate > 0.0 => h_rate,
-        _ => {
-            return Err(r.err(
-                "POINT:RATE",
-                "no valid frame rate in the header or the parameters",
-            ));
-        }
-    };
-
-    // Data block.
-    let data_start_block = if h_data_start > param_block {
-        h_data_start
-    } else {
-        match get("POINT", "DATA_START").and_then(|x| x.ints(p).first().copied()) {
-            Some(v) if v as usize > param_block => {
-                warnings.push(&src, format!("header data start block {h_data_start} is invalid; POINT:DATA_START {v} is used"));
-                v as u16 as usize
-            }
-            _ => {
-                return Err(r.err(
-                    "header word 9",
-                    format!("data start block {h_data_start} is invalid"),
-                ));
-            }
-        }
-    };
-    if let Some(v) = get("POINT", "DATA_START").and_then(|x| x.ints(p).first().copied())
-        && v as u16 as usize != data_start_block
-    {
-        warnings.push(&src, format!("POINT:DATA_START {v} disagrees with the header's data start block {data_start_block}; the header is used"));
-    }
-    let dstart = (data_start_block - 1) * 512;
-    if dstart > bytes.len() {
-        return Err(r.err(
-            "header word 9",
-            format!("data starts at block {data_start_block}, past the end of the file"),
-        ));
-    }
+    let rate_hz = lay.rate(&mut warnings)?;
+    let dstart = lay.data_start(&mut warnings)?;
     let data_len = bytes.len() - dstart;
-
-    // Frame count.
-    let header_frames = if h_last >= h_first {
-        (h_last - h_first + 1) as usize
-    } else {
-        0
-    };
-    let mut first_frame = h_first;
-    let mut num_frames = header_frames;
-    let field = |n: &str| {
-        get("TRIAL", n)
-            .map(|x| x.ints(p))
-            .filter(|v| v.len() == 2)
-            .map(|v| (v[0] as u16 as usize) + ((v[1] as u16 as usize) << 16))
-    };
-    if let (Some(s), Some(e)) = (field("ACTUAL_START_FIELD"), field("ACTUAL_END_FIELD")) {
-        if e >= s && e - s + 1 != header_frames {
-            num_frames = e - s + 1;
-            first_frame = s as u32;
-        }
-    } else if let Some(lf) = get("POINT", "LONG_FRAMES").and_then(|x| x.first_float(p))
-        && lf > header_frames as f64
-        && lf.is_finite()
-    {
-        num_frames = lf as usize;
-    } else if h_last == u16::MAX as u32
-        && let Some(pf) = get("POINT", "FRAMES").and_then(|x| x.first_float(p))
-        && pf > header_frames as f64
-        && pf.is_finite()
-    {
-        // The header's 16-bit last frame saturated; POINT:FRAMES (a float here) has the count.
-        num_frames = pf as usize;
-    }
-
-    // Point count: header vs POINT:USED.
-    let used = get("POINT", "USED").and_then(|x| x.ints(p).first().map(|v| *v as u16 as usize));
-    let mut labels_raw = Vec::new();
-    for key in std::iter::once("LABELS".to_string()).chain((2..100).map(|i| format!("LABELS{i}"))) {
-        match get("POINT", &key) {
-            Some(x) => labels_raw.extend(x.strings()),
-            None if key != "LABELS" => break,
-            None => {}
-        }
-    }
-    let analog_total = h_analog_total;
-    let bpf = |n: usize| (n * 4 + analog_total) * word_size;
-    let fits = |n: usize| {
-        if bpf(n) == 0 {
-            usize::MAX
-        } else {
-            data_len / bpf(n)
-        }
-    };
-    let num_points = match used {
-        Some(u) if u == h_points => u,
-        Some(u) => {
-            let cands = [u, h_points];
-            let consistent: Vec<usize> = cands
-                .iter()
-                .copied()
-                .filter(|&n| n > 0 && fits(n) >= num_frames)
-                .collect();
-            let chosen = if consistent.len() == 1 {
-                consistent[0]
-            } else if let Some(&c) = consistent.iter().find(|&&n| n == labels_raw.len()) {
-                c
-            } else if u > 0 {
-                u
-            } else {
-                h_points
-            };
-            warnings.push(
-                &src,
-                format!("header declares {h_points} points but POINT:USED says {u}; {chosen} is used (consistent with the data block size and {} labels)", labels_raw.len()),
-            );
-            chosen
-        }
-        None => {
-            if h_points > 0 {
-                warnings.push(
-                    &src,
-                    format!("no POINT:USED parameter; the header's {h_points} points are read"),
-                );
-            }
-            h_points
-        }
-    };
-    if num_points == 0 {
-        if header_frames > 0 {
-            return Err(r.err(
-                "POINT:USED",
-                "the file holds no 3D points (POINT:USED and the header both say 0)",
-            ));
-        }
-        return Err(r.err("POINT:USED", "the file holds no 3D points and no frames"));
-    }
+    let (first_frame, mut num_frames) = lay.frames();
+    let labels_raw = lay.labels_raw();
+    let bpf = |n: usize| (n * 4 + h.analog_total) * word_size;
+    let frames_of = |n: usize| data_len.checked_div(bpf(n)).unwrap_or(usize::MAX);
+    let num_points = lay.points(labels_raw.len(), num_frames, frames_of, &mut warnings)?;
     if num_frames == 0 {
         return Err(r.err(
             "header words 4-5",
-            format!("no frames (first frame {h_first}, last frame {h_last})"),
+            format!("no frames (first frame {}, last frame {})", h.first, h.last),
         ));
     }
-    let available = fits(num_points);
+    let available = frames_of(num_points);
     if available < num_frames {
         if available == 0 {
             return Err(r.err(
@@ -427,7 +206,7 @@ pub fn parse_c3d(bytes: &[u8], path: &Path) -> Result<MarkerData, C3dError> {
         to_m,
     };
     let (positions_m, valid) = points::samples(&r, p, &layout, &src, &mut warnings)?;
-    if used == Some(0) && num_points > 0 {
+    if lay.used() == Some(0) && num_points > 0 {
         warnings.push(&src, format!("no POINT description in the parameters; {num_points} points were read from the header as unlabelled"));
     }
     let (manufacturer, software, subjects) = points::metadata(&params, p);
@@ -444,7 +223,7 @@ pub fn parse_c3d(bytes: &[u8], path: &Path) -> Result<MarkerData, C3dError> {
         positions_m,
         valid,
         units,
-        processor,
+        processor: p,
         storage: if is_float { "float" } else { "integer" },
         manufacturer,
         software,
