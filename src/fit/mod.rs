@@ -41,31 +41,20 @@ pub mod stages;
 pub mod stall;
 pub mod start_library;
 pub mod starts;
+mod steps;
 pub mod weights;
 
-use std::sync::Arc;
+use steps::fit_matched;
+
 use std::time::Instant;
 
-use burn::tensor::{Tensor, TensorData};
-
-use crate::body::marker_points::MarkerPoints;
-use crate::body::model::{BodyModel, NUM_BETAS};
-use crate::body::skin_grad::ShapeBasis;
-use crate::capture::align::{initial_alignments, up_rotation};
-use crate::capture::resample::SlotData;
+use crate::body::model::BodyModel;
 use crate::capture::resample::resample_segment;
 use crate::capture::{Capture, Segment};
 use crate::decoder::model::Cvae;
 use crate::error::{CaptureError, Error};
-use crate::fit::builder::ObjectiveBuilder;
-use crate::fit::data::{MarkerObs, MatchedMarkers, match_markers};
-use crate::fit::driver::{StageLog, Stop, run_stage};
-use crate::fit::objective::values;
-use crate::fit::real_starts::REAL_STARTS_SLOTS;
-use crate::fit::stages::StageKind;
-use crate::fit::starts::{SPARSE_SLOTS, rank_starts, run_starts, start_codes, starts_to_run};
-use crate::fit::weights::{Weights, balanced};
-use crate::motion::chi::NUM_SLOTS;
+use crate::fit::data::match_markers;
+use crate::fit::driver::{StageLog, Stop};
 use crate::warnings::Warnings;
 
 pub use crate::error::FitError;
@@ -193,225 +182,6 @@ pub const SUBJECT_BETA_FACTOR: f64 = 10_000.0;
 
 /// Rounds of attaching unknown labels (each followed by a fit).
 const ATTACH_ROUNDS: usize = 2;
-
-/// Fits one segment's data with these markers; `seconds_before` (time spent on the segment so
-/// far) counts into the preparation time.
-#[allow(clippy::too_many_arguments)]
-fn fit_matched(
-    cap: &Capture,
-    seg: &Segment,
-    opts: &FitOptions,
-    decoder: &Cvae,
-    model: &BodyModel,
-    data: SlotData,
-    matched: Option<MatchedMarkers>,
-    seconds_before: f64,
-    warnings: &mut Warnings,
-) -> Result<SegmentFit, Error> {
-    let t_prep = Instant::now();
-    // A subject's known shape: the start and the mean of a prior SUBJECT_BETA_FACTOR times stronger.
-    let subject_beta = matched.as_ref().and_then(|m| m.set.beta);
-    let subject_opts;
-    let opts = match subject_beta {
-        Some(_) => {
-            subject_opts = FitOptions {
-                prior_beta: opts.prior_beta * SUBJECT_BETA_FACTOR,
-                ..opts.clone()
-            };
-            &subject_opts
-        }
-        None => opts,
-    };
-    let device = decoder.basis().device();
-    let have_dense = data.point_count() > 0;
-    let have_markers = matched.is_some();
-    let up = up_rotation(cap.calib.up);
-    let aligns = initial_alignments(&data, cap.calib.up);
-    let stages = stages::plan(model, &data, opts, have_dense, have_markers);
-    let builder = ObjectiveBuilder {
-        device: device.clone(),
-        decoder: decoder.clone(),
-        markers: matched.as_ref().map(|m| MarkerPoints::new(&m.set, model)),
-        joints: ShapeBasis::joints(model),
-        marker_obs: matched.as_ref().map(|m| MarkerObs::new(&data, m)),
-        times_s: data.times_s.clone(),
-        scan_blend: data.scan_blend(),
-        up,
-        robust_m: opts.robust_m,
-        placement_ratio: opts.placement.filter(|r| *r > 0.0),
-        placement_scale_m: opts.placement_scale_m,
-        placement_weights: matched
-            .as_ref()
-            .map(|m| placement::marker_weights(&m.set, &opts.relaxed_markers))
-            .unwrap_or_default(),
-        beta_mean: subject_beta.map_or([0.0; NUM_BETAS], |b| b.map(f64::from)),
-    };
-    let seconds_prepare = seconds_before + t_prep.elapsed().as_secs_f64();
-    let t_opt = Instant::now();
-    let no_start = || FitError::NoStart(seg.name.clone());
-    let first = stages.first().ok_or_else(no_start)?;
-    let plain = builder.layout(false);
-    let filled_slots = (0..NUM_SLOTS)
-        .filter(|&k| data.scans[k].is_some() || data.markers[k].is_some())
-        .count();
-    let from_markers = first.kind == StageKind::Markers;
-    let sparse_markers = from_markers && filled_slots < SPARSE_SLOTS;
-    let codes = start_codes(
-        decoder,
-        opts,
-        !from_markers,
-        from_markers && filled_slots < REAL_STARTS_SLOTS,
-    )?;
-    let p_zero = plain.start(&vec![0.0; plain.motion_len()]);
-    let mut probe = builder.objective(first, &aligns[0], Weights::ZERO, plain);
-    let weights = balanced(
-        &mut probe,
-        &p_zero,
-        first.kind.dense(),
-        first.kind == StageKind::Markers,
-        opts.prior_z,
-        opts.prior_beta,
-    )?;
-    let t_rank = Instant::now();
-    let starts = rank_starts(&builder, first, &aligns, &codes, weights, plain)?;
-    tracing::debug!(
-        "{}: {} starts ranked in {:.2} s ({:.2} s since the fit began)",
-        seg.name,
-        starts.len(),
-        t_rank.elapsed().as_secs_f64(),
-        t_opt.elapsed().as_secs_f64()
-    );
-    let mut logs: Vec<StageLog> = Vec::new();
-    let best = run_starts(
-        &builder,
-        first,
-        &aligns,
-        starts,
-        starts_to_run(aligns.len(), sparse_markers),
-        weights,
-        plain,
-        &mut logs,
-    )?;
-    let (_, ai, mut p) = best.ok_or_else(no_start)?;
-    let a = aligns[ai];
-    let placing = builder.placement_ratio.is_some()
-        && builder.markers.as_ref().is_some_and(|m| !m.is_empty());
-    let layout = builder.layout(placing);
-    if placing {
-        let (q, log) =
-            placement::estimate_placement(&builder, first, &a, &p, opts.prior_z, opts.prior_beta)?;
-        p = q;
-        logs.push(log);
-    }
-    if opts.refine_iters > 0 && filled_slots < opts.refine_min_slots {
-        tracing::info!(
-            "{}: refinement skipped: {filled_slots} slots carry data (fewer than {})",
-            seg.name,
-            opts.refine_min_slots
-        );
-    }
-    // With scans at the coarse stage's resolution.
-    let refine_stage = stages
-        .iter()
-        .find(|s| s.kind == StageKind::Coarse)
-        .or(stages.last())
-        .unwrap_or(first);
-    let refine_cap = if refine_stage.kind.dense() {
-        opts.refine_iters_scans
-    } else {
-        opts.refine_iters
-    };
-    let refining = opts.refine_iters > 0 && refine_cap > 0 && filled_slots >= opts.refine_min_slots;
-    // With markers and a refinement, the prior fit ends after the markers stage: the refinement
-    // (markers first, then the scans) supersedes the dense stages of the latent code, which move
-    // the fit little at 1.5 s per segment. Without markers it supersedes the fine stage (16 real
-    // held-out cycles, dense only, 400 refinement iterations: 19.8 / 17.4 mm mean / median with
-    // it and without; 8 generated test captures 16.5 / 9.5 and 16.7 / 9.5; 0.9 s per fit).
-    for stage in stages.iter().skip(1) {
-        if refining && (first.kind == StageKind::Markers || stage.kind == StageKind::Fine) {
-            break;
-        }
-        let mut probe = builder.objective(stage, &a, Weights::ZERO, layout);
-        let w = balanced(
-            &mut probe,
-            &p,
-            stage.kind.dense(),
-            have_markers,
-            opts.prior_z,
-            opts.prior_beta,
-        )?;
-        let obj = Arc::new(builder.objective(stage, &a, w, layout));
-        let (q, log) = run_stage(obj, p, stage.plan, stage.kind.name())?;
-        p = q;
-        logs.push(log);
-    }
-    let v = layout.view(&p);
-    let z: Vec<f32> = v.motion().iter().map(|x| *x as f32).collect();
-    let mut beta = v.beta_f32();
-    let zt = Tensor::<2>::from_data(TensorData::new(z.clone(), [1, z.len()]), &device);
-    let bt = Tensor::<2>::from_data(TensorData::new(beta.to_vec(), [1, beta.len()]), &device);
-    let mut chi = values(decoder.decode(zt, bt))?;
-    let (mut dyaw, mut dt) = (v.dyaw(), v.dt());
-    let mut marker_offsets = v.placement_f32();
-    if refining {
-        let stage = refine_stage;
-        let ropts = FitOptions {
-            refine_basis: refine::basis_for(opts.refine_basis, filled_slots),
-            ..opts.clone()
-        };
-        // With scans and markers, the markers first (an iteration costs a tenth), then the
-        // scans from there, anchored at the markers' motion.
-        if stage.kind.dense() && first.kind == StageKind::Markers {
-            let (q, refined, free_layout, mut log) =
-                refine::refine(&builder, first, &a, layout, &p, &chi, &ropts)?;
-            p = layout.assemble(layout.view(&p).motion(), &free_layout.view(&q));
-            chi = refined;
-            log.name = "refine (markers)".into();
-            logs.push(log);
-        }
-        let (q, refined, free_layout, log) =
-            refine::refine(&builder, stage, &a, layout, &p, &chi, &ropts)?;
-        let r = free_layout.view(&q);
-        chi = refined;
-        beta = r.beta_f32();
-        (dyaw, dt) = (r.dyaw(), r.dt());
-        marker_offsets = r.placement_f32();
-        logs.push(log);
-    }
-    report_stops(&logs, &seg.name, warnings);
-    let seconds_optimise = t_opt.elapsed().as_secs_f64();
-    let yaw = a.yaw + dyaw as f32;
-    let translation = std::array::from_fn(|k| a.translation[k] + dt[k] as f32);
-    let upr: [[f32; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| up[(i, j)]));
-    Ok(SegmentFit {
-        segment: seg.clone(),
-        z,
-        beta,
-        yaw,
-        translation,
-        up: upr,
-        initial: a,
-        chi,
-        times_s: data.times_s.clone(),
-        stages: logs,
-        seconds_prepare,
-        seconds_optimise,
-        markers_used: matched.as_ref().map(|m| m.set.labels()).unwrap_or_default(),
-        slots_with_scans: data.scans.iter().filter(|s| s.is_some()).count(),
-        slots_with_markers: data.markers.iter().filter(|m| m.is_some()).count(),
-        absent_markers: matched
-            .as_ref()
-            .map(|m| m.absent.clone())
-            .unwrap_or_default(),
-        marker_sources: matched
-            .as_ref()
-            .map(|m| m.sources.iter().map(ToString::to_string).collect())
-            .unwrap_or_default(),
-        marker_set: matched.map(|m| m.set),
-        marker_offsets,
-        data,
-    })
-}
 
 /// Optimiser errors and non-finite evaluations of the runs, as warnings.
 fn report_stops(logs: &[StageLog], segment: &str, warnings: &mut Warnings) {

@@ -110,15 +110,66 @@ pub fn map_joints(
 ) -> Result<JointMap, BvhError> {
     let raw: Vec<String> = bvh.joints.iter().map(|j| j.name.clone()).collect();
     let (names, stripped) = strip_names(&raw);
-    let parsed: Vec<Parsed> = names.iter().map(|n| parse(n)).collect();
-    let n = bvh.joints.len();
-    let depth: Vec<usize> = (0..n)
-        .map(|i| std::iter::successors(bvh.joints[i].parent, |&p| bvh.joints[p].parent).count())
-        .collect();
-    let ancestors = |i: usize| -> Vec<usize> {
-        std::iter::successors(Some(i), |&p| bvh.joints[p].parent).collect()
-    };
-    let is_below = |child: usize, anc: usize| ancestors(child).contains(&anc);
+    let tree = Tree::new(bvh, &names);
+    let mut found = overridden(bvh, path, overrides)?;
+    find_limbs(&tree, &mut found);
+    find_pelvis(&tree, &mut found);
+    check_found(&found, &raw, path)?;
+    let sources = sources_of(&tree, &found, overrides);
+    check_chains(&tree, &found, &raw, path)?;
+    Ok(JointMap {
+        sources,
+        convention: convention_of(&raw, stripped.as_deref()),
+        stripped,
+    })
+}
+
+/// A skeleton as the mapping reads it: each joint's name cut into side and part, and its depth.
+struct Tree<'a> {
+    bvh: &'a Bvh,
+    parsed: Vec<Parsed>,
+    depth: Vec<usize>,
+}
+
+impl<'a> Tree<'a> {
+    fn new(bvh: &'a Bvh, names: &[String]) -> Self {
+        let depth = (0..bvh.joints.len())
+            .map(|i| std::iter::successors(bvh.joints[i].parent, |&p| bvh.joints[p].parent).count())
+            .collect();
+        Tree {
+            bvh,
+            parsed: names.iter().map(|n| parse(n)).collect(),
+            depth,
+        }
+    }
+
+    /// `i` and its ancestors, nearest first.
+    fn ancestors(&self, i: usize) -> Vec<usize> {
+        std::iter::successors(Some(i), |&p| self.bvh.joints[p].parent).collect()
+    }
+
+    fn is_below(&self, child: usize, anc: usize) -> bool {
+        self.ancestors(child).contains(&anc)
+    }
+
+    /// The first joint (shallowest, then file order) of a side whose part is one of `words`,
+    /// below `under` when given.
+    fn find(&self, side: Side, words: &[&str], under: Option<usize>) -> Option<usize> {
+        words.iter().find_map(|w| {
+            (0..self.parsed.len())
+                .filter(|&i| self.parsed[i].side == Some(side) && self.parsed[i].part == *w)
+                .filter(|&i| under.is_none_or(|u| self.is_below(i, u) && i != u))
+                .min_by_key(|&i| (self.depth[i], i))
+        })
+    }
+}
+
+/// The joints the overrides name.
+fn overridden(
+    bvh: &Bvh,
+    path: &Path,
+    overrides: &JointOverrides,
+) -> Result<[Option<usize>; NUM_JOINTS], BvhError> {
     let mut found: [Option<usize>; NUM_JOINTS] = [None; NUM_JOINTS];
     for (k, v) in overrides {
         let j = JOINT_NAMES.iter().position(|x| x == k).unwrap_or(0);
@@ -131,16 +182,13 @@ pub fn map_joints(
         })?;
         found[j] = Some(idx);
     }
-    // The first joint (shallowest, then file order) of a side whose part is one of `words`,
-    // below `under` when given.
-    let find = |side: Side, words: &[&str], under: Option<usize>| -> Option<usize> {
-        words.iter().find_map(|w| {
-            (0..n)
-                .filter(|&i| parsed[i].side == Some(side) && parsed[i].part == *w)
-                .filter(|&i| under.is_none_or(|u| is_below(i, u) && i != u))
-                .min_by_key(|&i| (depth[i], i))
-        })
-    };
+    Ok(found)
+}
+
+/// Legs, arms, collars and the head by name, each limb joint below the one before.
+fn find_limbs(t: &Tree, found: &mut [Option<usize>; NUM_JOINTS]) {
+    let find = |side: Side, words: &[&str], under: Option<usize>| t.find(side, words, under);
+    let parsed = &t.parsed;
     for (side, off) in [(Side::Left, 0usize), (Side::Right, 1)] {
         let hip = found[1 + off].or_else(|| find(side, LIMB_ALIASES[0].1, None));
         found[1 + off] = hip;
@@ -164,7 +212,7 @@ pub fn map_joints(
                 .copied()
                 .chain((!shoulder_is_arm).then_some("shoulder"))
                 .collect();
-            find(side, &words, None).filter(|&c| arm.is_none_or(|a| is_below(a, c) && a != c))
+            find(side, &words, None).filter(|&c| arm.is_none_or(|a| t.is_below(a, c) && a != c))
         });
         let elbow =
             found[18 + off].or_else(|| arm.and_then(|a| find(side, LIMB_ALIASES[4].1, Some(a))));
@@ -173,16 +221,20 @@ pub fn map_joints(
             found[20 + off].or_else(|| elbow.and_then(|e| find(side, LIMB_ALIASES[5].1, Some(e))));
     }
     found[15] = found[15].or_else(|| {
-        (0..n)
+        (0..parsed.len())
             .filter(|&i| parsed[i].side.is_none() && parsed[i].part == "head")
-            .min_by_key(|&i| (depth[i], i))
+            .min_by_key(|&i| (t.depth[i], i))
     });
-    // The pelvis: where the legs meet.
+}
+
+/// The pelvis where the override does not say: where the legs meet, or a pelvis-named joint above.
+fn find_pelvis(t: &Tree, found: &mut [Option<usize>; NUM_JOINTS]) {
+    let parsed = &t.parsed;
     if found[0].is_none()
         && let (Some(l), Some(r)) = (found[1], found[2])
     {
-        let al = ancestors(l);
-        let meet = ancestors(r).into_iter().skip(1).find(|a| al.contains(a));
+        let al = t.ancestors(l);
+        let meet = t.ancestors(r).into_iter().skip(1).find(|a| al.contains(a));
         // Rigs that hang the legs off the first spine joint (3ds Max Biped) have the pelvis
         // above it.
         let pelvis_word = |i: &usize| {
@@ -193,11 +245,18 @@ pub fn map_joints(
             if pelvis_word(&m) {
                 m
             } else {
-                ancestors(m).into_iter().find(pelvis_word).unwrap_or(m)
+                t.ancestors(m).into_iter().find(pelvis_word).unwrap_or(m)
             }
         });
     }
-    // What cannot be made up must be there.
+}
+
+/// What cannot be made up must be there.
+fn check_found(
+    found: &[Option<usize>; NUM_JOINTS],
+    raw: &[String],
+    path: &Path,
+) -> Result<(), BvhError> {
     const NEEDED: [usize; 14] = [0, 1, 2, 4, 5, 7, 8, 15, 16, 17, 18, 19, 20, 21];
     let missing: Vec<&str> = NEEDED
         .iter()
@@ -220,12 +279,25 @@ pub fn map_joints(
             ),
         ));
     }
+    Ok(())
+}
+
+/// Each body joint's source: the found joints, the trunk split over the spine between the pelvis
+/// and the neck, made-up collars and toes.
+fn sources_of(
+    t: &Tree,
+    found: &[Option<usize>; NUM_JOINTS],
+    overrides: &JointOverrides,
+) -> [JointSource; NUM_JOINTS] {
+    let parsed = &t.parsed;
+    let bvh = t.bvh;
     let j = |k: usize| found[k].unwrap_or(0);
     let pelvis = j(0);
     let head = j(15);
     // The trunk: from below where the pelvis and the head's chain meet, up to the head.
-    let head_chain = ancestors(head);
-    let meet = ancestors(pelvis)
+    let head_chain = t.ancestors(head);
+    let meet = t
+        .ancestors(pelvis)
         .into_iter()
         .find(|a| head_chain.contains(a))
         .unwrap_or(pelvis);
@@ -294,7 +366,17 @@ pub fn map_joints(
             None => JointSource::Tip { of: j(7 + off) },
         };
     }
-    // Limb chains must hang off each other.
+    sources
+}
+
+/// Limb chains must hang off each other.
+fn check_chains(
+    t: &Tree,
+    found: &[Option<usize>; NUM_JOINTS],
+    raw: &[String],
+    path: &Path,
+) -> Result<(), BvhError> {
+    let j = |k: usize| found[k].unwrap_or(0);
     for (child, parent) in [
         (4, 1),
         (7, 4),
@@ -305,7 +387,7 @@ pub fn map_joints(
         (19, 17),
         (21, 19),
     ] {
-        if !is_below(j(child), j(parent)) || j(child) == j(parent) {
+        if !t.is_below(j(child), j(parent)) || j(child) == j(parent) {
             return Err(BvhError::format(
                 path,
                 "HIERARCHY",
@@ -319,11 +401,7 @@ pub fn map_joints(
             ));
         }
     }
-    Ok(JointMap {
-        sources,
-        convention: convention_of(&raw, stripped.as_deref()),
-        stripped,
-    })
+    Ok(())
 }
 
 /// The names tried for a body-model joint (for error messages).

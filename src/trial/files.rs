@@ -1,11 +1,116 @@
-//! The trial's files: skinning weights for glTF, the numeric arrays, the preview's frames.
+//! The trial's files: meshes, params.npz, trial.glb, trial.bvh, markers_filled.c3d, preview.png
+//! and trial.json, with the skinning weights for glTF and the preview's frames.
 
 use std::path::Path;
 
-use super::TrialMotion;
-use crate::body::model::{BodyModel, NUM_JOINTS, Pose, SkinWeights};
+use rayon::prelude::*;
+
+use super::{TrialMotion, TrialReport, bvh_write, glb, to_y_up};
+use crate::body::model::{BodyModel, JOINT_NAMES, NUM_JOINTS, PARENTS, Pose, SkinWeights};
 use crate::capture::Capture;
 use crate::error::Error;
+use crate::fill::filled_c3d::FilledC3d;
+use crate::io::atomic::write_bytes_atomic;
+
+/// What the trial folder holds, before it is written.
+pub(super) struct TrialFiles<'a> {
+    pub(super) cap: &'a Capture,
+    pub(super) model: &'a BodyModel,
+    pub(super) motion: &'a TrialMotion,
+    pub(super) rest_v: &'a [[f32; 3]],
+    pub(super) rest_j: &'a [[f32; 3]],
+    /// The pose of each of `motion`'s frames.
+    pub(super) poses: &'a [Pose],
+    /// The poses at the BVH's constant rate, every `bvh_frame_s`.
+    pub(super) bvh_poses: &'a [Pose],
+    pub(super) bvh_frame_s: f64,
+    pub(super) filled: Option<&'a FilledC3d>,
+    pub(super) report: &'a TrialReport,
+}
+
+impl TrialFiles<'_> {
+    /// Writes every file into `tmp` (the trial folder before it is moved into place).
+    pub(super) fn write(&self, tmp: &Path) -> Result<(), Error> {
+        let TrialFiles {
+            cap,
+            model,
+            motion,
+            rest_v,
+            rest_j,
+            poses,
+            bvh_poses,
+            bvh_frame_s: dt,
+            filled,
+            report,
+        } = *self;
+        let up = to_y_up(cap.calib.up);
+        let t0 = motion.frames[0].time_s;
+        let meshes = tmp.join("meshes");
+        std::fs::create_dir_all(&meshes).map_err(|source| crate::error::WriteError {
+            path: meshes.clone(),
+            source,
+        })?;
+        motion
+            .frames
+            .par_iter()
+            .map(|f| {
+                let skel = crate::body::model::forward_kinematics(&rest_j, &f.pose);
+                let v = crate::body::model::skin(&rest_v, &model.weights, &skel);
+                crate::io::ply::write_mesh(
+                    &meshes.join(format!("frame_{:06}.ply", f.index)),
+                    &v,
+                    &model.faces,
+                )
+            })
+            .collect::<Result<Vec<()>, _>>()?;
+        write_params(&tmp.join("params.npz"), &motion, &rest_j)?;
+        let skin = top4(model);
+        let times: Vec<f32> = motion
+            .frames
+            .iter()
+            .map(|f| (f.time_s - t0) as f32)
+            .collect();
+        let glb = glb::encode_glb(&glb::SkinnedAnimation {
+            vertices: &rest_v,
+            faces: &model.faces,
+            joints: &rest_j,
+            parents: &PARENTS,
+            names: &JOINT_NAMES,
+            skin: &skin,
+            times_s: &times,
+            poses: &poses,
+            to_gltf: up,
+            extras: serde_json::json!({
+                "start_time_s": t0,
+                "frame_index": motion.frames.iter().map(|f| f.index).collect::<Vec<_>>(),
+            }),
+        })
+        .map_err(|e| Error::encode("trial.glb", e))?;
+        write_bytes_atomic(&tmp.join("trial.glb"), &glb)?;
+        let names = crate::motion::retarget::MOTIONBUILDER_NAMES;
+        let bvh = bvh_write::encode_bvh(&bvh_write::BvhMotion {
+            names: &names,
+            parents: &PARENTS,
+            joints: &rest_j,
+            poses: &bvh_poses,
+            frame_time_s: dt,
+            to_bvh: up,
+        })
+        .map_err(|e| Error::encode("trial.bvh", e))?;
+        write_bytes_atomic(&tmp.join("trial.bvh"), bvh.as_bytes())?;
+        if let Some(f) = &filled {
+            write_bytes_atomic(&tmp.join("markers_filled.c3d"), &f.bytes)?;
+        }
+        crate::report::preview::write_preview(
+            &tmp.join("preview.png"),
+            &preview_frames(cap, &motion, model, &rest_v, &rest_j),
+            up_axis(cap.calib.up),
+        )?;
+        let text = crate::error::to_json_pretty(&report, "trial.json")?;
+        write_bytes_atomic(&tmp.join("trial.json"), text.as_bytes())?;
+        Ok(())
+    }
+}
 
 /// Four (joint, weight) pairs per vertex for glTF; an unused slot (weight 0) names joint 0, as
 /// glTF validators expect.

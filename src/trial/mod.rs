@@ -24,18 +24,17 @@ pub mod stitch;
 
 use std::path::{Path, PathBuf};
 
-use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::body::model::{BodyModel, JOINT_NAMES, PARENTS, Pose};
+use crate::body::model::{BodyModel, JOINT_NAMES, Pose};
 use crate::capture::Capture;
 use crate::capture::align::up_rotation;
 use crate::capture::cycles::SegmentPlan;
 use crate::error::Error;
 use crate::fill::donor::trial_donor;
-use crate::fill::filled_c3d::{FillReport, filled_c3d};
+use crate::fill::filled_c3d::{FillReport, FilledC3d, filled_c3d};
 use crate::fit::SegmentFit;
-use crate::io::atomic::{Replace, write_bytes_atomic, write_dir_atomic};
+use crate::io::atomic::{Replace, write_dir_atomic};
 use crate::io::scans::ScanSequence;
 use crate::math::Mat3;
 use crate::warnings::Warnings;
@@ -227,21 +226,90 @@ pub fn write_trial(
     }
     let (rest_v, rest_j) = model.rest(&motion.beta);
     let poses: Vec<Pose> = motion.frames.iter().map(|f| f.pose.clone()).collect();
-    let joints = joint_positions(&rest_j, &poses);
+    let checks = check_motion(&motion, &rest_j, &poses, fits, &src, warnings);
+    let (dt, bvh_poses) = bvh_clock(&motion, &weighted, model, &src, warnings);
+    let filled = fill_markers(cap, &weighted, model)?;
+    let at_frame = &motion.frames[checks.jump_at];
+    let (t0, t1) = (
+        motion.frames[0].time_s,
+        motion.frames[motion.frames.len() - 1].time_s,
+    );
+    let report = TrialReport {
+        dir: out.join("trial"),
+        clock,
+        frames: motion.frames.len(),
+        time_range_s: [t0, t1],
+        uncovered: motion.uncovered.clone(),
+        segments: fits.iter().map(|f| f.segment.name.clone()).collect(),
+        failed_segments: failed,
+        beta: motion.beta,
+        beta_spread: motion.beta_spread,
+        largest_joint_jump_mm: checks.jump * 1000.0,
+        largest_jump_at: (at_frame.index, at_frame.time_s),
+        largest_seam_jump_mm: checks.seam_jump * 1000.0,
+        fastest_joint_m_s: checks.speed,
+        fastest_joint_at: (
+            JOINT_NAMES[checks.fast_joint].to_string(),
+            motion.frames[checks.fast_at].time_s,
+        ),
+        plan,
+        bvh_rate_hz: 1.0 / dt,
+        joint_names: JOINT_NAMES.to_vec(),
+        markers_filled: filled.as_ref().map(|f| f.report.clone()),
+    };
+    let dir = out.join("trial");
+    let files = files::TrialFiles {
+        cap,
+        model,
+        motion: &motion,
+        rest_v: &rest_v,
+        rest_j: &rest_j,
+        poses: &poses,
+        bvh_poses: &bvh_poses,
+        bvh_frame_s: dt,
+        filled: filled.as_ref(),
+        report: &report,
+    };
+    write_dir_atomic(&dir, Replace::Ours, |tmp| files.write(tmp))?;
+    Ok(report)
+}
+
+/// Joint motion of a stitched trial, for the report.
+struct MotionChecks {
+    /// Largest joint jump between frames (m) and the frame it ends at.
+    jump: f64,
+    jump_at: usize,
+    /// Largest jump within 0.15 s of a segment's start or end (m).
+    seam_jump: f64,
+    /// Fastest joint (m/s), which, and the frame it ends at.
+    speed: f64,
+    fast_joint: usize,
+    fast_at: usize,
+}
+
+/// Measures the trial's joint jumps and speeds; warns of a joint faster than [`FAST_JOINT_M_S`].
+fn check_motion(
+    motion: &TrialMotion,
+    rest_j: &[[f32; 3]],
+    poses: &[Pose],
+    fits: &[&SegmentFit],
+    src: &str,
+    warnings: &mut Warnings,
+) -> MotionChecks {
+    let joints = joint_positions(rest_j, poses);
     let jumps = joint_jumps(&joints);
     let (jump, at) = largest_joint_jump(&jumps);
     let frame_times: Vec<f64> = motion.frames.iter().map(|f| f.time_s).collect();
     let (speed, fast_joint, fast_at) = fastest_joint(&joints, &frame_times).unwrap_or((0.0, 0, 0));
     if speed > FAST_JOINT_M_S {
         warnings.push(
-            &src,
+            src,
             format!(
                 "the {} moves at {speed:.1} m/s between frames at {:.3} s, faster than a joint in gait (>{FAST_JOINT_M_S} m/s): the fit there is not held by the data (few markers, a poor segment, or motion outside the prior)",
                 JOINT_NAMES[fast_joint], motion.frames[fast_at].time_s
             ),
         );
     }
-    let at_frame = &motion.frames[at];
     let near_seam = |t: f64| {
         fits.iter()
             .any(|f| (t - f.segment.start_s).abs() <= 0.15 || (t - f.segment.end_s).abs() <= 0.15)
@@ -254,7 +322,25 @@ pub fn write_trial(
         })
         .map(|(_, d)| *d)
         .fold(0.0, f64::max);
-    // BVH at a constant rate: the median frame interval.
+    MotionChecks {
+        jump,
+        jump_at: at,
+        seam_jump,
+        speed,
+        fast_joint,
+        fast_at,
+    }
+}
+
+/// The BVH's frame interval (the median interval of the trial's frames) and its poses at that
+/// constant rate (frames in failed segments hold the previous pose, reported).
+fn bvh_clock(
+    motion: &TrialMotion,
+    weighted: &[(&SegmentFit, f64)],
+    model: &BodyModel,
+    src: &str,
+    warnings: &mut Warnings,
+) -> (f64, Vec<Pose>) {
     let mut dts: Vec<f64> = motion
         .frames
         .windows(2)
@@ -270,10 +356,10 @@ pub fn write_trial(
     let t1 = motion.frames[motion.frames.len() - 1].time_s;
     let n_bvh = ((t1 - t0) / dt + 1e-6).floor() as i64;
     let bvh_times: Vec<(i64, f64)> = (0..=n_bvh).map(|k| (k, t0 + k as f64 * dt)).collect();
-    let bvh_motion = stitch(&weighted, model, &bvh_times);
+    let bvh_motion = stitch(weighted, model, &bvh_times);
     if !bvh_motion.uncovered.is_empty() {
         warnings.push(
-            &src,
+            src,
             format!(
                 "trial.bvh: {} of its {} frames lie in failed segments and hold the previous pose",
                 bvh_motion.uncovered.len(),
@@ -282,9 +368,17 @@ pub fn write_trial(
         );
     }
     let bvh_poses = files::fill_uncovered(&bvh_times, &bvh_motion);
-    let up = to_y_up(cap.calib.up);
+    (dt, bvh_poses)
+}
+
+/// `markers_filled.c3d` of a capture with markers, timed in the log.
+fn fill_markers(
+    cap: &Capture,
+    weighted: &[(&SegmentFit, f64)],
+    model: &BodyModel,
+) -> Result<Option<FilledC3d>, Error> {
     let fill_clock = std::time::Instant::now();
-    let filled = match trial_donor(cap, &weighted, model) {
+    let filled = match trial_donor(cap, weighted, model) {
         Some(d) => filled_c3d(cap, &d)?,
         None => None,
     };
@@ -296,95 +390,5 @@ pub fn write_trial(
             fill_clock.elapsed().as_secs_f64()
         );
     }
-    let report = TrialReport {
-        dir: out.join("trial"),
-        clock,
-        frames: motion.frames.len(),
-        time_range_s: [t0, t1],
-        uncovered: motion.uncovered.clone(),
-        segments: fits.iter().map(|f| f.segment.name.clone()).collect(),
-        failed_segments: failed,
-        beta: motion.beta,
-        beta_spread: motion.beta_spread,
-        largest_joint_jump_mm: jump * 1000.0,
-        largest_jump_at: (at_frame.index, at_frame.time_s),
-        largest_seam_jump_mm: seam_jump * 1000.0,
-        fastest_joint_m_s: speed,
-        fastest_joint_at: (
-            JOINT_NAMES[fast_joint].to_string(),
-            motion.frames[fast_at].time_s,
-        ),
-        plan,
-        bvh_rate_hz: 1.0 / dt,
-        joint_names: JOINT_NAMES.to_vec(),
-        markers_filled: filled.as_ref().map(|f| f.report.clone()),
-    };
-    let dir = out.join("trial");
-    write_dir_atomic(&dir, Replace::Ours, |tmp| {
-        let meshes = tmp.join("meshes");
-        std::fs::create_dir_all(&meshes).map_err(|source| crate::error::WriteError {
-            path: meshes.clone(),
-            source,
-        })?;
-        motion
-            .frames
-            .par_iter()
-            .map(|f| {
-                let skel = crate::body::model::forward_kinematics(&rest_j, &f.pose);
-                let v = crate::body::model::skin(&rest_v, &model.weights, &skel);
-                crate::io::ply::write_mesh(
-                    &meshes.join(format!("frame_{:06}.ply", f.index)),
-                    &v,
-                    &model.faces,
-                )
-            })
-            .collect::<Result<Vec<()>, _>>()?;
-        files::write_params(&tmp.join("params.npz"), &motion, &rest_j)?;
-        let skin = files::top4(model);
-        let times: Vec<f32> = motion
-            .frames
-            .iter()
-            .map(|f| (f.time_s - t0) as f32)
-            .collect();
-        let glb = glb::encode_glb(&glb::SkinnedAnimation {
-            vertices: &rest_v,
-            faces: &model.faces,
-            joints: &rest_j,
-            parents: &PARENTS,
-            names: &JOINT_NAMES,
-            skin: &skin,
-            times_s: &times,
-            poses: &poses,
-            to_gltf: up,
-            extras: serde_json::json!({
-                "start_time_s": t0,
-                "frame_index": motion.frames.iter().map(|f| f.index).collect::<Vec<_>>(),
-            }),
-        })
-        .map_err(|e| Error::encode("trial.glb", e))?;
-        write_bytes_atomic(&tmp.join("trial.glb"), &glb)?;
-        let names = crate::motion::retarget::MOTIONBUILDER_NAMES;
-        let bvh = bvh_write::encode_bvh(&bvh_write::BvhMotion {
-            names: &names,
-            parents: &PARENTS,
-            joints: &rest_j,
-            poses: &bvh_poses,
-            frame_time_s: dt,
-            to_bvh: up,
-        })
-        .map_err(|e| Error::encode("trial.bvh", e))?;
-        write_bytes_atomic(&tmp.join("trial.bvh"), bvh.as_bytes())?;
-        if let Some(f) = &filled {
-            write_bytes_atomic(&tmp.join("markers_filled.c3d"), &f.bytes)?;
-        }
-        crate::report::preview::write_preview(
-            &tmp.join("preview.png"),
-            &files::preview_frames(cap, &motion, model, &rest_v, &rest_j),
-            files::up_axis(cap.calib.up),
-        )?;
-        let text = crate::error::to_json_pretty(&report, "trial.json")?;
-        write_bytes_atomic(&tmp.join("trial.json"), text.as_bytes())?;
-        Ok(())
-    })?;
-    Ok(report)
+    Ok(filled)
 }
