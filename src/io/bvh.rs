@@ -215,7 +215,36 @@ fn num(path: &Path, line: usize, s: &str) -> Result<f32, BvhError> {
 /// As [`read_bvh`].
 pub fn parse_bvh(text: &str, path: &Path) -> Result<Bvh, BvhError> {
     let mut lx = Lexer::new(text);
-    let err = |line: usize, msg: String| BvhError::format(path, format!("line {line}"), msg);
+    let (joints, num_channels) = parse_hierarchy(&mut lx, path)?;
+    let (frames, frame_time_s) = parse_motion_header(&mut lx, path)?;
+    let values = parse_frames(&mut lx, path, frames, num_channels, text.len())?;
+    Ok(Bvh {
+        joints,
+        frame_time_s,
+        values,
+        num_channels,
+    })
+}
+
+/// An error at `line` of `path`.
+fn line_err(path: &Path, line: usize, msg: String) -> BvhError {
+    BvhError::format(path, format!("line {line}"), msg)
+}
+
+/// The HIERARCHY section as it is read: the joints so far, the open blocks, the block about to open.
+struct Hierarchy<'p> {
+    path: &'p Path,
+    joints: Vec<BvhJoint>,
+    /// The open blocks, innermost last (`None`: an End Site).
+    stack: Vec<Option<usize>>,
+    /// The name of the block the next `{` opens, and whether it is an End Site.
+    pending: Option<(String, bool)>,
+    num_channels: usize,
+}
+
+/// The HIERARCHY section: the joints and the channel count.
+fn parse_hierarchy(lx: &mut Lexer, path: &Path) -> Result<(Vec<BvhJoint>, usize), BvhError> {
+    let err = |line: usize, msg: String| line_err(path, line, msg);
     match lx.next() {
         Some((_, w)) if w[0] == "HIERARCHY" => {}
         Some((l, w)) => {
@@ -226,10 +255,13 @@ pub fn parse_bvh(text: &str, path: &Path) -> Result<Bvh, BvhError> {
         }
         None => return Err(BvhError::format(path, "", "empty file")),
     }
-    let mut joints: Vec<BvhJoint> = Vec::new();
-    let mut stack: Vec<Option<usize>> = Vec::new(); // None = an End Site block
-    let mut pending: Option<(String, bool)> = None; // name, is end site
-    let mut num_channels = 0usize;
+    let mut h = Hierarchy {
+        path,
+        joints: Vec::new(),
+        stack: Vec::new(),
+        pending: None,
+        num_channels: 0,
+    };
     loop {
         let Some((l, w)) = lx.next() else {
             return Err(err(
@@ -238,116 +270,20 @@ pub fn parse_bvh(text: &str, path: &Path) -> Result<Bvh, BvhError> {
             ));
         };
         match w[0] {
-            "ROOT" | "JOINT" => {
-                if (w[0] == "ROOT") != stack.is_empty() {
-                    return Err(err(
-                        l,
-                        format!(
-                            "{} where a {} was expected",
-                            w[0],
-                            if stack.is_empty() { "ROOT" } else { "JOINT" }
-                        ),
-                    ));
-                }
-                if w[0] == "ROOT" && !joints.is_empty() {
-                    return Err(err(
-                        l,
-                        "a second ROOT: only one skeleton per file is supported".into(),
-                    ));
-                }
-                // Names may hold spaces (`Bip01 L Thigh`).
-                let name = (w.len() > 1)
-                    .then(|| w[1..].join(" "))
-                    .ok_or_else(|| err(l, format!("{} needs a name", w[0])))?;
-                pending = Some((name, false));
-            }
-            "End" => pending = Some((String::new(), true)),
-            "{" => {
-                let (name, end) = pending.take().ok_or_else(|| {
-                    err(l, "'{' without a ROOT, JOINT or End Site before it".into())
-                })?;
-                if end {
-                    stack.push(None);
-                } else {
-                    if joints.len() > 1000 {
-                        return Err(err(l, "more than 1000 joints".into()));
-                    }
-                    let parent = stack.iter().rev().find_map(|s| *s);
-                    if stack.last().is_some_and(|s| s.is_none()) {
-                        return Err(err(l, "a JOINT inside an End Site".into()));
-                    }
-                    joints.push(BvhJoint {
-                        name,
-                        parent,
-                        offset: Vec3::zeros(),
-                        channels: Vec::new(),
-                        first_channel: 0,
-                        end_site: None,
-                    });
-                    stack.push(Some(joints.len() - 1));
-                }
-            }
+            "ROOT" | "JOINT" => h.joint(l, &w)?,
+            "End" => h.pending = Some((String::new(), true)),
+            "{" => h.open(l)?,
             "}" => {
-                if stack.pop().is_none() {
+                if h.stack.pop().is_none() {
                     return Err(err(l, "unbalanced '}'".into()));
                 }
-                if stack.is_empty() {
+                if h.stack.is_empty() {
                     // End of the root block: MOTION must follow.
                     break;
                 }
             }
-            "OFFSET" => {
-                if w.len() != 4 {
-                    return Err(err(l, "OFFSET needs 3 numbers".into()));
-                }
-                let o = Vec3::new(
-                    num(path, l, w[1])?,
-                    num(path, l, w[2])?,
-                    num(path, l, w[3])?,
-                );
-                match stack.last() {
-                    Some(Some(j)) => joints[*j].offset = o,
-                    Some(None) => {
-                        let owner = stack
-                            .iter()
-                            .rev()
-                            .find_map(|s| *s)
-                            .ok_or_else(|| err(l, "End Site outside a joint".into()))?;
-                        joints[owner].end_site = Some(o);
-                    }
-                    None => return Err(err(l, "OFFSET outside a joint".into())),
-                }
-            }
-            "CHANNELS" => {
-                let Some(Some(j)) = stack.last().copied() else {
-                    return Err(err(l, "CHANNELS outside a joint".into()));
-                };
-                let n: usize = w
-                    .get(1)
-                    .and_then(|s| s.parse().ok())
-                    .ok_or_else(|| err(l, "CHANNELS needs a count".into()))?;
-                if w.len() != n + 2 {
-                    return Err(err(
-                        l,
-                        format!("CHANNELS says {n} but lists {}", w.len().saturating_sub(2)),
-                    ));
-                }
-                let mut ch = Vec::with_capacity(n);
-                for c in &w[2..] {
-                    ch.push(match *c {
-                        "Xposition" => Channel::Xposition,
-                        "Yposition" => Channel::Yposition,
-                        "Zposition" => Channel::Zposition,
-                        "Xrotation" => Channel::Xrotation,
-                        "Yrotation" => Channel::Yrotation,
-                        "Zrotation" => Channel::Zrotation,
-                        other => return Err(err(l, format!("unknown channel {other:?}"))),
-                    });
-                }
-                joints[j].first_channel = num_channels;
-                num_channels += n;
-                joints[j].channels = ch;
-            }
+            "OFFSET" => h.offset(l, &w)?,
+            "CHANNELS" => h.channels(l, &w)?,
             "Site" => return Err(err(l, "'Site' without 'End'".into())),
             other => return Err(err(l, format!("unexpected {other:?} in the hierarchy"))),
         }
@@ -355,9 +291,142 @@ pub fn parse_bvh(text: &str, path: &Path) -> Result<Bvh, BvhError> {
             return Err(err(l, "expected 'End Site'".into()));
         }
     }
-    if joints.is_empty() {
+    if h.joints.is_empty() {
         return Err(BvhError::format(path, "HIERARCHY", "no joints"));
     }
+    Ok((h.joints, h.num_channels))
+}
+
+impl Hierarchy<'_> {
+    fn err(&self, line: usize, msg: String) -> BvhError {
+        line_err(self.path, line, msg)
+    }
+
+    /// `ROOT name` or `JOINT name`: the block the next `{` opens.
+    fn joint(&mut self, l: usize, w: &[&str]) -> Result<(), BvhError> {
+        let (stack, joints) = (&self.stack, &self.joints);
+        let err = |line: usize, msg: String| self.err(line, msg);
+        if (w[0] == "ROOT") != stack.is_empty() {
+            return Err(err(
+                l,
+                format!(
+                    "{} where a {} was expected",
+                    w[0],
+                    if stack.is_empty() { "ROOT" } else { "JOINT" }
+                ),
+            ));
+        }
+        if w[0] == "ROOT" && !joints.is_empty() {
+            return Err(err(
+                l,
+                "a second ROOT: only one skeleton per file is supported".into(),
+            ));
+        }
+        // Names may hold spaces (`Bip01 L Thigh`).
+        let name = (w.len() > 1)
+            .then(|| w[1..].join(" "))
+            .ok_or_else(|| err(l, format!("{} needs a name", w[0])))?;
+        self.pending = Some((name, false));
+        Ok(())
+    }
+
+    /// `{`: opens the pending joint or End Site.
+    fn open(&mut self, l: usize) -> Result<(), BvhError> {
+        let (name, end) = self
+            .pending
+            .take()
+            .ok_or_else(|| self.err(l, "'{' without a ROOT, JOINT or End Site before it".into()))?;
+        let (stack, joints) = (&mut self.stack, &mut self.joints);
+        let err = |line: usize, msg: String| line_err(self.path, line, msg);
+        if end {
+            stack.push(None);
+        } else {
+            if joints.len() > 1000 {
+                return Err(err(l, "more than 1000 joints".into()));
+            }
+            let parent = stack.iter().rev().find_map(|s| *s);
+            if stack.last().is_some_and(|s| s.is_none()) {
+                return Err(err(l, "a JOINT inside an End Site".into()));
+            }
+            joints.push(BvhJoint {
+                name,
+                parent,
+                offset: Vec3::zeros(),
+                channels: Vec::new(),
+                first_channel: 0,
+                end_site: None,
+            });
+            stack.push(Some(joints.len() - 1));
+        }
+        Ok(())
+    }
+
+    /// `OFFSET x y z` of the open joint or End Site.
+    fn offset(&mut self, l: usize, w: &[&str]) -> Result<(), BvhError> {
+        let path = self.path;
+        let (stack, joints) = (&self.stack, &mut self.joints);
+        let err = |line: usize, msg: String| line_err(path, line, msg);
+        if w.len() != 4 {
+            return Err(err(l, "OFFSET needs 3 numbers".into()));
+        }
+        let o = Vec3::new(
+            num(path, l, w[1])?,
+            num(path, l, w[2])?,
+            num(path, l, w[3])?,
+        );
+        match stack.last() {
+            Some(Some(j)) => joints[*j].offset = o,
+            Some(None) => {
+                let owner = stack
+                    .iter()
+                    .rev()
+                    .find_map(|s| *s)
+                    .ok_or_else(|| err(l, "End Site outside a joint".into()))?;
+                joints[owner].end_site = Some(o);
+            }
+            None => return Err(err(l, "OFFSET outside a joint".into())),
+        }
+        Ok(())
+    }
+
+    /// `CHANNELS n names…` of the open joint.
+    fn channels(&mut self, l: usize, w: &[&str]) -> Result<(), BvhError> {
+        let err = |line: usize, msg: String| line_err(self.path, line, msg);
+        let Some(Some(j)) = self.stack.last().copied() else {
+            return Err(err(l, "CHANNELS outside a joint".into()));
+        };
+        let n: usize = w
+            .get(1)
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| err(l, "CHANNELS needs a count".into()))?;
+        if w.len() != n + 2 {
+            return Err(err(
+                l,
+                format!("CHANNELS says {n} but lists {}", w.len().saturating_sub(2)),
+            ));
+        }
+        let mut ch = Vec::with_capacity(n);
+        for c in &w[2..] {
+            ch.push(match *c {
+                "Xposition" => Channel::Xposition,
+                "Yposition" => Channel::Yposition,
+                "Zposition" => Channel::Zposition,
+                "Xrotation" => Channel::Xrotation,
+                "Yrotation" => Channel::Yrotation,
+                "Zrotation" => Channel::Zrotation,
+                other => return Err(err(l, format!("unknown channel {other:?}"))),
+            });
+        }
+        self.joints[j].first_channel = self.num_channels;
+        self.num_channels += n;
+        self.joints[j].channels = ch;
+        Ok(())
+    }
+}
+
+/// `MOTION`, `Frames: N` and `Frame Time: SECONDS`.
+fn parse_motion_header(lx: &mut Lexer, path: &Path) -> Result<(usize, f64), BvhError> {
+    let err = |line: usize, msg: String| line_err(path, line, msg);
     let (l, w) = lx
         .next()
         .ok_or_else(|| err(lx.last_line(), "missing MOTION".into()))?;
@@ -387,9 +456,21 @@ pub fn parse_bvh(text: &str, path: &Path) -> Result<Bvh, BvhError> {
         ));
     }
     let frame_time_s: f64 = w[2].parse().unwrap_or(frame_time_s);
+    Ok((frames, frame_time_s))
+}
+
+/// The frame lines: `frames` of `num_channels` values each.
+fn parse_frames(
+    lx: &mut Lexer,
+    path: &Path,
+    frames: usize,
+    num_channels: usize,
+    text_len: usize,
+) -> Result<Vec<f32>, BvhError> {
+    let err = |line: usize, msg: String| line_err(path, line, msg);
     // Each value takes at least two characters ("0 "): a declared frame count beyond what the
     // text can hold is caught below without allocating for it.
-    let mut values = Vec::with_capacity(frames.saturating_mul(num_channels).min(text.len() / 2));
+    let mut values = Vec::with_capacity(frames.saturating_mul(num_channels).min(text_len / 2));
     let mut got = 0usize;
     while let Some((l, w)) = lx.next() {
         if w.len() != num_channels {
@@ -416,12 +497,7 @@ pub fn parse_bvh(text: &str, path: &Path) -> Result<Bvh, BvhError> {
     if frames == 0 {
         return Err(BvhError::format(path, "MOTION", "no frames"));
     }
-    Ok(Bvh {
-        joints,
-        frame_time_s,
-        values,
-        num_channels,
-    })
+    Ok(values)
 }
 
 #[cfg(test)]
