@@ -177,7 +177,53 @@ pub fn resample_segment(
     let observe_until = sel
         .observe_first_s
         .map_or(f64::INFINITY, |s| seg.start_s + s);
-    // Which slots may carry data.
+    let mut allowed = allowed_slots(seg, sel, &times, observe_until);
+    let mut scans = vec![None; NUM_SLOTS];
+    let mut scan_frame_of_slot = vec![None; NUM_SLOTS];
+    let mut scan_time_s = vec![None; NUM_SLOTS];
+    if let (true, Some(s)) = (sel.scans, &cap.scans) {
+        let slots = SlotClock {
+            seg,
+            times: &times,
+            observe_until,
+        };
+        for (k, (pts, index, time_s)) in scan_slots(s, &slots, sel, &mut allowed) {
+            scans[k] = Some(pts);
+            scan_frame_of_slot[k] = Some(index);
+            scan_time_s[k] = Some(time_s);
+        }
+    }
+    let (markers, marker_labels) = match (sel.markers, &cap.markers) {
+        (true, Some(m)) => marker_slots(m, seg, &times, &allowed),
+        _ => (vec![None; NUM_SLOTS], Vec::new()),
+    };
+    let data = SlotData {
+        segment: seg.clone(),
+        times_s: times,
+        scans,
+        marker_labels,
+        markers,
+        scan_frame_of_slot,
+        scan_time_s,
+    };
+    check_data(&data, cap, sel, place)?;
+    Ok(data)
+}
+
+/// A segment's slots on the capture clock, and the end of what may be observed.
+struct SlotClock<'a> {
+    seg: &'a Segment,
+    times: &'a [f32],
+    observe_until: f64,
+}
+
+/// Which slots may carry data: all, or `--frames K` spread evenly, up to `observe_first_s`.
+fn allowed_slots(
+    seg: &Segment,
+    sel: &DataSelection,
+    times: &[f32],
+    observe_until: f64,
+) -> Vec<bool> {
     let allowed: Vec<bool> = match sel.frames {
         Some(k) if k < NUM_SLOTS => {
             let k = k.max(1);
@@ -194,118 +240,137 @@ pub fn resample_segment(
         }
         _ => vec![true; NUM_SLOTS],
     };
-    let mut allowed: Vec<bool> = allowed
+    allowed
         .iter()
         .enumerate()
         .map(|(k, a)| *a && seg.start_s + (times[k] as f64) <= observe_until + 1e-9)
+        .collect()
+}
+
+/// The scan frame of each slot that takes one (points subsampled to `points_per_scan`): its
+/// points, frame index and time in the segment. With `--frames K`, `allowed` becomes the slots
+/// the K frames land on.
+fn scan_slots(
+    s: &crate::io::scans::ScanSequence,
+    slots: &SlotClock,
+    sel: &DataSelection,
+    allowed: &mut Vec<bool>,
+) -> Vec<(usize, (Vec<[f32; 3]>, i64, f64))> {
+    let SlotClock {
+        seg,
+        times,
+        observe_until,
+    } = *slots;
+    let dur = seg.duration_s();
+    let mut out = Vec::new();
+    let half = 0.5 / s.rate_hz;
+    // Dense capture (at most about one empty slot between frames): every slot takes its
+    // nearest frame; sparser captures: each frame only fills its nearest slot.
+    let slot_spacing = dur / (NUM_SLOTS - 1) as f64;
+    let dense = 1.0 / s.rate_hz <= 2.5 * slot_spacing && sel.frames.is_none();
+    let frames: Vec<&crate::io::scans::ScanFrame> = s
+        .frames
+        .iter()
+        .filter(|f| {
+            f.time_s >= seg.start_s - half && f.time_s <= seg.end_s + half && !f.points.is_empty()
+        })
         .collect();
-    let mut scans = vec![None; NUM_SLOTS];
-    let mut scan_frame_of_slot = vec![None; NUM_SLOTS];
-    let mut scan_time_s = vec![None; NUM_SLOTS];
-    if let (true, Some(s)) = (sel.scans, &cap.scans) {
-        let half = 0.5 / s.rate_hz;
-        // Dense capture (at most about one empty slot between frames): every slot takes its
-        // nearest frame; sparser captures: each frame only fills its nearest slot.
-        let slot_spacing = dur / (NUM_SLOTS - 1) as f64;
-        let dense = 1.0 / s.rate_hz <= 2.5 * slot_spacing && sel.frames.is_none();
-        let frames: Vec<&crate::io::scans::ScanFrame> = s
-            .frames
+    // Each slot takes its nearest frame within half a scanner period (dense capture); each frame
+    // also fills its nearest slot (sparse capture).
+    let mut chosen: BTreeMap<usize, usize> = BTreeMap::new();
+    for k in (0..NUM_SLOTS).filter(|_| dense) {
+        let t = seg.start_s + times[k] as f64;
+        if let Some((fi, f)) = frames
             .iter()
-            .filter(|f| {
-                f.time_s >= seg.start_s - half
-                    && f.time_s <= seg.end_s + half
-                    && !f.points.is_empty()
-            })
-            .collect();
-        // Each slot takes its nearest frame within half a scanner period (dense capture); each frame
-        // also fills its nearest slot (sparse capture).
-        let mut chosen: BTreeMap<usize, usize> = BTreeMap::new();
-        for k in (0..NUM_SLOTS).filter(|_| dense) {
+            .enumerate()
+            .min_by(|a, b| (a.1.time_s - t).abs().total_cmp(&(b.1.time_s - t).abs()))
+            && (f.time_s - t).abs() <= half + 1e-9
+        {
+            chosen.insert(k, fi);
+        }
+    }
+    let slot_of = |t: f64| {
+        let k = (((t - seg.start_s) / dur) * (NUM_SLOTS - 1) as f64).round();
+        (0.0..NUM_SLOTS as f64).contains(&k).then_some(k as usize)
+    };
+    if sel.frames.is_some() {
+        // K frames: the frame nearest to each of the K uniformly spaced slots, placed at the
+        // slot nearest to its own time; the markers then use the same slots.
+        let mut kept = vec![false; NUM_SLOTS];
+        for k in (0..NUM_SLOTS).filter(|&k| allowed[k]) {
             let t = seg.start_s + times[k] as f64;
-            if let Some((fi, f)) = frames
+            let nearest = frames
                 .iter()
                 .enumerate()
-                .min_by(|a, b| (a.1.time_s - t).abs().total_cmp(&(b.1.time_s - t).abs()))
-                && (f.time_s - t).abs() <= half + 1e-9
+                .min_by(|a, b| (a.1.time_s - t).abs().total_cmp(&(b.1.time_s - t).abs()));
+            if let Some((fi, f)) = nearest
+                && let Some(k2) = slot_of(f.time_s)
             {
-                chosen.insert(k, fi);
+                chosen.entry(k2).or_insert(fi);
+                kept[k2] = seg.start_s + (times[k2] as f64) <= observe_until + 1e-9;
             }
         }
-        let slot_of = |t: f64| {
-            let k = (((t - seg.start_s) / dur) * (NUM_SLOTS - 1) as f64).round();
-            (0.0..NUM_SLOTS as f64).contains(&k).then_some(k as usize)
-        };
-        if sel.frames.is_some() {
-            // K frames: the frame nearest to each of the K uniformly spaced slots, placed at the
-            // slot nearest to its own time; the markers then use the same slots.
-            let mut kept = vec![false; NUM_SLOTS];
-            for k in (0..NUM_SLOTS).filter(|&k| allowed[k]) {
-                let t = seg.start_s + times[k] as f64;
-                let nearest = frames
-                    .iter()
-                    .enumerate()
-                    .min_by(|a, b| (a.1.time_s - t).abs().total_cmp(&(b.1.time_s - t).abs()));
-                if let Some((fi, f)) = nearest
-                    && let Some(k2) = slot_of(f.time_s)
-                {
-                    chosen.entry(k2).or_insert(fi);
-                    kept[k2] = seg.start_s + (times[k2] as f64) <= observe_until + 1e-9;
-                }
-            }
-            if !frames.is_empty() {
-                allowed = kept;
-            }
-        } else {
-            for (fi, f) in frames.iter().enumerate() {
-                if let Some(k) = slot_of(f.time_s) {
-                    chosen.entry(k).or_insert(fi);
-                }
-            }
+        if !frames.is_empty() {
+            *allowed = kept;
         }
-        for (k, fi) in chosen {
-            if !allowed[k] {
-                continue;
+    } else {
+        for (fi, f) in frames.iter().enumerate() {
+            if let Some(k) = slot_of(f.time_s) {
+                chosen.entry(k).or_insert(fi);
             }
-            let f = frames[fi];
-            let mut pts = f.points.clone();
-            if let Some(m) = sel.points_per_scan.filter(|&m| pts.len() > m) {
-                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
-                    sel.seed ^ (k as u64) << 16 ^ f.index as u64,
-                );
-                let mut keep = sample(&mut rng, pts.len(), m).into_vec();
-                keep.sort_unstable();
-                pts = keep.iter().map(|&i| pts[i]).collect();
-            }
-            scans[k] = Some(pts);
-            scan_frame_of_slot[k] = Some(f.index);
-            scan_time_s[k] = Some(f.time_s - seg.start_s);
         }
     }
+    for (k, fi) in chosen {
+        if !allowed[k] {
+            continue;
+        }
+        let f = frames[fi];
+        let mut pts = f.points.clone();
+        if let Some(m) = sel.points_per_scan.filter(|&m| pts.len() > m) {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+                sel.seed ^ (k as u64) << 16 ^ f.index as u64,
+            );
+            let mut keep = sample(&mut rng, pts.len(), m).into_vec();
+            keep.sort_unstable();
+            pts = keep.iter().map(|&i| pts[i]).collect();
+        }
+        out.push((k, (pts, f.index, f.time_s - seg.start_s)));
+    }
+    out
+}
+
+/// The used markers at each allowed slot's time (slots with none recorded stay empty), and
+/// their labels.
+fn marker_slots(
+    m: &MarkerTracks,
+    seg: &Segment,
+    times: &[f32],
+    allowed: &[bool],
+) -> (Vec<Option<Vec<Option<[f32; 3]>>>>, Vec<String>) {
     let mut markers = vec![None; NUM_SLOTS];
-    let mut marker_labels = Vec::new();
-    if let (true, Some(m)) = (sel.markers, &cap.markers) {
-        let used: Vec<usize> = (0..m.labels.len()).filter(|&j| m.used[j]).collect();
-        marker_labels = used.iter().map(|&j| m.labels[j].clone()).collect();
-        for k in 0..NUM_SLOTS {
-            if !allowed[k] {
-                continue;
-            }
-            let t = seg.start_s + times[k] as f64;
-            let obs: Vec<Option<[f32; 3]>> = used.iter().map(|&j| marker_at(m, j, t)).collect();
-            if obs.iter().any(|o| o.is_some()) {
-                markers[k] = Some(obs);
-            }
+    let used: Vec<usize> = (0..m.labels.len()).filter(|&j| m.used[j]).collect();
+    let marker_labels: Vec<String> = used.iter().map(|&j| m.labels[j].clone()).collect();
+    for k in 0..NUM_SLOTS {
+        if !allowed[k] {
+            continue;
+        }
+        let t = seg.start_s + times[k] as f64;
+        let obs: Vec<Option<[f32; 3]>> = used.iter().map(|&j| marker_at(m, j, t)).collect();
+        if obs.iter().any(|o| o.is_some()) {
+            markers[k] = Some(obs);
         }
     }
-    let data = SlotData {
-        segment: seg.clone(),
-        times_s: times,
-        scans,
-        marker_labels,
-        markers,
-        scan_frame_of_slot,
-        scan_time_s,
-    };
+    (markers, marker_labels)
+}
+
+/// Some data, on at least two slots.
+fn check_data(
+    data: &SlotData,
+    cap: &Capture,
+    sel: &DataSelection,
+    place: String,
+) -> Result<(), Error> {
+    let seg = &data.segment;
     if data.point_count() == 0 && data.marker_count() == 0 {
         let why = match (
             sel.scans && cap.scans.is_some(),
@@ -326,7 +391,7 @@ pub fn resample_segment(
             CaptureError::format(&cap.root, place, "fewer than 2 time slots carry data").into(),
         );
     }
-    Ok(data)
+    Ok(())
 }
 
 #[cfg(test)]

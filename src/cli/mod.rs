@@ -5,7 +5,9 @@ use std::path::PathBuf;
 mod dataset;
 mod eval;
 pub use dataset::DatasetCmd;
-pub use eval::EvalCmd;
+pub use eval::{
+    EvalBvh, EvalCmd, EvalCompletion, EvalEvents, EvalGaps, EvalReal, EvalRecon, EvalTrial,
+};
 
 use clap::{Args, Parser, Subcommand};
 

@@ -6,184 +6,218 @@ use complete4d::fit::FitOptions;
 
 use super::tuned;
 use crate::cli::EvalCmd;
+use crate::cli::{EvalBvh, EvalCompletion, EvalEvents, EvalGaps, EvalReal, EvalRecon, EvalTrial};
 use crate::progress::Bar;
 
 pub fn eval(cmd: EvalCmd, quiet: bool) -> anyhow::Result<()> {
     match cmd {
-        EvalCmd::Recon {
-            dataset,
-            decoder,
-            max,
-            origin,
-            json,
-        } => {
-            let bar = Bar::new("sequences", quiet);
-            let (rows, n) =
-                complete4d::decoder::eval::recon(&dataset, &decoder, max, origin, &|i, t| {
-                    bar.set(i as u64, t as u64, "")
-                })?;
-            drop(bar);
-            print!("{}", complete4d::decoder::eval::table(&rows, n));
-            write_json(json, &rows, "reconstruction table")?;
-        }
-        EvalCmd::Completion {
-            dataset,
-            count,
-            decoder,
-            grid,
-            work,
-            seed,
-            origin,
-            placement_error,
-            segments,
-            keep,
-            json,
-            tuning,
-        } => {
-            use complete4d::eval::completion::{TestSet, run};
-            use complete4d::eval::completion_table::{outliers, table};
-            if !(0.0..=100.0).contains(&placement_error) {
-                return Err(super::UsageError(format!(
-                    "--placement-error {placement_error}: must be in [0, 100] mm"
-                ))
-                .into());
-            }
-            let (base, dec) = seeded(&tuning, seed, decoder.as_deref())?;
-            let bar = Bar::new("fits", quiet);
-            let set = TestSet {
-                dataset: &dataset,
-                count,
-                origin,
-                placement_error_mm: placement_error,
-                only: &segments,
-                keep,
-            };
-            let results = run(&set, &grid.0, &dec, &work, &base, &|i, n| {
-                bar.set(i as u64, n as u64, "")
-            })?;
-            drop(bar);
-            print!("{}{}", table(&results), outliers(&results));
-            write_json(json, &results, "completion results")?;
-        }
-        EvalCmd::Real {
-            decoder,
-            trial,
-            json,
-            work,
-            tuning,
-        } => {
-            use complete4d::eval::real::{run_all, table};
-            let base = tuned(&tuning, FitOptions::default())?;
-            let trials = real_trials(&trial)?;
-            let device = complete4d::backend::autodiff_device();
-            let dec = complete4d::decoder::load::load_or_shipped(decoder.as_deref(), &device)?;
-            let bar = Bar::new("trials", quiet);
-            let rows = run_all(&trials, &dec, &work, &base, &|i, n, name| {
-                bar.set(i as u64, n as u64, name)
-            });
-            drop(bar);
-            print!("{}", table(&rows));
-            let ok: Vec<_> = rows.iter().filter_map(|r| r.1.as_ref().ok()).collect();
-            write_json(json, &ok, "real-trial results")?;
-        }
-        EvalCmd::Gaps {
-            decoder,
-            trial,
-            lengths,
-            seed,
-            json,
-            work,
-            tuning,
-        } => {
-            use complete4d::eval::gaps::{run_all, table};
-            if lengths.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
-                return Err(super::UsageError(format!(
-                    "--lengths {lengths:?}: every gap length must be a positive number of seconds"
-                ))
-                .into());
-            }
-            let base = tuned(&tuning, FitOptions::default())?;
-            let trials = real_trials(&trial)?;
-            let device = complete4d::backend::autodiff_device();
-            let dec = complete4d::decoder::load::load_or_shipped(decoder.as_deref(), &device)?;
-            let bar = Bar::new("trials", quiet);
-            let rows = run_all(
-                &trials,
-                &dec,
-                &work,
-                &base,
-                &lengths,
-                seed,
-                &|i, n, name| bar.set(i as u64, n as u64, name),
-            );
-            drop(bar);
-            print!("{}", table(&rows));
-            let ok: Vec<_> = rows.iter().filter_map(|r| r.1.as_ref().ok()).collect();
-            write_json(json, &ok, "gap-filling results")?;
-        }
-        EvalCmd::Bvh { files, bvh, json } => {
-            use complete4d::report::inspect_bvh::inspect_bvh;
-            let opts = super::bvh_import(&bvh)?;
-            let rows: Vec<_> = files
-                .iter()
-                .map(|f| (f.clone(), inspect_bvh(f, &opts).map_err(|e| e.to_string())))
-                .collect();
-            print!("{}", complete4d::eval::bvh::table(&rows));
-            let ok: Vec<_> = rows
-                .iter()
-                .filter_map(|r| r.1.as_ref().ok().map(|x| &x.0))
-                .collect();
-            write_json(json, &ok, "BVH imports")?;
-            let failed = rows.iter().filter(|r| r.1.is_err()).count();
-            if failed > 0 {
-                anyhow::bail!("{failed} of {} BVH files did not import", rows.len());
-            }
-        }
-        EvalCmd::Events { files, json } => {
-            use complete4d::eval::events::{compare, table};
-            let rows: Vec<_> = files
-                .iter()
-                .map(|f| (f.clone(), compare(f).map_err(|e| e.to_string())))
-                .collect();
-            print!("{}", table(&rows));
-            let ok: Vec<_> = rows.iter().filter_map(|r| r.1.as_ref().ok()).collect();
-            write_json(json, &ok, "event agreement")?;
-        }
-        EvalCmd::Trial {
-            motion,
-            duration,
-            points,
-            no_markers,
-            frames,
-            bvh,
-            decoder,
-            work,
-            seed,
-            json,
-            tuning,
-        } => {
-            use complete4d::eval::trial::{TrialEvalJob, run, table};
-            let motion = complete4d::synth::MotionSource::parse(&motion)
-                .map_err(super::UsageError)
-                .context("--motion")?
-                .with_bvh_import(super::bvh_import(&bvh)?);
-            let (mut options, dec) = seeded(&tuning, seed, decoder.as_deref())?;
-            options.selection.frames = frames;
-            let model = complete4d::body::model::BodyModel::shipped()?;
-            let job = TrialEvalJob {
-                motion,
-                duration_s: duration,
-                seed,
-                points,
-                markers: !no_markers,
-                work,
-                options,
-            };
-            let r = run(&job, &dec, &model)?;
-            print!("{}", table(&r));
-            write_json(json, &r, "trial evaluation")?;
-        }
+        EvalCmd::Recon(a) => recon(a, quiet),
+        EvalCmd::Completion(a) => completion(a, quiet),
+        EvalCmd::Real(a) => real(a, quiet),
+        EvalCmd::Gaps(a) => gaps(a, quiet),
+        EvalCmd::Bvh(a) => bvh(a),
+        EvalCmd::Events(a) => events(a),
+        EvalCmd::Trial(a) => trial(a),
     }
+}
+
+/// `eval recon`: the reconstruction table.
+fn recon(a: EvalRecon, quiet: bool) -> anyhow::Result<()> {
+    let EvalRecon {
+        dataset,
+        decoder,
+        max,
+        origin,
+        json,
+    } = a;
+    let bar = Bar::new("sequences", quiet);
+    let (rows, n) = complete4d::decoder::eval::recon(&dataset, &decoder, max, origin, &|i, t| {
+        bar.set(i as u64, t as u64, "")
+    })?;
+    drop(bar);
+    print!("{}", complete4d::decoder::eval::table(&rows, n));
+    write_json(json, &rows, "reconstruction table")?;
+    Ok(())
+}
+
+/// `eval completion`: the completion grid on simulated captures.
+fn completion(a: EvalCompletion, quiet: bool) -> anyhow::Result<()> {
+    let EvalCompletion {
+        dataset,
+        count,
+        decoder,
+        grid,
+        work,
+        seed,
+        origin,
+        placement_error,
+        segments,
+        keep,
+        json,
+        tuning,
+    } = a;
+    use complete4d::eval::completion::{TestSet, run};
+    use complete4d::eval::completion_table::{outliers, table};
+    if !(0.0..=100.0).contains(&placement_error) {
+        return Err(super::UsageError(format!(
+            "--placement-error {placement_error}: must be in [0, 100] mm"
+        ))
+        .into());
+    }
+    let (base, dec) = seeded(&tuning, seed, decoder.as_deref())?;
+    let bar = Bar::new("fits", quiet);
+    let set = TestSet {
+        dataset: &dataset,
+        count,
+        origin,
+        placement_error_mm: placement_error,
+        only: &segments,
+        keep,
+    };
+    let results = run(&set, &grid.0, &dec, &work, &base, &|i, n| {
+        bar.set(i as u64, n as u64, "")
+    })?;
+    drop(bar);
+    print!("{}{}", table(&results), outliers(&results));
+    write_json(json, &results, "completion results")?;
+    Ok(())
+}
+
+/// `eval real`: the real-trial table.
+fn real(a: EvalReal, quiet: bool) -> anyhow::Result<()> {
+    let EvalReal {
+        decoder,
+        trial,
+        json,
+        work,
+        tuning,
+    } = a;
+    use complete4d::eval::real::{run_all, table};
+    let base = tuned(&tuning, FitOptions::default())?;
+    let trials = real_trials(&trial)?;
+    let device = complete4d::backend::autodiff_device();
+    let dec = complete4d::decoder::load::load_or_shipped(decoder.as_deref(), &device)?;
+    let bar = Bar::new("trials", quiet);
+    let rows = run_all(&trials, &dec, &work, &base, &|i, n, name| {
+        bar.set(i as u64, n as u64, name)
+    });
+    drop(bar);
+    print!("{}", table(&rows));
+    let ok: Vec<_> = rows.iter().filter_map(|r| r.1.as_ref().ok()).collect();
+    write_json(json, &ok, "real-trial results")?;
+    Ok(())
+}
+
+/// `eval gaps`: the gap-filling table beside the lab's fills.
+fn gaps(a: EvalGaps, quiet: bool) -> anyhow::Result<()> {
+    let EvalGaps {
+        decoder,
+        trial,
+        lengths,
+        seed,
+        json,
+        work,
+        tuning,
+    } = a;
+    use complete4d::eval::gaps::{run_all, table};
+    if lengths.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
+        return Err(super::UsageError(format!(
+            "--lengths {lengths:?}: every gap length must be a positive number of seconds"
+        ))
+        .into());
+    }
+    let base = tuned(&tuning, FitOptions::default())?;
+    let trials = real_trials(&trial)?;
+    let device = complete4d::backend::autodiff_device();
+    let dec = complete4d::decoder::load::load_or_shipped(decoder.as_deref(), &device)?;
+    let bar = Bar::new("trials", quiet);
+    let rows = run_all(
+        &trials,
+        &dec,
+        &work,
+        &base,
+        &lengths,
+        seed,
+        &|i, n, name| bar.set(i as u64, n as u64, name),
+    );
+    drop(bar);
+    print!("{}", table(&rows));
+    let ok: Vec<_> = rows.iter().filter_map(|r| r.1.as_ref().ok()).collect();
+    write_json(json, &ok, "gap-filling results")?;
+    Ok(())
+}
+
+/// `eval bvh`: the BVH import table.
+fn bvh(a: EvalBvh) -> anyhow::Result<()> {
+    let EvalBvh { files, bvh, json } = a;
+    use complete4d::report::inspect_bvh::inspect_bvh;
+    let opts = super::bvh_import(&bvh)?;
+    let rows: Vec<_> = files
+        .iter()
+        .map(|f| (f.clone(), inspect_bvh(f, &opts).map_err(|e| e.to_string())))
+        .collect();
+    print!("{}", complete4d::eval::bvh::table(&rows));
+    let ok: Vec<_> = rows
+        .iter()
+        .filter_map(|r| r.1.as_ref().ok().map(|x| &x.0))
+        .collect();
+    write_json(json, &ok, "BVH imports")?;
+    let failed = rows.iter().filter(|r| r.1.is_err()).count();
+    if failed > 0 {
+        anyhow::bail!("{failed} of {} BVH files did not import", rows.len());
+    }
+    Ok(())
+}
+
+/// `eval events`: gait events against the file's own.
+fn events(a: EvalEvents) -> anyhow::Result<()> {
+    let EvalEvents { files, json } = a;
+    use complete4d::eval::events::{compare, table};
+    let rows: Vec<_> = files
+        .iter()
+        .map(|f| (f.clone(), compare(f).map_err(|e| e.to_string())))
+        .collect();
+    print!("{}", table(&rows));
+    let ok: Vec<_> = rows.iter().filter_map(|r| r.1.as_ref().ok()).collect();
+    write_json(json, &ok, "event agreement")?;
+    Ok(())
+}
+
+/// `eval trial`: a simulated whole trial.
+fn trial(a: EvalTrial) -> anyhow::Result<()> {
+    let EvalTrial {
+        motion,
+        duration,
+        points,
+        no_markers,
+        frames,
+        bvh,
+        decoder,
+        work,
+        seed,
+        json,
+        tuning,
+    } = a;
+    use complete4d::eval::trial::{TrialEvalJob, run, table};
+    let motion = complete4d::synth::MotionSource::parse(&motion)
+        .map_err(super::UsageError)
+        .context("--motion")?
+        .with_bvh_import(super::bvh_import(&bvh)?);
+    let (mut options, dec) = seeded(&tuning, seed, decoder.as_deref())?;
+    options.selection.frames = frames;
+    let model = complete4d::body::model::BodyModel::shipped()?;
+    let job = TrialEvalJob {
+        motion,
+        duration_s: duration,
+        seed,
+        points,
+        markers: !no_markers,
+        work,
+        options,
+    };
+    let r = run(&job, &dec, &model)?;
+    print!("{}", table(&r));
+    write_json(json, &r, "trial evaluation")?;
     Ok(())
 }
 

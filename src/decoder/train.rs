@@ -31,7 +31,7 @@ use crate::body::model::{BodyModel, NUM_BETAS, NUM_JOINTS};
 use crate::body::rotation::matrices_from_6d;
 use crate::decoder::load::save;
 use crate::decoder::model::Cvae;
-use crate::error::Error;
+use crate::error::{Error, FitError};
 use crate::motion::chi::{CHI_DIM, CHI_JOINTS, NUM_SLOTS, TRANSLATION_SCALE_M};
 use crate::motion::dataset::Dataset;
 
@@ -68,12 +68,14 @@ fn masks(device: &Device) -> [Tensor<3>; 3] {
     [mk(0, 120), mk(120, 123), mk(123, 124)]
 }
 
-fn scalar(t: Tensor<1>) -> f32 {
-    t.into_data()
+fn scalar(t: Tensor<1>) -> Result<f32, Error> {
+    let v = t
+        .into_data()
         .try_to_vec::<f32>()
-        .ok()
-        .and_then(|v| v.first().copied())
-        .unwrap_or(f32::NAN)
+        .map_err(|e| FitError::Tensor(format!("a training loss: {e:?}")))?;
+    v.first()
+        .copied()
+        .ok_or_else(|| FitError::Tensor("a training loss: no value".into()).into())
 }
 
 /// KL divergence to N(0, I), summed over the latent, averaged over the batch.
@@ -85,7 +87,11 @@ pub fn kl(mu: Tensor<2>, logvar: Tensor<2>) -> Tensor<1> {
 
 /// GradNorm gradient norm of a term: ‖∂L/∂W‖ for the decoder's second hidden layer W, from the
 /// term's gradient with respect to χ̂.
-fn grad_norm(model: &Cvae, dchi: Tensor<3>, trace: &crate::decoder::model::DecoderTrace) -> f32 {
+fn grad_norm(
+    model: &Cvae,
+    dchi: Tensor<3>,
+    trace: &crate::decoder::model::DecoderTrace,
+) -> Result<f32, Error> {
     let (w_out, _) = model.output_layer(); // [h1, coeffs]
     let dc = model.project(dchi); // [B, coeffs]
     let mask = trace.h2.clone().detach().greater_elem(0.0).float();
@@ -217,23 +223,7 @@ pub fn train(
             },
         ),
     };
-    let body_model = BodyModel::shipped()?;
-    let subset: Vec<usize> = (0..body_model.num_vertices())
-        .step_by(cfg.mesh_vertex_stride.max(1))
-        .collect();
-    let vertex_scale = body_model.num_vertices() as f32 / subset.len() as f32;
-    let body = BodyTensors::with_vertices(&body_model, Some(&subset), &device);
-    let [m_pose, m_trans, m_time] = masks(&device);
-    let (real_idx, generated_idx): (Vec<usize>, Vec<usize>) =
-        train_idx.iter().partition(|&&i| data.meta[i].is_real());
-    if cfg.epochs_phase3 > 0 && real_idx.is_empty() {
-        return Err(crate::error::DatasetError::format(
-            Path::new("dataset"),
-            "split",
-            "phase 3 (epochs_phase3 > 0) needs real training segments; the dataset has none",
-        )
-        .into());
-    }
+    let setup = Setup::new(data, cfg, &train_idx, &device)?;
     let mut rng =
         ChaCha8Rng::seed_from_u64(cfg.seed ^ ((state.phase as u64) << 32) ^ state.epoch as u64);
     let mut optim = AdamConfig::new().init();
@@ -245,13 +235,7 @@ pub fn train(
             _ => break,
         };
         if state.epoch >= epochs {
-            state.phase += 1;
-            state.epoch = 0;
-            // Phase 3 keeps phase 2's final task weights (and does not update them).
-            if state.phase == 2 {
-                state.initial.clear();
-                state.weights = vec![1.0; 2];
-            }
+            next_phase(&mut state);
             optim = AdamConfig::new().init();
             continue;
         }
@@ -263,7 +247,12 @@ pub fn train(
         }
         let t0 = std::time::Instant::now();
         let order = if phase == 3 {
-            real_weighted_order(&real_idx, &generated_idx, cfg.real_share_phase3, &mut rng)
+            real_weighted_order(
+                &setup.real_idx,
+                &setup.generated_idx,
+                cfg.real_share_phase3,
+                &mut rng,
+            )
         } else {
             let mut order = train_idx.clone();
             order.shuffle(&mut rng);
@@ -275,53 +264,16 @@ pub fn train(
         let mut batches = 0usize;
         for chunk in order.chunks(batch.max(1)) {
             let (chi, beta) = batch_tensors(data, chunk, &device);
-            let b = chunk.len() as f32;
             let (out_chi, mu, logvar, trace) = model.forward(chi.clone(), beta.clone());
-            let diff = out_chi.clone() - chi.clone();
-            let (losses, grads): (Vec<f32>, Vec<Tensor<3>>) = if phase == 1 {
-                [&m_pose, &m_trans, &m_time]
-                    .iter()
-                    .map(|m| {
-                        let d = diff.clone().detach() * (*m).clone();
-                        (
-                            scalar((d.clone() * d.clone()).sum()) / b,
-                            d.mul_scalar(2.0 / b),
-                        )
-                    })
-                    .unzip()
-            } else {
-                // Mesh term by autodiff through the body model on a detached copy of χ̂.
-                let leaf =
-                    Tensor::<3>::from_data(out_chi.clone().into_data(), &device).require_grad();
-                let (rot, tr) = chi_to_pose(leaf.clone());
-                let (rot_t, tr_t) =
-                    chi_to_pose(Tensor::<3>::from_data(chi.clone().into_data(), &device));
-                let beta_c = Tensor::<2>::from_data(beta.clone().into_data(), &device);
-                let pred = body.forward_batch(rot, tr, beta_c.clone(), NUM_SLOTS);
-                let target = body.forward_batch(rot_t, tr_t, beta_c, NUM_SLOTS).detach();
-                let e = pred - target;
-                let spatial = (e.clone() * e).sum().mul_scalar(vertex_scale / b);
-                let l_spatial = scalar(spatial.clone().detach());
-                let g = spatial.backward();
-                let dchi = leaf
-                    .grad(&g)
-                    .map(|t| Tensor::<3>::from_data(t.into_data(), &device))
-                    .unwrap_or_else(|| leaf.zeros_like().detach());
-                let d_time = diff.clone().detach() * m_time.clone();
-                let l_time = scalar((d_time.clone() * d_time.clone()).sum()) / b;
-                (
-                    vec![l_spatial, l_time],
-                    vec![dchi, d_time.mul_scalar(2.0 / b)],
-                )
-            };
+            let (losses, grads) = setup.task_gradients(phase, &out_chi, chi, beta, &device)?;
             if state.initial.is_empty() {
                 state.initial = losses.clone();
             }
             if phase < 3 {
-                let norms: Vec<f32> = grads
+                let norms = grads
                     .iter()
                     .map(|g| grad_norm(&model, g.clone(), &trace))
-                    .collect();
+                    .collect::<Result<Vec<f32>, Error>>()?;
                 gradnorm_update(
                     &mut state.weights,
                     &norms,
@@ -337,7 +289,7 @@ pub fn train(
                 total = total + grads[i].clone().mul_scalar(applied[i]);
             }
             let kl_t = kl(mu, logvar);
-            let kl_v = scalar(kl_t.clone().detach());
+            let kl_v = scalar(kl_t.clone().detach())?;
             let proxy = (out_chi * total.detach()).sum() + kl_t.mul_scalar(cfg.kl_weight);
             let g = proxy.backward();
             let gp = GradientsParams::from_grads(g, &model.net);
@@ -348,43 +300,165 @@ pub fn train(
             kl_sum += kl_v as f64;
             batches += 1;
         }
-        state.epoch += 1;
-        let secs = t0.elapsed().as_secs_f64();
-        state.seconds += secs;
-        let log = EpochLog {
-            phase,
-            epoch: state.epoch,
-            losses: sums.iter().map(|s| (s / batches as f64) as f32).collect(),
-            kl: (kl_sum / batches as f64) as f32,
-            weights: state.weights.clone(),
-            seconds: secs,
-        };
-        let names = if phase == 1 {
-            vec!["pose", "trans", "time"]
-        } else {
-            vec!["mesh", "time"]
-        };
-        let msg = names
-            .iter()
-            .zip(log.losses.iter().zip(&applied_weights(phase, &log.weights)))
-            .map(|(n, (l, w))| format!("{n} {l:.4} (ω {w:.3})"))
-            .chain(std::iter::once(format!("KL {:.1}", log.kl)))
-            .collect::<Vec<_>>()
-            .join(", ");
-        state.history.push(log);
-        progress(phase, state.epoch, epochs, &msg);
-        let last = state.epoch >= epochs;
-        if state.epoch % cfg.checkpoint_every.max(1) == 0 || last {
+        let losses: Vec<f32> = sums.iter().map(|s| (s / batches as f64) as f32).collect();
+        let kl_mean = (kl_sum / batches as f64) as f32;
+        end_epoch(&mut state, (phase, epochs), losses, kl_mean, t0, progress)?;
+        if state.epoch % cfg.checkpoint_every.max(1) == 0 || state.epoch >= epochs {
             let dir = out.join(format!("checkpoint_phase{phase}"));
-            save(
-                &model,
-                serde_json::to_value(&state).unwrap_or_default(),
-                &dir,
-            )?;
+            let meta =
+                serde_json::to_value(&state).map_err(|e| Error::encode("training state", e))?;
+            save(&model, meta, &dir)?;
             write_state(&dir, &state, cfg)?;
         }
     }
     Ok((model, state))
+}
+
+/// Logs an epoch of `phase` (of `epochs`) in the state and reports it to `progress`.
+fn end_epoch(
+    state: &mut TrainState,
+    (phase, epochs): (u8, usize),
+    losses: Vec<f32>,
+    kl: f32,
+    t0: std::time::Instant,
+    progress: &dyn Fn(u8, usize, usize, &str),
+) -> Result<(), Error> {
+    state.epoch += 1;
+    let secs = t0.elapsed().as_secs_f64();
+    state.seconds += secs;
+    let log = EpochLog {
+        phase,
+        epoch: state.epoch,
+        losses,
+        kl,
+        weights: state.weights.clone(),
+        seconds: secs,
+    };
+    let msg = epoch_message(&log);
+    state.history.push(log);
+    progress(phase, state.epoch, epochs, &msg);
+    Ok(())
+}
+
+/// On to the next phase; phase 2 starts its task weights afresh, phase 3 keeps phase 2's final
+/// ones (and does not update them).
+fn next_phase(state: &mut TrainState) {
+    state.phase += 1;
+    state.epoch = 0;
+    if state.phase == 2 {
+        state.initial.clear();
+        state.weights = vec![1.0; 2];
+    }
+}
+
+/// One epoch's line of progress: each term's loss and applied weight, and the KL.
+fn epoch_message(log: &EpochLog) -> String {
+    let names = if log.phase == 1 {
+        vec!["pose", "trans", "time"]
+    } else {
+        vec!["mesh", "time"]
+    };
+    names
+        .iter()
+        .zip(
+            log.losses
+                .iter()
+                .zip(&applied_weights(log.phase, &log.weights)),
+        )
+        .map(|(n, (l, w))| format!("{n} {l:.4} (ω {w:.3})"))
+        .chain(std::iter::once(format!("KL {:.1}", log.kl)))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// What every batch of a training run uses: the body on its vertex subset, χ's channel masks,
+/// and the training segments split into real and generated.
+struct Setup {
+    body: BodyTensors,
+    vertex_scale: f32,
+    masks: [Tensor<3>; 3],
+    real_idx: Vec<usize>,
+    generated_idx: Vec<usize>,
+}
+
+impl Setup {
+    fn new(
+        data: &Dataset,
+        cfg: &TrainConfig,
+        train_idx: &[usize],
+        device: &Device,
+    ) -> Result<Self, Error> {
+        let body_model = BodyModel::shipped()?;
+        let subset: Vec<usize> = (0..body_model.num_vertices())
+            .step_by(cfg.mesh_vertex_stride.max(1))
+            .collect();
+        let vertex_scale = body_model.num_vertices() as f32 / subset.len() as f32;
+        let body = BodyTensors::with_vertices(&body_model, Some(&subset), device);
+        let (real_idx, generated_idx): (Vec<usize>, Vec<usize>) =
+            train_idx.iter().partition(|&&i| data.meta[i].is_real());
+        if cfg.epochs_phase3 > 0 && real_idx.is_empty() {
+            return Err(crate::error::DatasetError::format(
+                Path::new("dataset"),
+                "split",
+                "phase 3 (epochs_phase3 > 0) needs real training segments; the dataset has none",
+            )
+            .into());
+        }
+        Ok(Setup {
+            body,
+            vertex_scale,
+            masks: masks(device),
+            real_idx,
+            generated_idx,
+        })
+    }
+
+    /// Each task's loss and its gradient with respect to χ̂ (`out_chi`): phase 1 the pose,
+    /// translation and time terms on χ; later phases the mesh term (by autodiff through the body
+    /// model on a detached copy of χ̂) and the time term.
+    fn task_gradients(
+        &self,
+        phase: u8,
+        out_chi: &Tensor<3>,
+        chi: Tensor<3>,
+        beta: Tensor<2>,
+        device: &Device,
+    ) -> Result<(Vec<f32>, Vec<Tensor<3>>), Error> {
+        let [m_pose, m_trans, m_time] = &self.masks;
+        let (body, vertex_scale) = (&self.body, self.vertex_scale);
+        let b = chi.dims()[0] as f32;
+        let diff = out_chi.clone() - chi.clone();
+        if phase == 1 {
+            let mut losses = Vec::with_capacity(3);
+            let mut grads = Vec::with_capacity(3);
+            for m in [m_pose, m_trans, m_time] {
+                let d = diff.clone().detach() * m.clone();
+                losses.push(scalar((d.clone() * d.clone()).sum())? / b);
+                grads.push(d.mul_scalar(2.0 / b));
+            }
+            return Ok((losses, grads));
+        }
+        let leaf = Tensor::<3>::from_data(out_chi.clone().into_data(), device).require_grad();
+        let (rot, tr) = chi_to_pose(leaf.clone());
+        let (rot_t, tr_t) = chi_to_pose(Tensor::<3>::from_data(chi.into_data(), device));
+        let beta_c = Tensor::<2>::from_data(beta.into_data(), device);
+        let pred = body.forward_batch(rot, tr, beta_c.clone(), NUM_SLOTS);
+        let target = body.forward_batch(rot_t, tr_t, beta_c, NUM_SLOTS).detach();
+        let e = pred - target;
+        let spatial = (e.clone() * e).sum().mul_scalar(vertex_scale / b);
+        let l_spatial = scalar(spatial.clone().detach())?;
+        let g = spatial.backward();
+        let dchi = leaf
+            .grad(&g)
+            .map(|t| Tensor::<3>::from_data(t.into_data(), device))
+            .unwrap_or_else(|| leaf.zeros_like().detach());
+        let d_time = diff.detach() * m_time.clone();
+        let l_time = scalar((d_time.clone() * d_time.clone()).sum())? / b;
+        Ok((
+            vec![l_spatial, l_time],
+            vec![dchi, d_time.mul_scalar(2.0 / b)],
+        ))
+    }
 }
 
 /// The seed of phase 3's shuffles and sampling.

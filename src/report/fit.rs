@@ -218,6 +218,120 @@ fn write_fitted_markers(path: &Path, fm: &FittedMarkers) -> Result<(), Error> {
     Ok(())
 }
 
+/// `params.npz`: z, β, χ, the capture-from-canonical transform and the slot times.
+fn write_params(path: &Path, fit: &SegmentFit) -> Result<(), Error> {
+    let (r, t) = fit.rigid();
+    let m4: Vec<f32> = vec![
+        r[(0, 0)],
+        r[(0, 1)],
+        r[(0, 2)],
+        t.x,
+        r[(1, 0)],
+        r[(1, 1)],
+        r[(1, 2)],
+        t.y,
+        r[(2, 0)],
+        r[(2, 1)],
+        r[(2, 2)],
+        t.z,
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+    ];
+    let times: Vec<f32> = fit
+        .times_s
+        .iter()
+        .map(|x| x + fit.segment.start_s as f32)
+        .collect();
+    write_npz(
+        path,
+        &[
+            ("z", vec![fit.z.len() as u64], &fit.z),
+            ("beta", vec![8], &fit.beta),
+            ("chi", vec![NUM_SLOTS as u64, CHI_DIM as u64], &fit.chi),
+            ("capture_from_canonical", vec![4, 4], &m4),
+            ("slot_times_s", vec![NUM_SLOTS as u64], &times),
+        ],
+    )?;
+    Ok(())
+}
+
+/// `fit.png`: the cost per evaluation of each stage, and the per-slot residuals.
+fn write_fit_plot(
+    path: &Path,
+    fit: &SegmentFit,
+    rendered: &Rendered,
+    scans: &[SlotResidual],
+) -> Result<(), Error> {
+    let name = &fit.segment.name;
+    let colors = [(220, 40, 40), (30, 110, 220), (20, 160, 60), (200, 120, 0)];
+    let cost = Panel {
+        title: format!("segment {name}: cost per evaluation"),
+        x_label: "evaluation".into(),
+        y_label: "weighted cost".into(),
+        series: fit
+            .stages
+            .iter()
+            .enumerate()
+            .map(|(i, s)| Series {
+                name: s.name.clone(),
+                color: colors[i % 4],
+                points: s
+                    .history
+                    .iter()
+                    .enumerate()
+                    .map(|(k, c)| (k as f64, *c))
+                    .collect(),
+                dots: false,
+            })
+            .collect(),
+        log_y: true,
+    };
+    let pos = &rendered.markers;
+    let mut marker_slots = Vec::new();
+    if let Some(set) = &fit.marker_set {
+        for (k, row) in fit.data.markers.iter().enumerate() {
+            let Some(row) = row else { continue };
+            let mut s = 0.0;
+            let mut n = 0;
+            for (i, m) in set.markers.iter().enumerate() {
+                if let Some(j) = fit.data.marker_labels.iter().position(|l| l == &m.label)
+                    && let Some(o) = row[j]
+                {
+                    s += dist(&o, &pos[k][i]) * 1000.0;
+                    n += 1;
+                }
+            }
+            if n > 0 {
+                marker_slots.push((k as f64, s / n as f64));
+            }
+        }
+    }
+    let resid = Panel {
+        title: "residuals per slot".into(),
+        x_label: "slot".into(),
+        y_label: "mm".into(),
+        series: vec![
+            Series {
+                name: "scan → mesh mean".into(),
+                color: colors[1],
+                points: scans.iter().map(|s| (s.slot as f64, s.mean_mm)).collect(),
+                dots: true,
+            },
+            Series {
+                name: "markers mean".into(),
+                color: colors[0],
+                points: marker_slots,
+                dots: true,
+            },
+        ],
+        log_y: false,
+    };
+    line_charts(path, &[cost, resid], 2, (520, 340))?;
+    Ok(())
+}
+
 /// Writes a segment's outputs; returns the folder and the residuals written to its report
 /// (per-marker means, the overall marker mean, per-slot scan distances).
 ///
@@ -249,40 +363,7 @@ pub fn write_segment(
                     &model.faces,
                 )?;
             }
-            let (r, t) = fit.rigid();
-            let m4: Vec<f32> = vec![
-                r[(0, 0)],
-                r[(0, 1)],
-                r[(0, 2)],
-                t.x,
-                r[(1, 0)],
-                r[(1, 1)],
-                r[(1, 2)],
-                t.y,
-                r[(2, 0)],
-                r[(2, 1)],
-                r[(2, 2)],
-                t.z,
-                0.0,
-                0.0,
-                0.0,
-                1.0,
-            ];
-            let times: Vec<f32> = fit
-                .times_s
-                .iter()
-                .map(|x| x + fit.segment.start_s as f32)
-                .collect();
-            write_npz(
-                &tmp.join("params.npz"),
-                &[
-                    ("z", vec![fit.z.len() as u64], &fit.z),
-                    ("beta", vec![8], &fit.beta),
-                    ("chi", vec![NUM_SLOTS as u64, CHI_DIM as u64], &fit.chi),
-                    ("capture_from_canonical", vec![4, 4], &m4),
-                    ("slot_times_s", vec![NUM_SLOTS as u64], &times),
-                ],
-            )?;
+            write_params(&tmp.join("params.npz"), fit)?;
             let (markers, mean, scans) = residuals(fit, rendered);
             let summary = Residuals {
                 marker_mean_mm: mean,
@@ -306,71 +387,7 @@ pub fn write_segment(
             if let Some(f) = filled {
                 write_bytes_atomic(&tmp.join("markers_filled.c3d"), &f.bytes)?;
             }
-            // Picture: cost per evaluation and per-slot residuals.
-            let colors = [(220, 40, 40), (30, 110, 220), (20, 160, 60), (200, 120, 0)];
-            let cost = Panel {
-                title: format!("segment {name}: cost per evaluation"),
-                x_label: "evaluation".into(),
-                y_label: "weighted cost".into(),
-                series: fit
-                    .stages
-                    .iter()
-                    .enumerate()
-                    .map(|(i, s)| Series {
-                        name: s.name.clone(),
-                        color: colors[i % 4],
-                        points: s
-                            .history
-                            .iter()
-                            .enumerate()
-                            .map(|(k, c)| (k as f64, *c))
-                            .collect(),
-                        dots: false,
-                    })
-                    .collect(),
-                log_y: true,
-            };
-            let pos = &rendered.markers;
-            let mut marker_slots = Vec::new();
-            if let Some(set) = &fit.marker_set {
-                for (k, row) in fit.data.markers.iter().enumerate() {
-                    let Some(row) = row else { continue };
-                    let mut s = 0.0;
-                    let mut n = 0;
-                    for (i, m) in set.markers.iter().enumerate() {
-                        if let Some(j) = fit.data.marker_labels.iter().position(|l| l == &m.label)
-                            && let Some(o) = row[j]
-                        {
-                            s += dist(&o, &pos[k][i]) * 1000.0;
-                            n += 1;
-                        }
-                    }
-                    if n > 0 {
-                        marker_slots.push((k as f64, s / n as f64));
-                    }
-                }
-            }
-            let resid = Panel {
-                title: "residuals per slot".into(),
-                x_label: "slot".into(),
-                y_label: "mm".into(),
-                series: vec![
-                    Series {
-                        name: "scan → mesh mean".into(),
-                        color: colors[1],
-                        points: scans.iter().map(|s| (s.slot as f64, s.mean_mm)).collect(),
-                        dots: true,
-                    },
-                    Series {
-                        name: "markers mean".into(),
-                        color: colors[0],
-                        points: marker_slots,
-                        dots: true,
-                    },
-                ],
-                log_y: false,
-            };
-            line_charts(&tmp.join("fit.png"), &[cost, resid], 2, (520, 340))?;
+            write_fit_plot(&tmp.join("fit.png"), fit, rendered, &scans)?;
             Ok(summary)
         },
     )?;

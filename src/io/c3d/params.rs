@@ -106,69 +106,19 @@ pub(super) fn parse_params(
         let (param, data_end) = if group_id < 0 {
             (None, body)
         } else {
-            let ty = r.get::<1>(body, &place)?[0] as i8;
-            let ndims = r.get::<1>(body + 1, &place)?[0] as usize;
-            let elem = match ty {
-                -1 | 1 => 1usize,
-                2 => 2,
-                4 => 4,
-                other => {
-                    return Err(r.err(
-                        entry_place(),
-                        format!("unknown data type {other} (expected -1, 1, 2 or 4)"),
-                    ));
-                }
-            };
-            let dims_bytes = r
-                .bytes
-                .get(body + 2..body + 2 + ndims)
-                .ok_or_else(|| r.err(&place, "dimensions run past the end of the file"))?;
-            let dims: Vec<usize> = dims_bytes.iter().map(|&d| d as usize).collect();
-            let count: usize = dims.iter().fold(1usize, |a, &d| a.saturating_mul(d));
-            let dstart = body + 2 + ndims;
-            let dend = dstart.saturating_add(count.saturating_mul(elem));
-            if dend > end {
-                return Err(r.err(entry_place(), format!("its {count} values of {elem} bytes run past the parameter section (byte {end})")));
-            }
-            let data = r
-                .bytes
-                .get(dstart..dend)
-                .ok_or_else(|| r.err(&place, "data runs past the end of the file"))?
-                .to_vec();
-            (Some(Param { ty, dims, data }), dend)
+            let (param, dend) = read_values(r, body, end, &place, &entry_place())?;
+            (Some(param), dend)
         };
         let desc_len = r.bytes.get(data_end).copied().unwrap_or(0) as usize;
         let content_end = data_end + 1 + desc_len;
-        let valid_next = |next: usize| next > off_at + 1 && next <= end && next >= data_end;
-        let next = if offset == 0 {
-            end
-        } else if offset > 0 && valid_next(off_at + offset as usize) {
-            off_at + offset as usize
-        } else {
-            let swapped = p.i16([off_bytes[1], off_bytes[0]]);
-            let alt = if swapped > 0 && off_at + swapped as usize == content_end {
-                Some(content_end)
-            } else {
-                None
-            };
-            let alt = alt.or_else(|| {
-                let plausible =
-                    content_end <= end && r.bytes.get(content_end + 1).is_some_and(|&g| g != 0);
-                plausible.then_some(content_end)
-            });
-            match alt {
-                Some(nx) => {
-                    warnings.push(&src, format!("{}: offset {offset} to the next entry is invalid; the entry's own size is used", entry_place()));
-                    nx
-                }
-                None => {
-                    return Err(r.err(
-                        format!("parameter section, entry {entry} ({name}) at byte {pos}"),
-                        format!("offset {offset} to the next entry points outside the parameter section (bytes {start}..{end})"),
-                    ));
-                }
-            }
+        let entry_at = EntryAt {
+            entry,
+            pos,
+            off_at,
+            data_end,
+            content_end,
         };
+        let next = next_entry(r, p, &entry_at, &name, (start, end), warnings)?;
         match param {
             None => {
                 groups.insert(-(group_id as i16), name);
@@ -217,4 +167,114 @@ pub(super) fn parse_params(
         );
     }
     Ok(params)
+}
+/// Reads a parameter's type, dimensions and values starting at `body`; returns it and the byte
+/// after its values.
+fn read_values(
+    r: &Reader,
+    body: usize,
+    end: usize,
+    place: &str,
+    entry_place: &str,
+) -> Result<(Param, usize), C3dError> {
+    let ty = r.get::<1>(body, place)?[0] as i8;
+    let ndims = r.get::<1>(body + 1, place)?[0] as usize;
+    let elem = match ty {
+        -1 | 1 => 1usize,
+        2 => 2,
+        4 => 4,
+        other => {
+            return Err(r.err(
+                entry_place,
+                format!("unknown data type {other} (expected -1, 1, 2 or 4)"),
+            ));
+        }
+    };
+    let dims_bytes = r
+        .bytes
+        .get(body + 2..body + 2 + ndims)
+        .ok_or_else(|| r.err(place, "dimensions run past the end of the file"))?;
+    let dims: Vec<usize> = dims_bytes.iter().map(|&d| d as usize).collect();
+    let count: usize = dims.iter().fold(1usize, |a, &d| a.saturating_mul(d));
+    let dstart = body + 2 + ndims;
+    let dend = dstart.saturating_add(count.saturating_mul(elem));
+    if dend > end {
+        return Err(r.err(
+            entry_place,
+            format!(
+                "its {count} values of {elem} bytes run past the parameter section (byte {end})"
+            ),
+        ));
+    }
+    let data = r
+        .bytes
+        .get(dstart..dend)
+        .ok_or_else(|| r.err(place, "data runs past the end of the file"))?
+        .to_vec();
+    Ok((Param { ty, dims, data }, dend))
+}
+
+/// Where one parameter-section entry lies.
+struct EntryAt {
+    entry: usize,
+    pos: usize,
+    /// Byte of its offset to the next entry.
+    off_at: usize,
+    /// Byte after its values, and after its description.
+    data_end: usize,
+    content_end: usize,
+}
+
+/// The byte of the entry after `at`: its offset where that is valid, else (reported) the entry's
+/// own size where that lands on a plausible entry.
+fn next_entry(
+    r: &Reader,
+    p: Processor,
+    at: &EntryAt,
+    name: &str,
+    (start, end): (usize, usize),
+    warnings: &mut Warnings,
+) -> Result<usize, C3dError> {
+    let src = r.path.display().to_string();
+    let EntryAt {
+        entry,
+        pos,
+        off_at,
+        data_end,
+        content_end,
+    } = *at;
+    let off_bytes: [u8; 2] = r.get(off_at, "parameter section")?;
+    let offset = p.i16(off_bytes);
+    let entry_place = || format!("parameter {name} (entry {entry} at byte {pos})");
+    let valid_next = |next: usize| next > off_at + 1 && next <= end && next >= data_end;
+    let next = if offset == 0 {
+        end
+    } else if offset > 0 && valid_next(off_at + offset as usize) {
+        off_at + offset as usize
+    } else {
+        let swapped = p.i16([off_bytes[1], off_bytes[0]]);
+        let alt = if swapped > 0 && off_at + swapped as usize == content_end {
+            Some(content_end)
+        } else {
+            None
+        };
+        let alt = alt.or_else(|| {
+            let plausible =
+                content_end <= end && r.bytes.get(content_end + 1).is_some_and(|&g| g != 0);
+            plausible.then_some(content_end)
+        });
+        match alt {
+            Some(nx) => {
+                warnings.push(&src, format!("{}: offset {offset} to the next entry is invalid; the entry's own size is used", entry_place()));
+                nx
+            }
+            None => {
+                return Err(r.err(
+                    format!("parameter section, entry {entry} ({name}) at byte {pos}"),
+                    format!("offset {offset} to the next entry points outside the parameter section (bytes {start}..{end})"),
+                ));
+            }
+        }
+    };
+    Ok(next)
 }
