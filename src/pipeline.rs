@@ -133,6 +133,63 @@ pub fn run_fit_with(
     run_fit_loaded(job, &cap, segments, plan, decoder, model, progress)
 }
 
+/// Fits one segment and writes its folder; returns the fit, the folder and its marker and scan
+/// residuals (mm).
+#[allow(clippy::type_complexity)]
+fn fit_and_write(
+    job: &FitJob,
+    cap: &Capture,
+    seg: &Segment,
+    decoder: &Cvae,
+    model: &BodyModel,
+    w: &mut Warnings,
+) -> Result<(SegmentFit, PathBuf, Option<f64>, Option<f64>), Error> {
+    let fit = fit_segment(cap, seg, &job.options, decoder, model, w)?;
+    let rendered = fit.render(model);
+    let fitted = fitted_markers(&fit, cap, model);
+    let filled = match trial_donor(cap, &[(&fit, 1.0)], model) {
+        Some(d) => filled_c3d(cap, &d)?,
+        None => None,
+    };
+    let (dir, r) = write_segment(
+        &job.out,
+        &fit,
+        &rendered,
+        model,
+        fitted.as_ref(),
+        filled.as_ref(),
+        w.as_slice(),
+    )?;
+    Ok((fit, dir, r.marker_mean_mm, r.scan_mean_mm))
+}
+
+/// Markers only: the trial still follows the scanner's frames when the capture has scans. A
+/// scans folder that does not load is reported, and the trial follows the mocap frames.
+fn scan_clock(
+    job: &FitJob,
+    cap: &Capture,
+    warnings: &mut Warnings,
+) -> Option<crate::io::scans::ScanSequence> {
+    if cap.scans.is_some() || !job.capture.join("scans").is_dir() {
+        return None;
+    }
+    let opts = CaptureOptions {
+        skip_markers: true,
+        max_points: Some(1),
+        ..Default::default()
+    };
+    match Capture::load(&job.capture, &opts) {
+        Ok(c) => c.scans,
+        Err(e) => {
+            warnings.push(
+                job.capture.join("scans").display().to_string(),
+                format!("the scans do not load ({e}): the trial follows the mocap frames"),
+            );
+            None
+        }
+    }
+}
+
 fn run_fit_loaded(
     job: &FitJob,
     cap: &Capture,
@@ -153,39 +210,25 @@ fn run_fit_loaded(
         progress(i, segments.len(), &seg.name);
         let t0 = std::time::Instant::now();
         let mut w = Warnings::new();
-        match fit_segment(cap, seg, &job.options, decoder, model, &mut w).and_then(|fit| {
-            let rendered = fit.render(model);
-            let fitted = fitted_markers(&fit, cap, model);
-            let filled = match trial_donor(cap, &[(&fit, 1.0)], model) {
-                Some(d) => filled_c3d(cap, &d)?,
-                None => None,
-            };
-            let (dir, r) = write_segment(
-                &job.out,
-                &fit,
-                &rendered,
-                model,
-                fitted.as_ref(),
-                filled.as_ref(),
-                w.as_slice(),
-            )?;
-            if plan.is_some() {
-                fits.push(fit);
+        let fitted = fit_and_write(job, cap, seg, decoder, model, &mut w);
+        outcomes.push(match fitted {
+            Ok((fit, dir, mres, sres)) => {
+                if plan.is_some() {
+                    fits.push(fit);
+                }
+                SegmentOutcome {
+                    name: seg.name.clone(),
+                    folder: Some(seg.name.clone()),
+                    dir: Some(dir),
+                    error: None,
+                    marker_residual_mm: mres,
+                    scan_residual_mm: sres,
+                    seconds: t0.elapsed().as_secs_f64(),
+                }
             }
-            Ok((dir, r.marker_mean_mm, r.scan_mean_mm))
-        }) {
-            Ok((dir, mres, sres)) => outcomes.push(SegmentOutcome {
-                name: seg.name.clone(),
-                folder: Some(seg.name.clone()),
-                dir: Some(dir),
-                error: None,
-                marker_residual_mm: mres,
-                scan_residual_mm: sres,
-                seconds: t0.elapsed().as_secs_f64(),
-            }),
             Err(e) => {
                 tracing::error!("segment {}: {e:#}", seg.name);
-                outcomes.push(SegmentOutcome {
+                SegmentOutcome {
                     name: seg.name.clone(),
                     folder: None,
                     dir: None,
@@ -193,9 +236,9 @@ fn run_fit_loaded(
                     marker_residual_mm: None,
                     scan_residual_mm: None,
                     seconds: t0.elapsed().as_secs_f64(),
-                });
+                }
             }
-        }
+        });
         warnings.extend(w);
     }
     let trial = match plan {
@@ -212,21 +255,7 @@ fn run_fit_loaded(
                 .filter_map(|o| o.error.as_ref().map(|e| format!("{}: {e}", o.name)))
                 .collect();
             let refs: Vec<&SegmentFit> = fits.iter().collect();
-            // Markers only: the output still follows the scanner's frames when there are scans.
-            let clock = if cap.scans.is_none() && job.capture.join("scans").is_dir() {
-                Capture::load(
-                    &job.capture,
-                    &CaptureOptions {
-                        skip_markers: true,
-                        max_points: Some(1),
-                        ..Default::default()
-                    },
-                )
-                .ok()
-                .and_then(|c| c.scans)
-            } else {
-                None
-            };
+            let clock = scan_clock(job, cap, &mut warnings);
             let r = crate::trial::write_trial(
                 &job.out,
                 cap,

@@ -239,6 +239,45 @@ fn finished(e: &Entry, out: &Path) -> Option<EntryOutcome> {
     Some(o)
 }
 
+/// The shard's summary, written as `batch_summary.json` (`batch_summary.shard-I-of-N.json`).
+fn write_summary(
+    job: &BatchJob,
+    manifest_entries: usize,
+    entries: Vec<EntryOutcome>,
+    t0: std::time::Instant,
+) -> Result<BatchSummary, Error> {
+    let seconds = t0.elapsed().as_secs_f64();
+    let fitted: usize = entries
+        .iter()
+        .filter(|e| e.status == Status::Done)
+        .map(|e| e.segments)
+        .sum();
+    let summary_file = if job.shard.count == 1 {
+        job.out.join("batch_summary.json")
+    } else {
+        job.out.join(format!(
+            "batch_summary.shard-{}-of-{}.json",
+            job.shard.index, job.shard.count
+        ))
+    };
+    let summary = BatchSummary {
+        manifest: job.manifest.clone(),
+        shard: [job.shard.index, job.shard.count],
+        manifest_entries,
+        entries,
+        seconds,
+        segments_per_minute: if seconds > 0.0 {
+            60.0 * fitted as f64 / seconds
+        } else {
+            0.0
+        },
+        summary_file: summary_file.clone(),
+    };
+    let text = crate::error::to_json_pretty(&summary, "batch summary")?;
+    write_bytes_atomic(&summary_file, text.as_bytes())?;
+    Ok(summary)
+}
+
 /// Runs this shard of a batch; `progress(done, total, entry)` as entries finish.
 ///
 /// # Errors
@@ -341,34 +380,5 @@ pub fn run_batch(
         .zip(&mine)
         .map(|(o, e)| o.unwrap_or_else(|| fail(e, t0, "not run".into())))
         .collect();
-    let seconds = t0.elapsed().as_secs_f64();
-    let fitted: usize = entries
-        .iter()
-        .filter(|e| e.status == Status::Done)
-        .map(|e| e.segments)
-        .sum();
-    let summary_file = if job.shard.count == 1 {
-        job.out.join("batch_summary.json")
-    } else {
-        job.out.join(format!(
-            "batch_summary.shard-{}-of-{}.json",
-            job.shard.index, job.shard.count
-        ))
-    };
-    let summary = BatchSummary {
-        manifest: job.manifest.clone(),
-        shard: [job.shard.index, job.shard.count],
-        manifest_entries: all.len(),
-        entries,
-        seconds,
-        segments_per_minute: if seconds > 0.0 {
-            60.0 * fitted as f64 / seconds
-        } else {
-            0.0
-        },
-        summary_file: summary_file.clone(),
-    };
-    let text = crate::error::to_json_pretty(&summary, "batch summary")?;
-    write_bytes_atomic(&summary_file, text.as_bytes())?;
-    Ok(summary)
+    write_summary(job, all.len(), entries, t0)
 }

@@ -5,7 +5,7 @@
 //! the truth mesh at every scanner frame (median, 95th percentile, worst), the largest joint jump
 //! between frames against the truth's own, and wall time against the sum of the segment fits.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
@@ -15,10 +15,11 @@ use crate::capture::{Capture, CaptureOptions};
 use crate::decoder::model::Cvae;
 use crate::error::Error;
 use crate::fit::FitOptions;
+use crate::io::scans::ScanFrame;
 use crate::pipeline::{FitJob, run_fit_with};
 use crate::synth::MotionSource;
 use crate::synth::rig::RigToml;
-use crate::synth::{SynthBody, SynthJob, run_with_truth};
+use crate::synth::{SynthBody, SynthJob, SynthTruth, run_with_truth};
 
 /// What to simulate.
 #[derive(Debug, Clone)]
@@ -142,32 +143,8 @@ pub fn run(job: &TrialEvalJob, decoder: &Cvae, model: &BodyModel) -> Result<Tria
         .as_ref()
         .map(|s| s.frames.clone())
         .unwrap_or_default();
-    let mut errors: Vec<(f64, f64)> = Vec::new();
-    let mut truth_poses: Vec<Pose> = Vec::new();
-    let mut truth_times: Vec<f64> = Vec::new();
     let meshes = out.join("trial").join("meshes");
-    for f in &scans {
-        let path = meshes.join(format!("frame_{:06}.ply", f.index));
-        if !path.is_file() {
-            continue;
-        }
-        let (ply, _) = crate::io::ply::read_ply(&path)?;
-        let t = truth.mesh_at(f.time_s);
-        let e = ply
-            .points
-            .iter()
-            .zip(&t)
-            .map(|(a, b)| {
-                f64::from(
-                    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt(),
-                )
-            })
-            .sum::<f64>()
-            / t.len() as f64;
-        errors.push((e * 1000.0, f.time_s));
-        truth_poses.push(truth.motion.pose_at(f.time_s));
-        truth_times.push(f.time_s);
-    }
+    let (errors, truth_poses, truth_times) = frame_errors(&scans, &meshes, &truth)?;
     let mut sorted: Vec<f64> = errors.iter().map(|e| e.0).collect();
     sorted.sort_by(f64::total_cmp);
     let q = |p: f64| -> f64 {
@@ -202,6 +179,42 @@ pub fn run(job: &TrialEvalJob, decoder: &Cvae, model: &BodyModel) -> Result<Tria
         wall_s: [wall, seg_sum],
         per_frame: errors.iter().map(|&(e, t)| [t, e]).collect(),
     })
+}
+
+/// Per scanner frame written: the mean vertex error against the truth (mm) and the frame's time,
+/// with the truth pose at that time.
+#[allow(clippy::type_complexity)]
+fn frame_errors(
+    scans: &[ScanFrame],
+    meshes: &Path,
+    truth: &SynthTruth,
+) -> Result<(Vec<(f64, f64)>, Vec<Pose>, Vec<f64>), Error> {
+    let mut errors: Vec<(f64, f64)> = Vec::new();
+    let mut truth_poses: Vec<Pose> = Vec::new();
+    let mut truth_times: Vec<f64> = Vec::new();
+    for f in scans {
+        let path = meshes.join(format!("frame_{:06}.ply", f.index));
+        if !path.is_file() {
+            continue;
+        }
+        let (ply, _) = crate::io::ply::read_ply(&path)?;
+        let t = truth.mesh_at(f.time_s);
+        let e = ply
+            .points
+            .iter()
+            .zip(&t)
+            .map(|(a, b)| {
+                f64::from(
+                    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt(),
+                )
+            })
+            .sum::<f64>()
+            / t.len() as f64;
+        errors.push((e * 1000.0, f.time_s));
+        truth_poses.push(truth.motion.pose_at(f.time_s));
+        truth_times.push(f.time_s);
+    }
+    Ok((errors, truth_poses, truth_times))
 }
 
 /// The summary table.

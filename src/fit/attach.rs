@@ -67,7 +67,12 @@ pub fn attach(fit: &SegmentFit, columns: &[usize], model: &BodyModel) -> Attache
         .map(|k| forward_kinematics(&joints, &motion.pose(k)))
         .collect();
     let (r, t) = fit.rigid();
-    let dense = model.weights.to_dense(rest.len());
+    let body = Posed {
+        skels: &skels,
+        rest: &rest,
+        faces: &model.faces,
+        dense: &model.weights.to_dense(rest.len()),
+    };
     let mut out = Attached::default();
     for &c in columns {
         let label = data.marker_labels[c].clone();
@@ -77,132 +82,152 @@ pub fn attach(fit: &SegmentFit, columns: &[usize], model: &BodyModel) -> Attache
                 Some((k, r.transpose() * (Vec3::from(x) - t)))
             })
             .collect();
-        if obs.len() < MIN_SLOTS {
-            out.rejected.push((
-                label,
-                format!(
-                    "observed at {} slots (at least {MIN_SLOTS} needed)",
-                    obs.len()
-                ),
-            ));
-            continue;
+        match attach_one(&label, &obs, &body) {
+            Ok((marker, how)) => out.markers.push((c, marker, Source::Attached(how))),
+            Err(why) => out.rejected.push((label, why)),
         }
-        // Per joint: how much the marker moves in its frame, and its mean place there.
-        let mut by_joint: Vec<(usize, f32, Vec3)> = (0..NUM_JOINTS)
-            .map(|j| {
-                let local: Vec<Vec3> = obs
-                    .iter()
-                    .map(|(k, y)| skels[*k].world[j].transpose() * (y - skels[*k].offsets[j]))
-                    .collect();
-                let mean = local.iter().sum::<Vec3>() / local.len() as f32;
-                let var = local.iter().map(|q| (q - mean).norm_squared()).sum::<f32>()
-                    / local.len() as f32;
-                (j, var.sqrt(), mean)
-            })
-            .collect();
-        by_joint.sort_by(|a, b| a.1.total_cmp(&b.1));
-        let (least_joint, least) = (JOINT_NAMES[by_joint[0].0], by_joint[0].1);
-        if least > MAX_SPREAD_M {
-            out.rejected.push((
-                label,
-                format!(
-                    "moves with no body part (least {:.0} mm RMS, with the {least_joint})",
-                    least * 1000.0
-                ),
-            ));
-            continue;
-        }
-        // The candidates' surface points, judged by how the marker, skinned there, follows its
-        // observations (a point rigid with a joint may sit where that joint's skin is not).
-        let mut best: Option<(f32, usize, SurfacePoint, f32)> = None;
-        for &(j, spread, at_rest) in by_joint.iter().take(CANDIDATES) {
-            if spread > MAX_SPREAD_M {
-                break;
-            }
-            // Rest point → surface point → the rest point that, skinned with that surface
-            // point's weights, fits the observations best (linear least squares), a few times.
-            let mut r = at_rest;
-            let mut found = None;
-            for _ in 0..REFIT_STEPS {
-                let Some(s) = closest_point(&rest, &model.faces, &r, |_| true) else {
-                    break;
-                };
-                let w = blend(&s, &dense);
-                let (mut ata, mut atb) = (Mat3::zeros(), Vec3::zeros());
-                for (k, y) in &obs {
-                    let (a, b) = posed_map(&skels[*k], &w);
-                    ata += a.transpose() * a;
-                    atb += a.transpose() * (y - b);
-                }
-                if let Some(q) = ata.try_inverse().map(|m| m * atb) {
-                    r = q;
-                }
-                found = Some(s);
-            }
-            let Some(s) = closest_point(&rest, &model.faces, &r, |_| true).or(found) else {
-                continue;
-            };
-            let height = (r - s.point).dot(&s.normal);
-            let q = s.point + s.normal * height;
-            let w = blend(&s, &dense);
-            let sq: f32 = obs
-                .iter()
-                .map(|(k, y)| {
-                    let (a, b) = posed_map(&skels[*k], &w);
-                    (a * q + b - y).norm_squared()
-                })
-                .sum();
-            let rms = (sq / obs.len() as f32).sqrt();
-            if best.as_ref().is_none_or(|b| rms < b.0) {
-                best = Some((rms, j, s, height));
-            }
-        }
-        let Some((rms, best_joint, s, height)) = best else {
-            out.rejected.push((label, "the body has no surface".into()));
-            continue;
-        };
-        let joint = JOINT_NAMES[best_joint];
-        if rms > MAX_SPREAD_M {
-            out.rejected.push((
-                label,
-                format!(
-                    "follows no body point (least {:.0} mm RMS, near the {joint})",
-                    rms * 1000.0
-                ),
-            ));
-            continue;
-        }
-        if height < -MAX_DEPTH_M {
-            out.rejected.push((
-                label,
-                format!(
-                    "lies {:.0} mm inside the body (a computed point such as a joint centre?)",
-                    -height * 1000.0
-                ),
-            ));
-            continue;
-        }
-        if height > MAX_HEIGHT_M {
-            out.rejected
-                .push((label, format!("{:.0} mm off the body", height * 1000.0)));
-            continue;
-        }
-        let how = format!(
-            "{joint}, {:.0} mm off the skin, {:.0} mm RMS residual",
-            height * 1000.0,
-            rms * 1000.0
-        );
-        out.markers.push((
-            c,
-            Marker {
-                label: label.clone(),
-                landmark: format!("attached to the {joint}"),
-                vertices: s.vertices,
-                weights: s.weights,
-                offset_m: height.max(-0.05),
-            },
-            Source::Attached(how),
-        ));
     }
     out
+}
+
+/// The fitted body at every slot: its skeletons, rest mesh and dense skin weights.
+struct Posed<'a> {
+    skels: &'a [Skeleton],
+    rest: &'a [[f32; 3]],
+    faces: &'a [[u32; 3]],
+    dense: &'a [f32],
+}
+
+/// Attaches one label from its observations (slot, point in the body's frame): the marker and how
+/// it was attached, or why it could not be.
+fn attach_one(
+    label: &str,
+    obs: &[(usize, Vec3)],
+    body: &Posed,
+) -> Result<(Marker, String), String> {
+    if obs.len() < MIN_SLOTS {
+        return Err(format!(
+            "observed at {} slots (at least {MIN_SLOTS} needed)",
+            obs.len()
+        ));
+    }
+    let by_joint = joint_spreads(obs, body.skels);
+    let (least_joint, least) = (JOINT_NAMES[by_joint[0].0], by_joint[0].1);
+    if least > MAX_SPREAD_M {
+        return Err(format!(
+            "moves with no body part (least {:.0} mm RMS, with the {least_joint})",
+            least * 1000.0
+        ));
+    }
+    let Some((rms, best_joint, s, height)) = best_surface_point(obs, &by_joint, body) else {
+        return Err("the body has no surface".into());
+    };
+    let joint = JOINT_NAMES[best_joint];
+    if rms > MAX_SPREAD_M {
+        return Err(format!(
+            "follows no body point (least {:.0} mm RMS, near the {joint})",
+            rms * 1000.0
+        ));
+    }
+    if height < -MAX_DEPTH_M {
+        return Err(format!(
+            "lies {:.0} mm inside the body (a computed point such as a joint centre?)",
+            -height * 1000.0
+        ));
+    }
+    if height > MAX_HEIGHT_M {
+        return Err(format!("{:.0} mm off the body", height * 1000.0));
+    }
+    let how = format!(
+        "{joint}, {:.0} mm off the skin, {:.0} mm RMS residual",
+        height * 1000.0,
+        rms * 1000.0
+    );
+    let marker = Marker {
+        label: label.to_string(),
+        landmark: format!("attached to the {joint}"),
+        vertices: s.vertices,
+        weights: s.weights,
+        offset_m: height.max(-0.05),
+    };
+    Ok((marker, how))
+}
+
+/// Per joint: how much the marker moves in its frame (RMS, m) and its mean place there, the
+/// stillest first.
+fn joint_spreads(obs: &[(usize, Vec3)], skels: &[Skeleton]) -> Vec<(usize, f32, Vec3)> {
+    let mut by_joint: Vec<(usize, f32, Vec3)> = (0..NUM_JOINTS)
+        .map(|j| {
+            let local: Vec<Vec3> = obs
+                .iter()
+                .map(|(k, y)| skels[*k].world[j].transpose() * (y - skels[*k].offsets[j]))
+                .collect();
+            let mean = local.iter().sum::<Vec3>() / local.len() as f32;
+            let var =
+                local.iter().map(|q| (q - mean).norm_squared()).sum::<f32>() / local.len() as f32;
+            (j, var.sqrt(), mean)
+        })
+        .collect();
+    by_joint.sort_by(|a, b| a.1.total_cmp(&b.1));
+    by_joint
+}
+
+/// The candidates' surface points, judged by how the marker, skinned there, follows its
+/// observations (a point rigid with a joint may sit where that joint's skin is not): the best's
+/// RMS residual, joint, surface point and height off the skin.
+fn best_surface_point(
+    obs: &[(usize, Vec3)],
+    by_joint: &[(usize, f32, Vec3)],
+    body: &Posed,
+) -> Option<(f32, usize, SurfacePoint, f32)> {
+    let Posed {
+        skels,
+        rest,
+        faces,
+        dense,
+    } = *body;
+    let mut best: Option<(f32, usize, SurfacePoint, f32)> = None;
+    for &(j, spread, at_rest) in by_joint.iter().take(CANDIDATES) {
+        if spread > MAX_SPREAD_M {
+            break;
+        }
+        // Rest point → surface point → the rest point that, skinned with that surface
+        // point's weights, fits the observations best (linear least squares), a few times.
+        let mut r = at_rest;
+        let mut found = None;
+        for _ in 0..REFIT_STEPS {
+            let Some(s) = closest_point(rest, faces, &r, |_| true) else {
+                break;
+            };
+            let w = blend(&s, dense);
+            let (mut ata, mut atb) = (Mat3::zeros(), Vec3::zeros());
+            for (k, y) in obs {
+                let (a, b) = posed_map(&skels[*k], &w);
+                ata += a.transpose() * a;
+                atb += a.transpose() * (y - b);
+            }
+            if let Some(q) = ata.try_inverse().map(|m| m * atb) {
+                r = q;
+            }
+            found = Some(s);
+        }
+        let Some(s) = closest_point(rest, faces, &r, |_| true).or(found) else {
+            continue;
+        };
+        let height = (r - s.point).dot(&s.normal);
+        let q = s.point + s.normal * height;
+        let w = blend(&s, dense);
+        let sq: f32 = obs
+            .iter()
+            .map(|(k, y)| {
+                let (a, b) = posed_map(&skels[*k], &w);
+                (a * q + b - y).norm_squared()
+            })
+            .sum();
+        let rms = (sq / obs.len() as f32).sqrt();
+        if best.as_ref().is_none_or(|b| rms < b.0) {
+            best = Some((rms, j, s, height));
+        }
+    }
+    best
 }

@@ -106,35 +106,7 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<(PlyData, PlyReadReport), 
     let mut raw_faces: Vec<Vec<i64>> = Vec::new();
     let mut saw_vertex = false;
     for el in &header.elements {
-        // A sanity bound: every element instance takes at least one byte (binary) or one token.
-        let min_size: usize = match header.format {
-            Format::Ascii => 2,
-            _ => el
-                .props
-                .iter()
-                .map(|p| match p.kind {
-                    PropKind::Scalar(s) => s.size(),
-                    PropKind::List { count, .. } => count.size(),
-                })
-                .sum(),
-        };
-        if el.props.is_empty() && el.count > 0 {
-            return Err(PlyError::format(
-                path,
-                format!("element `{}`", el.name),
-                "has instances but no properties",
-            ));
-        }
-        if el.count.saturating_mul(min_size.max(1)) > remaining {
-            return Err(PlyError::format(
-                path,
-                format!("element `{}`", el.name),
-                format!(
-                    "header declares {} instances but the file is too short to hold them",
-                    el.count
-                ),
-            ));
-        }
+        check_size(el, header.format, remaining, path)?;
         match el.name.as_str() {
             "vertex" if !saw_vertex => {
                 saw_vertex = true;
@@ -163,7 +135,59 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<(PlyData, PlyReadReport), 
     if !saw_vertex {
         return Err(PlyError::format(path, "header", "no `vertex` element"));
     }
-    // Drop non-finite vertices, remapping faces.
+    let remap = keep_finite(&raw_points, &mut data, &mut report);
+    triangulate(&raw_faces, &remap, &mut data, &mut report, path)?;
+    if report.dropped_nonfinite > 0 {
+        tracing::debug!(
+            "{}: dropped {} non-finite vertices",
+            path.display(),
+            report.dropped_nonfinite
+        );
+    }
+    Ok((data, report))
+}
+
+/// An element with instances has properties, and the file can hold its instances (each takes at
+/// least one byte in binary, one token in ASCII).
+fn check_size(el: &Element, format: Format, remaining: usize, path: &Path) -> Result<(), PlyError> {
+    let min_size: usize = match format {
+        Format::Ascii => 2,
+        _ => el
+            .props
+            .iter()
+            .map(|p| match p.kind {
+                PropKind::Scalar(s) => s.size(),
+                PropKind::List { count, .. } => count.size(),
+            })
+            .sum(),
+    };
+    if el.props.is_empty() && el.count > 0 {
+        return Err(PlyError::format(
+            path,
+            format!("element `{}`", el.name),
+            "has instances but no properties",
+        ));
+    }
+    if el.count.saturating_mul(min_size.max(1)) > remaining {
+        return Err(PlyError::format(
+            path,
+            format!("element `{}`", el.name),
+            format!(
+                "header declares {} instances but the file is too short to hold them",
+                el.count
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Keeps the finite vertices (and their normals, colours and confidences) in `data`; returns each
+/// raw vertex's new index (`u32::MAX`: dropped).
+fn keep_finite(
+    raw_points: &[[f64; 3]],
+    data: &mut PlyData,
+    report: &mut PlyReadReport,
+) -> Vec<u32> {
     let mut remap: Vec<u32> = Vec::with_capacity(raw_points.len());
     let keep: Vec<bool> = raw_points
         .iter()
@@ -194,7 +218,19 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<(PlyData, PlyReadReport), 
             retain_mask(c, &keep);
         }
     }
-    let num_raw = raw_points.len() as i64;
+    remap
+}
+
+/// The faces as triangles on the kept vertices (polygons fanned; faces with a dropped vertex or
+/// fewer than three dropped, counted).
+fn triangulate(
+    raw_faces: &[Vec<i64>],
+    remap: &[u32],
+    data: &mut PlyData,
+    report: &mut PlyReadReport,
+    path: &Path,
+) -> Result<(), PlyError> {
+    let num_raw = remap.len() as i64;
     for (fi, poly) in raw_faces.iter().enumerate() {
         if let Some(&bad) = poly.iter().find(|&&i| i < 0 || i >= num_raw) {
             return Err(PlyError::format(
@@ -219,14 +255,7 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<(PlyData, PlyReadReport), 
             data.faces.push([mapped[0], mapped[k], mapped[k + 1]]);
         }
     }
-    if report.dropped_nonfinite > 0 {
-        tracing::debug!(
-            "{}: dropped {} non-finite vertices",
-            path.display(),
-            report.dropped_nonfinite
-        );
-    }
-    Ok((data, report))
+    Ok(())
 }
 
 fn retain_mask<T>(v: &mut Vec<T>, keep: &[bool]) {
