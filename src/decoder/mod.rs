@@ -10,5 +10,6 @@ pub mod train;
 mod train_config;
 mod train_job;
 mod train_state;
+mod train_step;
 
 pub use model::{Cvae, DecoderConfig};

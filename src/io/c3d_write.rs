@@ -101,7 +101,20 @@ pub fn encode_c3d(m: &C3dMarkers) -> Result<Vec<u8>, String> {
     let frames = m.positions_m.len() / n;
     let last = m.first_frame as usize + frames - 1;
     let scale = -0.1f32;
-    // Parameter section: POINT (1), ANALOG (2), MANUFACTURER (3), TRIAL (4).
+    let (p, data_start) = parameters(m, frames, last, scale);
+    let mut out = header(m, last, scale, data_start);
+    out.extend(p);
+    out.reserve(frames * n * 16);
+    push_samples(&mut out, m);
+    let pad = out.len().div_ceil(512) * 512 - out.len();
+    out.extend(std::iter::repeat_n(0u8, pad));
+    Ok(out)
+}
+
+/// The parameter section (POINT, ANALOG, MANUFACTURER, TRIAL) in whole blocks, and the data's
+/// first block.
+fn parameters(m: &C3dMarkers, frames: usize, last: usize, scale: f32) -> (Vec<u8>, usize) {
+    let n = m.labels.len();
     let mut p = vec![1u8, 0x50, 0, 84];
     group(&mut p, 1, "POINT");
     group(&mut p, 2, "ANALOG");
@@ -169,6 +182,12 @@ pub fn encode_c3d(m: &C3dMarkers) -> Result<Vec<u8>, String> {
     let ds_value = 2 + 1 + 1 + "DATA_START".len() + 2 + 2;
     let at = data_start_at + ds_value - 2;
     p[at..at + 2].copy_from_slice(&(data_start as i16).to_le_bytes());
+    (p, data_start)
+}
+
+/// The 512-byte header.
+fn header(m: &C3dMarkers, last: usize, scale: f32, data_start: usize) -> Vec<u8> {
+    let n = m.labels.len();
     let mut h = vec![0u8; 512];
     h[0] = 2;
     h[1] = 0x50;
@@ -184,10 +203,12 @@ pub fn encode_c3d(m: &C3dMarkers) -> Result<Vec<u8>, String> {
     w(&mut h, 9, data_start as u16);
     w(&mut h, 10, 0);
     h[20..24].copy_from_slice(&m.rate_hz.to_le_bytes());
-    let mut out = h;
-    out.extend(p);
-    out.reserve(frames * n * 16);
-    for i in 0..frames * n {
+    h
+}
+
+/// Each sample as x, y, z (mm) and its residual word (−1: missing).
+fn push_samples(out: &mut Vec<u8>, m: &C3dMarkers) {
+    for i in 0..m.positions_m.len() {
         let q = m.positions_m[i];
         let ok = m.valid[i] && q.iter().all(|c| c.is_finite());
         let (xyz, word) = if ok {
@@ -203,9 +224,6 @@ pub fn encode_c3d(m: &C3dMarkers) -> Result<Vec<u8>, String> {
         }
         out.extend_from_slice(&word.to_le_bytes());
     }
-    let pad = out.len().div_ceil(512) * 512 - out.len();
-    out.extend(std::iter::repeat_n(0u8, pad));
-    Ok(out)
 }
 
 /// Writes a C3D file with our deterministic writer.

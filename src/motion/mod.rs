@@ -2,6 +2,7 @@
 //! locomotion generator and the training dataset.
 
 pub mod bvh_check;
+mod bvh_find;
 pub mod bvh_frame;
 pub mod bvh_map;
 mod bvh_names;

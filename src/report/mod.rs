@@ -8,5 +8,6 @@ pub mod inspect_bvh;
 mod inspect_text;
 pub mod markers_fitted;
 pub mod preview;
+mod summaries;
 
 pub use inspect::{Inspection, inspect};

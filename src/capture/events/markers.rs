@@ -123,21 +123,7 @@ pub fn detect(tracks: &MarkerTracks, up: Vec3) -> Result<(Vec<GaitEvent>, EventS
     let rate = tracks.data.rate_hz;
     let up = up.normalize();
     let horizontal = |p: Vec3| p - up * up.dot(&p);
-    let all: Vec<usize> = (0..tracks.labels.len())
-        .filter(|&i| tracks.used[i])
-        .collect();
-    let centre_pts = if pelvis.is_empty() { &all } else { &pelvis };
-    let centre: Vec<Option<Vec3>> = (0..n)
-        .map(|f| {
-            let ps: Vec<Vec3> = centre_pts
-                .iter()
-                .filter_map(|&i| tracks.position(f, i).map(Vec3::from))
-                .collect();
-            // A pelvis estimate from a changing subset jumps; ask for all but one.
-            (!ps.is_empty() && ps.len() + 1 >= centre_pts.len().min(4))
-                .then(|| ps.iter().sum::<Vec3>() / ps.len() as f32)
-        })
-        .collect();
+    let centre = pelvis_centre(tracks, &pelvis);
     let centre = smooth(&centre, (0.03 * rate).round() as usize);
     // Direction of travel: the pelvis' horizontal velocity over ±0.15 s.
     let w = ((0.15 * rate).round() as usize).max(1);
@@ -219,6 +205,26 @@ pub fn detect(tracks: &MarkerTracks, up: Vec3) -> Result<(Vec<GaitEvent>, EventS
         pelvis: pelvis.iter().map(|&i| tracks.labels[i].clone()).collect(),
     };
     Ok((events, source))
+}
+
+/// The pelvis markers' centre at each frame (all markers' where no pelvis marker is known), where
+/// all but one of them are seen: an estimate from a changing subset jumps.
+fn pelvis_centre(tracks: &MarkerTracks, pelvis: &[usize]) -> Vec<Option<Vec3>> {
+    let n = tracks.data.num_frames;
+    let all: Vec<usize> = (0..tracks.labels.len())
+        .filter(|&i| tracks.used[i])
+        .collect();
+    let centre_pts = if pelvis.is_empty() { &all[..] } else { pelvis };
+    (0..n)
+        .map(|f| {
+            let ps: Vec<Vec3> = centre_pts
+                .iter()
+                .filter_map(|&i| tracks.position(f, i).map(Vec3::from))
+                .collect();
+            (!ps.is_empty() && ps.len() + 1 >= centre_pts.len().min(4))
+                .then(|| ps.iter().sum::<Vec3>() / ps.len() as f32)
+        })
+        .collect()
 }
 
 /// Speed of a marker (m/s) by central differences over ±10 ms (at least one frame).
