@@ -30,7 +30,6 @@ fn exit_code(e: &anyhow::Error) -> u8 {
         if cause
             .downcast_ref::<complete4d::fit::FitError>()
             .is_some_and(|f| f.is_usage())
-            || cause.downcast_ref::<commands::UsageError>().is_some()
         {
             return 2;
         }

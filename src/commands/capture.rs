@@ -6,7 +6,7 @@ use anyhow::Context;
 
 use complete4d::fit::FitOptions;
 
-use super::{UsageError, parse_beta, tuned};
+use super::{parse_beta, tuned, usage};
 use crate::cli;
 use crate::progress::Bar;
 
@@ -29,7 +29,7 @@ pub fn body(a: cli::BodyArgs) -> anyhow::Result<()> {
         (Some(b), _) => Shape::Beta(parse_beta(b)?),
         (None, Some(p)) => Shape::Phenotype {
             phenotype: complete4d::body::Phenotype::parse(p)
-                .map_err(UsageError)
+                .map_err(usage)
                 .context("--phenotype")?,
             exact: a.exact,
         },
@@ -56,13 +56,13 @@ pub fn body(a: cli::BodyArgs) -> anyhow::Result<()> {
 pub fn synth(a: cli::SynthArgs) -> anyhow::Result<()> {
     use complete4d::synth::{MotionSource, RigToml, SynthBody, SynthJob};
     let motion = MotionSource::parse(&a.motion)
-        .map_err(UsageError)
+        .map_err(usage)
         .context("--motion")?
         .with_bvh_import(super::bvh_import(&a.bvh)?);
     let body = match (&a.phenotype, &a.beta) {
         (Some(p), _) => SynthBody::Phenotype(
             complete4d::body::Phenotype::parse(p)
-                .map_err(UsageError)
+                .map_err(usage)
                 .context("--phenotype")?,
         ),
         (None, Some(b)) => SynthBody::Beta(parse_beta(b)?),
@@ -116,7 +116,7 @@ fn cli_segments(specs: &[String]) -> anyhow::Result<Vec<complete4d::capture::Seg
         .enumerate()
         .map(|(k, s)| complete4d::capture::Segment::parse_cli(s, k + 1))
         .collect::<Result<Vec<_>, _>>()
-        .map_err(UsageError)
+        .map_err(usage)
         .context("--segment")
 }
 
@@ -163,7 +163,7 @@ pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
                 .map_err(complete4d::Error::from)
                 .context("--subject")?;
             if s.beta.is_none() {
-                return Err(UsageError(format!(
+                return Err(usage(format!(
                     "{}: a marker set without beta, not a subject file (use --marker-set)",
                     p.display()
                 )))
@@ -200,7 +200,7 @@ pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
         decoder: a.decoder,
         rate_hz: match a.rate {
             Some(r) if !(r.is_finite() && r > 0.0 && r <= 10_000.0) => {
-                return Err(UsageError(format!("{r} Hz: must be in (0, 10000]"))).context("--rate");
+                return Err(usage(format!("{r} Hz: must be in (0, 10000]"))).context("--rate");
             }
             r => r,
         },

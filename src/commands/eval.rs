@@ -59,7 +59,7 @@ fn completion(a: EvalCompletion, quiet: bool) -> anyhow::Result<()> {
     use complete4d::eval::completion::{TestSet, run};
     use complete4d::eval::completion_table::{outliers, table};
     if !(0.0..=100.0).contains(&placement_error) {
-        return Err(super::UsageError(format!(
+        return Err(super::usage(format!(
             "--placement-error {placement_error}: must be in [0, 100] mm"
         ))
         .into());
@@ -121,7 +121,7 @@ fn gaps(a: EvalGaps, quiet: bool) -> anyhow::Result<()> {
     } = a;
     use complete4d::eval::gaps::{run_all, table};
     if lengths.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
-        return Err(super::UsageError(format!(
+        return Err(super::usage(format!(
             "--lengths {lengths:?}: every gap length must be a positive number of seconds"
         ))
         .into());
@@ -200,7 +200,7 @@ fn trial(a: EvalTrial) -> anyhow::Result<()> {
     } = a;
     use complete4d::eval::trial::{TrialEvalJob, run, table};
     let motion = complete4d::synth::MotionSource::parse(&motion)
-        .map_err(super::UsageError)
+        .map_err(super::usage)
         .context("--motion")?
         .with_bvh_import(super::bvh_import(&bvh)?);
     let (mut options, dec) = seeded(&tuning, seed, decoder.as_deref())?;

@@ -13,10 +13,11 @@ use complete4d::fit::FitOptions;
 
 use crate::cli::{self, Cli, Command};
 
-/// A usage error found while turning arguments into library settings (exit code 2).
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct UsageError(pub String);
+/// A usage error found while turning arguments into library settings (exit code 2): the
+/// library's own [`complete4d::Error::Usage`], the one kind of usage error.
+fn usage(message: String) -> complete4d::Error {
+    complete4d::Error::Usage(message)
+}
 
 /// Runs the command.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -52,7 +53,7 @@ pub(crate) fn bvh_import(
         None => BvhUnits::Auto,
         Some(u) if u.is_finite() && u > 0.0 => BvhUnits::Scale(u),
         Some(u) => {
-            return Err(UsageError(format!(
+            return Err(usage(format!(
                 "--bvh-units {u}: must be a positive number of metres per unit"
             ))
             .into());
@@ -60,9 +61,7 @@ pub(crate) fn bvh_import(
     };
     let rate_hz = match a.bvh_rate {
         Some(r) if !(r.is_finite() && r > 0.0) => {
-            return Err(
-                UsageError(format!("--bvh-rate {r}: must be a positive rate in Hz")).into(),
-            );
+            return Err(usage(format!("--bvh-rate {r}: must be a positive rate in Hz")).into());
         }
         r => r,
     };

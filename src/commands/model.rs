@@ -4,7 +4,7 @@ use anyhow::Context;
 
 use complete4d::body::BodyModel;
 
-use super::{UsageError, parse_beta};
+use super::{parse_beta, usage};
 use crate::cli::{self, DatasetCmd};
 use crate::progress::Bar;
 
@@ -45,7 +45,7 @@ fn latent_setup(
 pub fn sample(a: cli::SampleArgs) -> anyhow::Result<()> {
     use complete4d::decoder::latent::{sample, write_sequences};
     if a.count == 0 || a.count > 1000 {
-        return Err(UsageError(format!("--count {}: must be 1-1000", a.count)).into());
+        return Err(usage(format!("--count {}: must be 1-1000", a.count)).into());
     }
     let (beta, dec, model) = latent_setup(a.beta.as_deref(), a.decoder.as_deref())?;
     let seqs = sample(&dec, beta, a.count, a.seed);

@@ -114,15 +114,17 @@ pub enum Method<'a> {
 }
 
 /// Evaluates methods on dataset rows.
+///
+/// # Errors
+/// The embedded body model does not load (a broken build).
 pub fn evaluate(
     d: &Dataset,
     idx: &[usize],
     methods: &[(String, Method)],
     device: &Device,
     progress: &dyn Fn(usize),
-) -> Vec<ReconRow> {
-    let model =
-        BodyModel::shipped().unwrap_or_else(|_| unreachable!("the embedded body model loads"));
+) -> Result<Vec<ReconRow>, Error> {
+    let model = BodyModel::shipped()?;
     let body = BodyTensors::new(&model, device);
     // Joints are skinned as the rest joints themselves (one-hot weights).
     let joints_body = BodyTensors::joints_only(&model, device);
@@ -158,7 +160,7 @@ pub fn evaluate(
             duration_mean_ms: col(3).iter().sum::<f64>() / v.len().max(1) as f64,
         });
     }
-    out
+    Ok(out)
 }
 
 /// The table as text.
@@ -284,6 +286,6 @@ pub fn recon(
     let rows = evaluate(&d, &test, &methods, &device, &|_| {
         let n = done.fetch_add(8, std::sync::atomic::Ordering::Relaxed) + 8;
         progress(n.min(total), total);
-    });
+    })?;
     Ok((rows, test.len()))
 }
