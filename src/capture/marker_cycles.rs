@@ -12,10 +12,9 @@ use crate::capture::{Capture, MarkerTracks, Segment};
 use crate::error::{CaptureError, Error};
 use crate::math::Vec3;
 
-/// Gait cycles are cut [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`] long, as the whole-trial planner takes
-/// them: up to just below the longest segment χ encodes ([`crate::motion::chi::MAX_DURATION_S`],
-/// 3 s), so slow gait (2.3 s cycles of a simulated 0.4 m/s walk fit to 2.3 mm marker residual)
-/// is kept.
+/// Gait cycles are cut [`MIN_CYCLE_S`]–[`MAX_CYCLE_S`] long, as the whole-trial planner takes them:
+/// up to just below the longest segment χ encodes. Measured:
+/// docs/experiments/2026-12-fit-constants.md.
 pub use crate::capture::cycles::{MAX_CYCLE_S, MIN_CYCLE_S};
 /// A cycle longer than this many times the trial's median cycle is taken for two with an onset
 /// missed, and skipped (a 1.1 s walker's merged pair is 2.2 s, inside [`MAX_CYCLE_S`]); the

@@ -149,14 +149,9 @@ pub fn run_stage(
 }
 
 /// Runs rounds `rounds` of a stage's plan from `p0` (the robust scale follows the whole plan's
-/// schedule, so that a run of the first rounds continued by one of the rest, with the memory
-/// it left, is the whole stage); returns the best point and the log. The L-BFGS memory goes from
-/// `memory` into the first round, from each round into the next, and back into `memory` at the
-/// end (emptied after a round that stopped on an optimiser error). Carried over the rounds of the
-/// prior fit's stages and over the scans' refinement's blocks, on 6 real held-out test cycles
-/// (dense only, 10,000 points, 100 frames, 800 refinement iterations) the mean per-vertex error
-/// went 16.5 → 13.9 mm (fresh memory per round or block: 16.5; carried over the refinement's
-/// blocks only: 14.8).
+/// schedule, so that a run of the first rounds continued by one of the rest, with the memory it
+/// left, is the whole stage); returns the best point and the log. Measured:
+/// docs/experiments/2026-12-fit-constants.md.
 ///
 /// # Errors
 /// As [`run_stage`].

@@ -61,13 +61,10 @@ pub struct FitOptions {
     /// mean squared displacement (`None`: use the marker set as placed). Default
     /// [`FIT_PLACEMENT`]; it does nothing without markers.
     pub placement: Option<f64>,
-    /// Scale c (m) of a robust placement prior: each marker's squared displacement s counts as
-    /// c²s / (c² + s) (Geman–McClure), so a marker far from the set's placement costs little
-    /// more than c² and does not pull the shape and the other markers with it (`None` or
-    /// infinite: the Gaussian, the default). Where a few markers are far off a rule that fits the
-    /// rest it recovers them better (a simulated Plug-in Gait subject's five moved markers: 3.0
-    /// mm median, worst 7.0, at 20 mm against 4.6 / 10.1); on real trials, where every marker is
-    /// off the rule, it let them drift (`eval real` held-out markers 8.0 → 10.2 mm; docs/method.md).
+    /// Scale c (m) of a robust placement prior: each marker's squared displacement s counts as c²s
+    /// / (c² + s) (Geman–McClure), so a marker far from the set's placement costs little more than
+    /// c² and does not pull the shape and the other markers with it (`None` or infinite: the
+    /// Gaussian, the default). Measured: docs/experiments/2026-12-fit-constants.md.
     pub placement_scale_m: Option<f64>,
     /// Labels whose placement prior weighs [`RELAXED_PLACEMENT`] of the others': markers a
     /// calibration found far off where the set puts them (a wand, a misplaced marker), so that
@@ -104,40 +101,19 @@ pub struct FitOptions {
 pub const REFINE_BLOCK: u64 = 25;
 
 /// Iterations of the scans' refinement between two pair refreshes and checks of the stop rule (the
-/// L-BFGS memory carried from block to block). Chosen when each block started a fresh memory: on
-/// the 16 real held-out test cycles, dense only (10,000 points, 100 frames, 400 iterations), mean
-/// / median per-vertex error: blocks of 25 19.8 / 17.4 mm, of 50 18.8 / 16.4, of 100 20.9 / 18.6.
+/// L-BFGS memory carried from block to block). Measured: docs/experiments/2026-12-fit-constants.md.
 pub const DENSE_BLOCK: u64 = 50;
 
-/// Default cap of the scans' refinement without markers. That refinement was still gaining when
-/// it stopped: on the 16 real held-out test cycles (dense only, 10,000 points, 100 frames; blocks
-/// of 25 up to 400, then of 50, a fresh L-BFGS memory per block) mean / median per-vertex error
-/// 23.1 / 19.8 mm at 200 iterations, 21.1 / 18.5 at 300, 19.8 / 17.4 at 400, 15.9 / 13.8 at 800
-/// (blocks of 50; 15.4 / 13.5 with eight starts), 14.4 / 12.8 at 1200, 14.0 / 12.7 at 1600. With
-/// the L-BFGS memory carried over the blocks and the stage rounds ([`crate::fit::driver::run_rounds`])
-/// 13.6 / 12.7 at 800 and 11.9 / 11.3 at 1200 (refinement 5.5 → 8.0 s per fit on this machine);
-/// 8 generated test captures 8.5 / 8.3 at both. At the init stage's resolution instead of the
-/// coarse one (3× cheaper) and with the scans of every other slot only, worse at 800: dropped.
-/// With markers it was 200 at 40 scan slots or more (an iteration costs in proportion to the
-/// slots): 10,000 points and markers at 100 frames, real test cycles 264–269 / 270–279 mean
-/// 12.0 / 12.4 mm at 200, 10.1 (264–269) at 600, 8.9 / 10.4 at 1200 (1.7 → 6.1 s and 2.0 → 5.2 s
-/// per fit); 8 generated captures 6.8 / 6.4 / 6.4. A lighter refinement stage (300 points per
-/// slot, every 8th vertex) gained less at the same cost (11.2 at 600, 10.6 at 1200 iterations).
+/// Default cap of the scans' refinement without markers. Measured:
+/// docs/experiments/2026-12-fit-constants.md.
 pub const REFINE_ITERS_SCANS: u64 = 1200;
 
 /// The placement prior's weight of a relaxed marker ([`FitOptions::relaxed_markers`]), against 1
 /// for the others.
 pub const RELAXED_PLACEMENT: f64 = 0.1;
 
-/// Default placement prior of a fit with markers. Hand-placed markers are never where a set's
-/// rule puts them: on the 10 tuned-on real trials of `eval real` the test cycle's fits (markers
-/// calibrated on another cycle) followed the data better with it (every marker from 20 / 5 slots:
-/// 6.1 / 29.8 mm without, 5.8 / 29.0 at 0.2; rule-placed held-out markers 46.3 → 39.3 mm), and so
-/// did simulated subjects with markers moved 15 mm per tangent axis (6 real test cycles, markers
-/// only at 100 frames: 26.1 → 18.3 mm). It costs where the markers sit exactly on the rule (the
-/// same cycles: 11.0 → 14.1 mm). 0.05 cost more there (16.1) for no gain on the real trials; 0.5
-/// cost less (13.0), gained a little less on the moved markers (18.6) and on rule-placed real
-/// markers (42.7 mm), and kept calibrated ones nearer (8.3 mm against 9.7 at 0.2 and 10.1 without).
+/// Default placement prior of a fit with markers. Measured:
+/// docs/experiments/2026-12-fit-constants.md.
 pub const FIT_PLACEMENT: f64 = 0.2;
 
 impl Default for FitOptions {

@@ -24,14 +24,11 @@ use crate::io::tensors::TensorFile;
 use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
 use crate::motion::dataset::Dataset;
 
-/// Training cycles taken from each real clip (the first in the dataset's order). On the 16 real
-/// held-out cycles from 5 frames (10,000 points + markers), mean per-vertex error: 24.0 mm
-/// without real starts, 23.0 with 2 per clip, 22.2 with 6, 22.0 with 16, 22.1 with all 1,168.
+/// Training cycles taken from each real clip (the first in the dataset's order). Measured:
+/// docs/experiments/2026-12-fit-constants.md.
 pub const PER_CLIP: usize = 6;
-/// Real starts join when the fit starts from markers and fewer slots than this carry data. At
-/// 20 slots they fixed two bad fits of 16 real held-out cycles (markers only 19.8 → 12.8 and 21.6
-/// → 15.3 mm) but made 11 others 0.1–1.5 mm worse, and on real trials from 20 slots (`eval real`
-/// (b)) they were worse on 4 of 6 held-out trials (median 5.7 → 5.9 mm, tuned-on the same).
+/// Real starts join when the fit starts from markers and fewer slots than this carry data.
+/// Measured: docs/experiments/2026-12-fit-constants.md.
 pub const REAL_STARTS_SLOTS: usize = 10;
 /// Cosines kept per χ channel.
 pub const COSINES: usize = 32;

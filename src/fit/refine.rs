@@ -138,22 +138,15 @@ pub fn refine(
 pub const REFINE_MEMORY: usize = 20;
 
 /// The most cosines of a sparse refinement (fewer than 10 filled slots): L-BFGS memory 7 and at
-/// most [`SPARSE_ITERS`] iterations. Fitted tighter (memory 20, 1000 iterations), 5 frames per
-/// segment were followed closely and the motion drifted between them: on five tuning clips the
-/// 5-frame errors were 49.8–70.7 mm with the looser fit and 51.2–81.3 mm with the tighter one.
-/// The same looser fit when the marker placement is estimated with the motion: fitted tighter,
-/// the motion took up the markers' displacements (a knee marker 70 mm off its rule, on a wand,
-/// was calibrated 64 mm from its truth instead of 18).
+/// most [`SPARSE_ITERS`] iterations. Measured: docs/experiments/2026-12-fit-constants.md.
 pub const SPARSE_BASIS: usize = 8;
 /// The iteration cap of a sparse refinement.
 pub const SPARSE_ITERS: u64 = 600;
 
 /// The cosines a refinement uses with `filled` slots carrying data: at most `k`, and at most one
 /// per filled slot (from 5 frames 5 cosines, from 20 frames 20), so that sparse observations are
-/// not interpolated by frequencies they cannot determine; 0 stays 0 (χ free per slot). One more
-/// cosine than frames drifts between them (12 real held-out validation cycles from 5 frames, 10k
-/// points + markers, median per-vertex error: 0.8 of the slots 28.5 mm, one per slot 27.8, 6
-/// cosines 37.2, 8 cosines 61.5; docs/method.md, Completion).
+/// not interpolated by frequencies they cannot determine; 0 stays 0 (χ free per slot). Measured:
+/// docs/experiments/2026-12-fit-constants.md.
 pub fn basis_for(k: usize, filled: usize) -> usize {
     if k == 0 { 0 } else { k.min(filled).max(1) }
 }

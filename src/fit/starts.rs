@@ -26,50 +26,23 @@ use crate::fit::objective::EvalState;
 use crate::fit::stages::Stage;
 use crate::fit::weights::Weights;
 
-/// The screening of the first stage's starts: after round `r` of each `(r, keep)`, only the
-/// `keep` best continue; the last for the rest of the stage's rounds.
-///
-/// Earlier, on 16 dense-only test captures (10,000 points, 100 frames; mean per-vertex error, mean
-/// wall time): six complete starts 38.8 mm, 18.4 s; 2 rounds keeping 1: 54.2 mm, 9.0 s; 2 keeping
-/// 2: 41.9 mm, 11.5 s; 6 keeping 1: 42.0 mm, 10.8 s. With 2 kept after 2 rounds, a real cycle of
-/// a held-out subject (dataset segment 273) was fitted facing backwards (346.9 mm): a backward
-/// walk turned round was second after 2 rounds, the right heading's best start third, and after 16
-/// rounds its cost was 0.96 against the turned one's 1.60. Keeping 3 after 2 rounds and 1 after 6
-/// (34 start-rounds against 40): the 16 real held-out cycles 43.8 → 23.1 mm mean, 21.3 → 19.8
-/// median (273: 346.9 → 14.7, the other 15 equal), 8 generated test captures 17.4 → 17.3 mm;
-/// keeping 3 to the end or 3 then 2 gave the same errors for more time. Wall time per fit equal
-/// within the machine's noise (two alternating runs on 8 cycles: 10.8 / 12.2 s before, 11.3 /
-/// 10.5 s after).
+/// The screening of the first stage's starts: after round `r` of each `(r, keep)`, only the `keep`
+/// best continue; the last for the rest of the stage's rounds. Measured:
+/// docs/experiments/2026-12-fit-constants.md.
 const SCREENING: [(usize, usize); 2] = [(2, 3), (6, 1)];
 
 /// Standard deviation of the prior samples tried as starts.
 const SAMPLE_STD: f64 = 0.7;
-/// Starts run when the heading is ambiguous. Six before the two-step [`SCREENING`]; eight with
-/// it (16 real held-out cycles, dense only, 10,000 points, 100 frames: 15.9 → 15.4 mm mean, 13.8 →
-/// 13.5 median, none facing backwards; 8 generated test captures 15.9 → 8.5 mm mean: a handrail
-/// walk, segment 1231, 66.7 → 8.1, whose winning start was ranked seventh). Eight with the old
-/// screening (2 kept after 2 rounds) had turned 5 of the 16 real cycles backwards.
+/// Starts run when the heading is ambiguous. Measured: docs/experiments/2026-12-fit-constants.md.
 const STARTS_AMBIGUOUS: usize = 8;
 /// With several headings, the starts run hold at least this many of each heading's best, and as
-/// many of each heading go on after the first screening step (four with two headings where the
-/// step keeps three; the later steps keep the best whatever its heading). By initial cost alone
-/// all eight starts of a generated backward walk with a turn faced one way and it was fitted
-/// turned round (segment 64 of `dataset build --count 400 --seed 2`, dense only: 343.8 → 7.9 mm).
-/// With the quota in the eight starts only, real cycle 273 turned round (11.5 → 339.4 mm): two
-/// backward starts took the first step's three places from the right heading's eventual best,
-/// fourth after 2 rounds; with the quota after that step too both are right.
+/// many of each heading go on after the first screening step (four with two headings where the step
+/// keeps three; the later steps keep the best whatever its heading). Measured:
+/// docs/experiments/2026-12-fit-constants.md.
 const PER_HEADING: usize = 2;
 
 /// Starts run from markers observed at few slots (fewer than [`SPARSE_SLOTS`]), one heading.
-///
-/// There the initial cost ranks the gaits poorly, and the markers stage is cheap (≈ 0.2 s per
-/// start): the three best run it whole and the lowest final cost wins. Chosen on the first 6 real
-/// held-out test cycles (`eval completion --origin real`; 1, 2, 3, 4 and 6 starts: markers only
-/// from 5 frames 26.0, 25.6, 24.3, 24.3, 25.0 mm), checked on the 10 cycles after them (1 → 3
-/// starts: markers only 26.2 → 25.7 mm from 5 frames, 13.1 → 12.4 from 20; 10k + markers
-/// 26.3 → 25.5 from 5, 12.2 → 11.4 from 20) and on 8 generated test captures (18.6 → 18.6,
-/// 7.2 → 7.2; 18.1 → 18.2 from 5 frames with 10k points). At 100 frames the three starts gave
-/// nothing on the held-out cycles (12.2 → 12.2 mm markers only) for 0.4 s more per segment.
+/// Measured: docs/experiments/2026-12-fit-constants.md.
 const STARTS_SPARSE_MARKERS: usize = 3;
 /// Slots with data under which markers count as sparse (see `STARTS_SPARSE_MARKERS`).
 pub const SPARSE_SLOTS: usize = 40;
@@ -86,21 +59,9 @@ pub fn starts_to_run(alignments: usize, sparse_markers: bool) -> usize {
     }
 }
 
-/// The latent codes tried: zero, the gait library's (when the options ask; its mirror images
-/// only when `mirrored`), the real starts' (when the options ask and `real`) and prior samples.
-///
-/// Real starts are for markers at a handful of slots (fewer than
-/// [`crate::fit::real_starts::REAL_STARTS_SLOTS`]), where the latent fit stays near the gait it
-/// starts from. Elsewhere the data decide and they only crowd the ranking: on 8 generated test
-/// captures, dense only, they put 3 fits on another minimum (7.1 → 31.1 mm mean), and on real
-/// trials at the full rate the subject calibration's held-out markers came out worse ((c)
-/// calibrated, median of 13 trials, 7.6 → 8.8 mm) (docs/method.md, Completion).
-///
-/// Mirrored gaits are for captures without markers: there the first stage cannot tell which
-/// foot leads, and a library that begins every cycle on one foot leaves the other phase out of
-/// reach (on real cycles of held-out subjects, dense only: 16 cycles 100.1 → 43.8 mm mean).
-/// With markers the phase is in the data, and the mirror codes only crowd the ranking (the
-/// 6 real cycles' markers-only 11.0 → 11.2 mm, 10k + markers 9.4 → 9.7 with them).
+/// The latent codes tried: zero, the gait library's (when the options ask; its mirror images only
+/// when `mirrored`), the real starts' (when the options ask and `real`) and prior samples.
+/// Measured: docs/experiments/2026-12-fit-constants.md.
 ///
 /// # Errors
 /// The shipped start library does not load.

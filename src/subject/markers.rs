@@ -17,8 +17,7 @@ use super::{MIN_MARKERS, OUTLIER_FACTOR, OUTLIER_FLOOR_M, SubjectJob};
 /// Least summed weight of a marker's joint over the three corners of the face nearest its rest
 /// point for that face to carry it; a face less skinned by the joint (a wand's marker nearer the
 /// other leg, a hand marker nearer the hip) gives way to the nearest face the joint mostly skins.
-/// The stricter rule alone (1.5) had moved an acromion marker, whose nearest faces blend the
-/// clavicle and the upper arm, 8.3 mm sideways on a simulated subject with the rule's placement.
+/// Measured: docs/experiments/2026-12-fit-constants.md.
 const PART_OF_JOINT: f32 = 0.5;
 
 /// A rest point put on the surface the `joint` skins (else anywhere): the marker geometry.
