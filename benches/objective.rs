@@ -63,7 +63,7 @@ fn bench_objective(c: &mut Criterion) {
         times_s: data.times_s.clone(),
         scan_blend: data.scan_blend(),
         up: up_rotation(cap.calib.up),
-        robust_m: opts.robust_m,
+        robust_m: opts.stages.robust_m,
         placement_ratio: None,
         placement_scale_m: None,
         placement_weights: Vec::new(),
@@ -100,14 +100,14 @@ fn bench_objective(c: &mut Criterion) {
         // The refinement's layouts: the default cosine residual (plain Rust) and χ free per slot
         // (burn).
         let anchor = vec![0.0f32; NUM_SLOTS * CHI_DIM];
-        for (name, basis) in [("refine", opts.refine_basis), ("refine_free", 0)] {
+        for (name, basis) in [("refine", opts.refine.basis), ("refine_free", 0)] {
             let free = layout.refining(basis);
             let mut obj = builder.objective(coarse, &a, weights, free);
             obj.free = Some(FreeChi::new(
                 &anchor,
                 basis,
-                opts.refine_smooth,
-                opts.refine_anchor,
+                opts.refine.smooth,
+                opts.refine.anchor,
                 &obj.device,
             ));
             let q = free.start(&vec![0.0; free.motion_len()]);

@@ -99,7 +99,10 @@ fn the_default_placement_follows_a_subjects_own_marker_placement() {
     let model = BodyModel::shipped().unwrap();
     let mut w = Warnings::new();
     let placed = markers_only();
-    assert_eq!(placed.placement, Some(complete4d::fit::FIT_PLACEMENT));
+    assert_eq!(
+        placed.placement.weight,
+        Some(complete4d::fit::FIT_PLACEMENT)
+    );
     let as_set = placed.clone().with_placement(0.0).unwrap();
     let error = |o: &FitOptions, w: &mut Warnings| {
         let f = fit_segment(&cap, &seg, o, &decoder, &model, w).unwrap();

@@ -85,10 +85,8 @@ fn unknown_labels_are_attached_near_their_truth() {
         assert!(d < 15.0, "{l}: {d:.1} mm from its truth");
     }
     // Switched off, they are ignored.
-    let off = FitOptions {
-        attach: false,
-        ..markers_only()
-    };
+    let mut off = markers_only();
+    off.markers.attach = false;
     let fit = fit_first(dir.path(), &off).unwrap();
     assert!(fit.marker_set.unwrap().index_of("WAND7").is_none());
 }
@@ -191,11 +189,9 @@ fn calibrate_moved_subject(set: &str, passes: usize) -> Vec<(String, f32, f32)> 
     let model = BodyModel::shipped().unwrap();
     let (_dir, cap_dir, rule, truth) = moved_subject_capture(set, &model);
     // The capture's calib names the truth set: calibrate from the rule set instead.
-    let opts = FitOptions {
-        marker_set: Some(set.into()),
-        placement: Some(CALIBRATION_PLACEMENT),
-        ..markers_only()
-    };
+    let mut opts = markers_only();
+    opts.markers.set = Some(set.into());
+    opts.placement.weight = Some(CALIBRATION_PLACEMENT);
     let cap = Capture::load(&cap_dir, &CaptureOptions::default()).unwrap();
     let device = complete4d::backend::autodiff_device();
     let (decoder, _) = complete4d::decoder::load::shipped(&device).unwrap();
@@ -278,9 +274,10 @@ fn a_subject_file_says_which_markers_the_calibration_moved() {
         captures: vec![cap_dir],
         segments: Vec::new(),
         cycles: 1,
-        options: FitOptions {
-            marker_set: Some("plugin_gait".into()),
-            ..markers_only()
+        options: {
+            let mut o = markers_only();
+            o.markers.set = Some("plugin_gait".into());
+            o
         },
         placement: CALIBRATION_PLACEMENT,
         name: "moved".into(),
@@ -337,10 +334,8 @@ fn a_subject_file_is_written_reused_and_refused_with_too_few_markers() {
         cal.residual_mm
     );
     // Reused: the fit starts from the subject's β and its prior pulls there.
-    let opts = FitOptions {
-        marker_set: Some(subject.display().to_string()),
-        ..markers_only()
-    };
+    let mut opts = markers_only();
+    opts.markers.set = Some(subject.display().to_string());
     let fit = fit_first(&fixture("sample_capture"), &opts).unwrap();
     let d: f32 = fit
         .beta
@@ -415,10 +410,8 @@ fn a_subject_file_is_written_reused_and_refused_with_too_few_markers() {
 fn markers_fitted_fills_the_labels_of_the_set_the_input_lacks() {
     let dir = tempfile::tempdir().unwrap();
     sample_with(dir.path(), "");
-    let opts = FitOptions {
-        exclude_markers: vec!["RTOE".into()],
-        ..markers_only()
-    };
+    let mut opts = markers_only();
+    opts.markers.exclude = vec!["RTOE".into()];
     let fit = fit_first(dir.path(), &opts).unwrap();
     assert!(fit.marker_set.as_ref().unwrap().index_of("RTOE").is_none());
     let cap = Capture::load(dir.path(), &CaptureOptions::default()).unwrap();

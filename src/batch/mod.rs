@@ -6,7 +6,7 @@
 //! or GNU parallel shares the work with no scheduler of ours; `--jobs J` fits J entries at once,
 //! each on its own pool of `--threads T` threads.
 
-pub mod manifest;
+pub(crate) mod manifest;
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -167,11 +167,11 @@ fn options_for(e: &Entry) -> Result<(FitOptions, Vec<Segment>), Error> {
         seed,
     };
     let mut o = FitOptions {
-        marker_set: s.marker_set.clone(),
         seed,
         ..Default::default()
-    }
-    .with_selection(selection)?;
+    };
+    o.markers.set = s.marker_set.clone();
+    let mut o = o.with_selection(selection)?;
     if let Some(r) = s.refine {
         o = o.with_refine_iters(r);
     }

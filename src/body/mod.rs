@@ -1,20 +1,20 @@
 //! The body model: Anny-derived fitting and truth models, forward kinematics and skinning (plain
 //! Rust with analytic gradients for the fit, and differentiable burn for training), rotations, phenotypes, marker sets, the landmark dictionary, marker clusters.
 
-pub mod clusters;
+pub(crate) mod clusters;
 pub mod fk_grad;
 pub mod job;
-pub mod labels;
-pub mod landmarks;
+pub(crate) mod labels;
+pub(crate) mod landmarks;
 pub mod lbs;
-pub mod marker_points;
+pub(crate) mod marker_points;
 pub mod markers;
 pub mod model;
-pub mod phenotype;
+pub(crate) mod phenotype;
 pub mod rotation;
 pub mod skin_grad;
 pub mod surface;
-pub mod truth;
+pub(crate) mod truth;
 
 pub use lbs::BodyTensors;
 pub use marker_points::MarkerPoints;

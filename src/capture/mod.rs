@@ -11,12 +11,12 @@
 pub mod align;
 pub mod calib;
 pub mod cycles;
-pub mod events;
+pub(crate) mod events;
 pub mod marker_cycles;
 pub mod resample;
-pub mod segments;
-pub mod span;
-pub mod vertical;
+pub(crate) mod segments;
+pub(crate) mod span;
+pub(crate) mod vertical;
 
 use std::path::{Path, PathBuf};
 

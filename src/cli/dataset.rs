@@ -10,9 +10,8 @@ pub enum DatasetCmd {
         /// Number of segments.
         #[arg(long, default_value_t = 10_000)]
         count: usize,
-        /// Seed.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
+        #[command(flatten)]
+        seed: SeedArg,
         /// Output file (a .json sidecar is written beside it).
         #[arg(short, long)]
         out: PathBuf,

@@ -40,9 +40,8 @@ pub struct EvalRecon {
     /// Which test segments: all, real (retargeted BVH cycles) or generated.
     #[arg(long, default_value = "all")]
     pub origin: complete4d::motion::dataset::Origin,
-    /// Also write the table as JSON.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub json: JsonArg,
 }
 
 /// `eval completion` arguments.
@@ -54,9 +53,8 @@ pub struct EvalCompletion {
     /// Number of test segments.
     #[arg(long, default_value_t = 8)]
     pub count: usize,
-    /// Decoder folder; default: the shipped decoder.
-    #[arg(long)]
-    pub decoder: Option<PathBuf>,
+    #[command(flatten)]
+    pub decoder: DecoderArg,
     /// Grid: full (the seed's), quick (100 frames, M = 0 and 10000 only), or cells
     /// POINTS:FRAMES:m|n separated by commas (m: with markers, n: without).
     #[arg(long, default_value = "full")]
@@ -64,9 +62,8 @@ pub struct EvalCompletion {
     /// Work folder for the simulated captures.
     #[arg(long, default_value = "target/eval-completion")]
     pub work: PathBuf,
-    /// Seed.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub seed: SeedArg,
     /// Which test segments: all, real (retargeted BVH cycles) or generated.
     #[arg(long, default_value = "all")]
     pub origin: complete4d::motion::dataset::Origin,
@@ -81,9 +78,8 @@ pub struct EvalCompletion {
     /// Keep the simulated captures in the work folder (to rerun `fit` on them).
     #[arg(long)]
     pub keep: bool,
-    /// Also write every result as JSON.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub json: JsonArg,
     /// Fit tuning.
     #[command(flatten)]
     pub tuning: TuningArgs,
@@ -92,16 +88,14 @@ pub struct EvalCompletion {
 /// `eval real` arguments.
 #[derive(Debug, clap::Args)]
 pub struct EvalReal {
-    /// Decoder folder; default: the shipped decoder.
-    #[arg(long)]
-    pub decoder: Option<PathBuf>,
+    #[command(flatten)]
+    pub decoder: DecoderArg,
     /// A trial FILE.c3d or FILE.c3d=MARKER_SET (repeatable); default: the embedded Walk1,
     /// vicon_zerowire and admarche2 trials.
     #[arg(long)]
     pub trial: Vec<String>,
-    /// Also write every result as JSON.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub json: JsonArg,
     /// Work folder.
     #[arg(long, default_value = "target/eval-real")]
     pub work: PathBuf,
@@ -113,9 +107,8 @@ pub struct EvalReal {
 /// `eval gaps` arguments.
 #[derive(Debug, clap::Args)]
 pub struct EvalGaps {
-    /// Decoder folder; default: the shipped decoder.
-    #[arg(long)]
-    pub decoder: Option<PathBuf>,
+    #[command(flatten)]
+    pub decoder: DecoderArg,
     /// A trial FILE.c3d or FILE.c3d=MARKER_SET (repeatable); default: the embedded Walk1,
     /// vicon_zerowire and admarche2 trials.
     #[arg(long)]
@@ -123,12 +116,10 @@ pub struct EvalGaps {
     /// Gap lengths (s), comma-separated.
     #[arg(long, value_delimiter = ',', default_values_t = complete4d::eval::gaps::GAP_LENGTHS_S)]
     pub lengths: Vec<f64>,
-    /// Seed of the gaps' places.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Also write every result as JSON.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub seed: SeedArg,
+    #[command(flatten)]
+    pub json: JsonArg,
     /// Work folder.
     #[arg(long, default_value = "target/eval-gaps")]
     pub work: PathBuf,
@@ -146,9 +137,8 @@ pub struct EvalBvh {
     /// How to import them (applies to every file).
     #[command(flatten)]
     pub bvh: BvhArgs,
-    /// Also write the table as JSON.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub json: JsonArg,
 }
 
 /// `eval events` arguments.
@@ -157,9 +147,8 @@ pub struct EvalEvents {
     /// C3D files with an EVENT group.
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
-    /// Also write the table as JSON.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub json: JsonArg,
 }
 
 /// `eval trial` arguments.
@@ -183,18 +172,15 @@ pub struct EvalTrial {
     /// How to import a BVH motion.
     #[command(flatten)]
     pub bvh: BvhArgs,
-    /// Decoder folder; default: the shipped decoder.
-    #[arg(long)]
-    pub decoder: Option<PathBuf>,
+    #[command(flatten)]
+    pub decoder: DecoderArg,
     /// Work folder.
     #[arg(long, default_value = "target/eval-trial")]
     pub work: PathBuf,
-    /// Seed.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Also write the result as JSON.
-    #[arg(long)]
-    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub seed: SeedArg,
+    #[command(flatten)]
+    pub json: JsonArg,
     /// Fit tuning.
     #[command(flatten)]
     pub tuning: TuningArgs,

@@ -92,9 +92,8 @@ pub struct BatchArgs {
     /// Threads per entry.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
-    /// Decoder folder; default: the shipped decoder.
-    #[arg(long)]
-    pub decoder: Option<PathBuf>,
+    #[command(flatten)]
+    pub decoder: DecoderArg,
 }
 
 /// `fit` arguments.
@@ -112,6 +111,22 @@ pub struct FitArgs {
     /// Output rate of the stitched trial (Hz); default: the scanner's (the mocap's without scans).
     #[arg(long)]
     pub rate: Option<f64>,
+    #[command(flatten)]
+    pub data: DataArgs,
+    #[command(flatten)]
+    pub markers: MarkerArgs,
+    #[command(flatten)]
+    pub tuning: TuningArgs,
+    #[command(flatten)]
+    pub decoder: DecoderArg,
+    #[command(flatten)]
+    pub seed: SeedArg,
+}
+
+/// Which data a fit uses.
+#[derive(Debug, Args)]
+#[command(next_help_heading = "Data selection")]
+pub struct DataArgs {
     /// Do not use the markers.
     #[arg(long)]
     pub no_markers: bool,
@@ -127,6 +142,12 @@ pub struct FitArgs {
     /// Observe only the first S seconds of each segment and predict the rest.
     #[arg(long)]
     pub observe_first: Option<f64>,
+}
+
+/// Which markers a fit knows and how its labels map to the body.
+#[derive(Debug, Args)]
+#[command(next_help_heading = "Markers")]
+pub struct MarkerArgs {
     /// Marker set (name or TOML path); default: the calibration's, else the shipped set that knows
     /// the most labels. Labels it does not know go to the landmark dictionary, then are attached.
     #[arg(long)]
@@ -138,15 +159,32 @@ pub struct FitArgs {
     /// and the shape prior's mean (instead of --marker-set).
     #[arg(long, conflicts_with = "marker_set")]
     pub subject: Option<PathBuf>,
+}
+
+/// The motion decoder a command uses.
+#[derive(Debug, Clone, Args)]
+#[command(next_help_heading = "Model and seed")]
+pub struct DecoderArg {
     /// Decoder folder; default: the shipped decoder.
-    #[arg(long)]
-    pub decoder: Option<PathBuf>,
-    /// Fit tuning.
-    #[command(flatten)]
-    pub tuning: TuningArgs,
-    /// Seed.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    #[arg(id = "decoder", long = "decoder", value_name = "DIR")]
+    pub path: Option<PathBuf>,
+}
+
+/// The seed of a command's random draws (starts, subsamples, simulated data, gap places).
+#[derive(Debug, Clone, Copy, Args)]
+#[command(next_help_heading = "Model and seed")]
+pub struct SeedArg {
+    /// Seed of the random draws.
+    #[arg(id = "seed", long = "seed", value_name = "SEED", default_value_t = 1)]
+    pub value: u64,
+}
+
+/// A JSON copy of what a command prints.
+#[derive(Debug, Clone, Args)]
+pub struct JsonArg {
+    /// Also write the results as JSON.
+    #[arg(id = "json", long = "json", value_name = "FILE")]
+    pub path: Option<PathBuf>,
 }
 
 /// `subject` arguments.
@@ -179,26 +217,42 @@ pub struct SubjectArgs {
     /// Subject name (default: the output file's stem).
     #[arg(long)]
     pub name: Option<String>,
-    /// Decoder folder; default: the shipped decoder.
-    #[arg(long)]
-    pub decoder: Option<PathBuf>,
+    #[command(flatten)]
+    pub decoder: DecoderArg,
     /// Fit tuning (the placement prior defaults to 0.05 here).
     #[command(flatten)]
     pub tuning: TuningArgs,
-    /// Seed.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub seed: SeedArg,
 }
 
 /// Fit tuning shared by `fit` and the evaluations (defaults: the fit's).
 #[derive(Debug, Clone, Default, Args)]
 pub struct TuningArgs {
+    #[command(flatten)]
+    pub priors: PriorArgs,
+    #[command(flatten)]
+    pub placement: PlacementArgs,
+    #[command(flatten)]
+    pub refine: RefineArgs,
+}
+
+/// The priors' weights.
+#[derive(Debug, Clone, Default, Args)]
+#[command(next_help_heading = "Priors")]
+pub struct PriorArgs {
     /// Weight of the latent prior ‖z‖² (default: the fit's).
     #[arg(long)]
     pub prior_z: Option<f64>,
     /// Weight of the shape prior ‖β‖² (default: the fit's).
     #[arg(long)]
     pub prior_beta: Option<f64>,
+}
+
+/// Where the markers sit on the body.
+#[derive(Debug, Clone, Default, Args)]
+#[command(next_help_heading = "Placement")]
+pub struct PlacementArgs {
     /// Marker placement (a displacement per marker) estimated with this prior weight relative to
     /// the marker term: default 0.2 in a fit with markers, 0.05 in a subject calibration (and in
     /// `eval real`'s calibration cycle, whose test fits take this value); 0 uses the set as placed;
@@ -207,10 +261,15 @@ pub struct TuningArgs {
     pub placement: Option<f64>,
     /// Robust placement prior: a marker displaced by d costs c²d² / (c² + d²) with this scale c in
     /// mm, so a few markers far from the set's placement (a wand, a misplaced marker) move there
-    /// without pulling the shape and the other markers with them (default: Gaussian; `inf`:
-    /// Gaussian). Worse on real trials where every marker is off the rule (docs/method.md).
+    /// without pulling the shape and the other markers with them (default and `inf`: Gaussian).
     #[arg(long, value_name = "MM")]
     pub placement_scale: Option<f64>,
+}
+
+/// The refinement after the prior fit.
+#[derive(Debug, Clone, Default, Args)]
+#[command(next_help_heading = "Refinement")]
+pub struct RefineArgs {
     /// After the prior fit, refine the motion for at most this many L-BFGS iterations on the
     /// markers (0: off; default 1000); with scans and markers the scans' refinement follows it.
     #[arg(long)]
@@ -248,12 +307,10 @@ pub struct SampleArgs {
     /// Number of motions.
     #[arg(long, default_value_t = 4)]
     pub count: usize,
-    /// Seed.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// Decoder folder; default: the shipped decoder.
-    #[arg(long)]
-    pub decoder: Option<PathBuf>,
+    #[command(flatten)]
+    pub seed: SeedArg,
+    #[command(flatten)]
+    pub decoder: DecoderArg,
     /// Output folder (sample_NN/ per motion).
     #[arg(short, long)]
     pub out: PathBuf,
@@ -272,9 +329,8 @@ pub struct InterpolateArgs {
     /// Body shape for BVH and generator motions (dataset segments carry their own).
     #[arg(long, allow_hyphen_values = true)]
     pub beta: Option<String>,
-    /// Decoder folder; default: the shipped decoder.
-    #[arg(long)]
-    pub decoder: Option<PathBuf>,
+    #[command(flatten)]
+    pub decoder: DecoderArg,
     /// Output folder (step_NN/ per point).
     #[arg(short, long)]
     pub out: PathBuf,
@@ -324,9 +380,8 @@ pub struct SynthArgs {
     /// Rig description (TOML); defaults resemble a 24-camera ring at 50 fps with 16 markers at 100 Hz.
     #[arg(long)]
     pub rig: Option<PathBuf>,
-    /// Seed.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub seed: SeedArg,
     /// Capture duration (s).
     #[arg(long, default_value_t = 2.0)]
     pub duration: f64,
@@ -406,4 +461,15 @@ pub struct BvhArgs {
     /// joint (pelvis, left_hip, …, right_wrist) = file joint name.
     #[arg(long, value_name = "FILE.toml")]
     pub joint_map: Option<PathBuf>,
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    #[test]
+    fn every_command_line_is_well_formed() {
+        // Unique argument ids and flags, valid defaults, in every subcommand.
+        super::Cli::command().debug_assert();
+    }
 }

@@ -66,9 +66,9 @@ pub fn synth(a: cli::SynthArgs) -> anyhow::Result<()> {
                 .context("--phenotype")?,
         ),
         (None, Some(b)) => SynthBody::Beta(parse_beta(b)?),
-        (None, None) => {
-            SynthBody::Phenotype(complete4d::body::Phenotype::random_adult(a.seed ^ 0xAD17))
-        }
+        (None, None) => SynthBody::Phenotype(complete4d::body::Phenotype::random_adult(
+            a.seed.value ^ 0xAD17,
+        )),
     };
     let mut rig = match &a.rig {
         Some(p) => RigToml::load(p)?,
@@ -84,7 +84,7 @@ pub fn synth(a: cli::SynthArgs) -> anyhow::Result<()> {
         motion,
         body,
         rig,
-        seed: a.seed,
+        seed: a.seed.value,
         duration_s: a.duration,
         markers: !a.no_markers,
         truth_meshes: !a.no_truth_meshes,
@@ -146,14 +146,14 @@ pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
     use complete4d::pipeline::{FitJob, run_fit};
     let segments = cli_segments(&a.segment)?;
     let selection = DataSelection {
-        scans: !a.no_scans,
-        markers: !a.no_markers,
-        frames: a.frames,
-        points_per_scan: a.points_per_scan,
-        observe_first_s: a.observe_first,
-        seed: a.seed,
+        scans: !a.data.no_scans,
+        markers: !a.data.no_markers,
+        frames: a.data.frames,
+        points_per_scan: a.data.points_per_scan,
+        observe_first_s: a.data.observe_first,
+        seed: a.seed.value,
     };
-    let marker_set = match &a.subject {
+    let marker_set = match &a.markers.subject {
         Some(p) => {
             // Only whether it is a subject file; the fit checks its vertices against the model.
             let text = std::fs::read_to_string(p)
@@ -171,16 +171,15 @@ pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
             }
             Some(cli_marker_set(p.display().to_string()))
         }
-        None => a.marker_set.map(checked_marker_set).transpose()?,
+        None => a.markers.marker_set.map(checked_marker_set).transpose()?,
     };
-    let base = FitOptions {
-        marker_set,
-        attach: !a.no_attach,
-        seed: a.seed,
+    let mut base = FitOptions {
+        seed: a.seed.value,
         ..Default::default()
-    }
-    .with_selection(selection)
-    .map_err(|e| {
+    };
+    base.markers.set = marker_set;
+    base.markers.attach = !a.markers.no_attach;
+    let base = base.with_selection(selection).map_err(|e| {
         let flag = match &e {
             complete4d::fit::FitError::Option { option, .. } => match *option {
                 "frames" => "--frames",
@@ -197,7 +196,7 @@ pub fn fit(a: cli::FitArgs, quiet: bool) -> anyhow::Result<()> {
         out: a.out,
         segments,
         options: tuned(&a.tuning, base)?,
-        decoder: a.decoder,
+        decoder: a.decoder.path,
         rate_hz: match a.rate {
             Some(r) if !(r.is_finite() && r > 0.0 && r <= 10_000.0) => {
                 return Err(usage(format!("{r} Hz: must be in (0, 10000]"))).context("--rate");
@@ -255,7 +254,7 @@ pub fn batch(a: cli::BatchArgs, quiet: bool) -> anyhow::Result<()> {
         shard: a.shard,
         jobs: a.jobs,
         threads: a.threads,
-        decoder: a.decoder,
+        decoder: a.decoder.path,
     };
     let bar = Bar::new("entries", quiet);
     let summary = run_batch(&job, &|i, n, name| bar.set(i as u64, n as u64, name))?;
@@ -275,12 +274,12 @@ pub fn batch(a: cli::BatchArgs, quiet: bool) -> anyhow::Result<()> {
 pub fn subject(a: cli::SubjectArgs) -> anyhow::Result<()> {
     use complete4d::subject::{CALIBRATION_PLACEMENT, SubjectJob, calibrate};
     let segments = cli_segments(&a.segment)?;
-    let base = FitOptions {
-        marker_set: a.marker_set.map(checked_marker_set).transpose()?,
-        attach: !a.no_attach,
-        seed: a.seed,
+    let mut base = FitOptions {
+        seed: a.seed.value,
         ..Default::default()
     };
+    base.markers.set = a.marker_set.map(checked_marker_set).transpose()?;
+    base.markers.attach = !a.no_attach;
     let name = a.name.clone().unwrap_or_else(|| {
         a.out
             .file_stem()
@@ -292,11 +291,15 @@ pub fn subject(a: cli::SubjectArgs) -> anyhow::Result<()> {
         cycles: a.cycles,
         passes: a.passes,
         options: tuned(&a.tuning, base)?,
-        placement: a.tuning.placement.unwrap_or(CALIBRATION_PLACEMENT),
+        placement: a
+            .tuning
+            .placement
+            .placement
+            .unwrap_or(CALIBRATION_PLACEMENT),
         name,
     };
     let device = complete4d::backend::autodiff_device();
-    let decoder = complete4d::decoder::load::load_or_shipped(a.decoder.as_deref(), &device)?;
+    let decoder = complete4d::decoder::load::load_or_shipped(a.decoder.path.as_deref(), &device)?;
     let model = complete4d::body::BodyModel::shipped()?;
     let mut warnings = complete4d::warnings::Warnings::new();
     let set = calibrate(&job, &decoder, &model, &mut warnings)?;

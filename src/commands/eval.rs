@@ -36,7 +36,7 @@ fn recon(a: EvalRecon, quiet: bool) -> anyhow::Result<()> {
     })?;
     drop(bar);
     print!("{}", complete4d::decoder::eval::table(&rows, n));
-    write_json(json, &rows, "reconstruction table")?;
+    write_json(json.path, &rows, "reconstruction table")?;
     Ok(())
 }
 
@@ -56,6 +56,7 @@ fn completion(a: EvalCompletion, quiet: bool) -> anyhow::Result<()> {
         json,
         tuning,
     } = a;
+    let seed = seed.value;
     use complete4d::eval::completion::{TestSet, run};
     use complete4d::eval::completion_table::{outliers, table};
     if !(0.0..=100.0).contains(&placement_error) {
@@ -64,7 +65,7 @@ fn completion(a: EvalCompletion, quiet: bool) -> anyhow::Result<()> {
         ))
         .into());
     }
-    let (base, dec) = seeded(&tuning, seed, decoder.as_deref())?;
+    let (base, dec) = seeded(&tuning, seed, decoder.path.as_deref())?;
     let bar = Bar::new("fits", quiet);
     let set = TestSet {
         dataset: &dataset,
@@ -79,7 +80,7 @@ fn completion(a: EvalCompletion, quiet: bool) -> anyhow::Result<()> {
     })?;
     drop(bar);
     print!("{}{}", table(&results), outliers(&results));
-    write_json(json, &results, "completion results")?;
+    write_json(json.path, &results, "completion results")?;
     Ok(())
 }
 
@@ -96,7 +97,7 @@ fn real(a: EvalReal, quiet: bool) -> anyhow::Result<()> {
     let base = tuned(&tuning, FitOptions::default())?;
     let trials = real_trials(&trial)?;
     let device = complete4d::backend::autodiff_device();
-    let dec = complete4d::decoder::load::load_or_shipped(decoder.as_deref(), &device)?;
+    let dec = complete4d::decoder::load::load_or_shipped(decoder.path.as_deref(), &device)?;
     let bar = Bar::new("trials", quiet);
     let rows = run_all(&trials, &dec, &work, &base, &|i, n, name| {
         bar.set(i as u64, n as u64, name)
@@ -104,7 +105,7 @@ fn real(a: EvalReal, quiet: bool) -> anyhow::Result<()> {
     drop(bar);
     print!("{}", table(&rows));
     let ok: Vec<_> = rows.iter().filter_map(|r| r.1.as_ref().ok()).collect();
-    write_json(json, &ok, "real-trial results")?;
+    write_json(json.path, &ok, "real-trial results")?;
     Ok(())
 }
 
@@ -119,6 +120,7 @@ fn gaps(a: EvalGaps, quiet: bool) -> anyhow::Result<()> {
         work,
         tuning,
     } = a;
+    let seed = seed.value;
     use complete4d::eval::gaps::{run_all, table};
     if lengths.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
         return Err(super::usage(format!(
@@ -129,7 +131,7 @@ fn gaps(a: EvalGaps, quiet: bool) -> anyhow::Result<()> {
     let base = tuned(&tuning, FitOptions::default())?;
     let trials = real_trials(&trial)?;
     let device = complete4d::backend::autodiff_device();
-    let dec = complete4d::decoder::load::load_or_shipped(decoder.as_deref(), &device)?;
+    let dec = complete4d::decoder::load::load_or_shipped(decoder.path.as_deref(), &device)?;
     let bar = Bar::new("trials", quiet);
     let rows = run_all(
         &trials,
@@ -143,7 +145,7 @@ fn gaps(a: EvalGaps, quiet: bool) -> anyhow::Result<()> {
     drop(bar);
     print!("{}", table(&rows));
     let ok: Vec<_> = rows.iter().filter_map(|r| r.1.as_ref().ok()).collect();
-    write_json(json, &ok, "gap-filling results")?;
+    write_json(json.path, &ok, "gap-filling results")?;
     Ok(())
 }
 
@@ -161,7 +163,7 @@ fn bvh(a: EvalBvh) -> anyhow::Result<()> {
         .iter()
         .filter_map(|r| r.1.as_ref().ok().map(|x| &x.0))
         .collect();
-    write_json(json, &ok, "BVH imports")?;
+    write_json(json.path, &ok, "BVH imports")?;
     let failed = rows.iter().filter(|r| r.1.is_err()).count();
     if failed > 0 {
         anyhow::bail!("{failed} of {} BVH files did not import", rows.len());
@@ -179,7 +181,7 @@ fn events(a: EvalEvents) -> anyhow::Result<()> {
         .collect();
     print!("{}", table(&rows));
     let ok: Vec<_> = rows.iter().filter_map(|r| r.1.as_ref().ok()).collect();
-    write_json(json, &ok, "event agreement")?;
+    write_json(json.path, &ok, "event agreement")?;
     Ok(())
 }
 
@@ -198,12 +200,13 @@ fn trial(a: EvalTrial) -> anyhow::Result<()> {
         json,
         tuning,
     } = a;
+    let seed = seed.value;
     use complete4d::eval::trial::{TrialEvalJob, run, table};
     let motion = complete4d::synth::MotionSource::parse(&motion)
         .map_err(super::usage)
         .context("--motion")?
         .with_bvh_import(super::bvh_import(&bvh)?);
-    let (mut options, dec) = seeded(&tuning, seed, decoder.as_deref())?;
+    let (mut options, dec) = seeded(&tuning, seed, decoder.path.as_deref())?;
     options.selection.frames = frames;
     let model = complete4d::body::model::BodyModel::shipped()?;
     let job = TrialEvalJob {
@@ -217,7 +220,7 @@ fn trial(a: EvalTrial) -> anyhow::Result<()> {
     };
     let r = run(&job, &dec, &model)?;
     print!("{}", table(&r));
-    write_json(json, &r, "trial evaluation")?;
+    write_json(json.path, &r, "trial evaluation")?;
     Ok(())
 }
 

@@ -80,39 +80,39 @@ pub(crate) fn bvh_import(
 
 /// Fit options from the tuning flags (defaults: the fit's).
 pub(crate) fn tuned(t: &cli::TuningArgs, mut o: FitOptions) -> anyhow::Result<FitOptions> {
-    if let Some(v) = t.prior_z {
+    if let Some(v) = t.priors.prior_z {
         o = o.with_prior_z(v).context("--prior-z")?;
     }
-    if let Some(v) = t.prior_beta {
+    if let Some(v) = t.priors.prior_beta {
         o = o.with_prior_beta(v).context("--prior-beta")?;
     }
-    if let Some(v) = t.placement {
+    if let Some(v) = t.placement.placement {
         o = o.with_placement(v).context("--placement")?;
     }
-    if let Some(v) = t.placement_scale {
+    if let Some(v) = t.placement.placement_scale {
         o = o
             .with_placement_scale_m(v / 1000.0)
             .context("--placement-scale")?;
     }
-    if let Some(v) = t.refine {
+    if let Some(v) = t.refine.refine {
         o = o.with_refine_iters(v);
     }
-    if let Some(v) = t.refine_dense {
+    if let Some(v) = t.refine.refine_dense {
         o = o.with_refine_iters_dense(v);
     }
-    if let Some(v) = t.refine_basis {
+    if let Some(v) = t.refine.refine_basis {
         o = o.with_refine_basis(v);
     }
-    if let Some(v) = t.refine_tol {
+    if let Some(v) = t.refine.refine_tol {
         o = o.with_refine_tol(v).context("--refine-tol")?;
     }
-    if let Some(v) = t.refine_smooth {
+    if let Some(v) = t.refine.refine_smooth {
         o = o.with_refine_smooth(v).context("--refine-smooth")?;
     }
-    if let Some(v) = t.refine_anchor {
+    if let Some(v) = t.refine.refine_anchor {
         o = o.with_refine_anchor(v).context("--refine-anchor")?;
     }
-    if let Some(v) = t.refine_min_slots {
+    if let Some(v) = t.refine.refine_min_slots {
         o = o.with_refine_min_slots(v);
     }
     Ok(o)

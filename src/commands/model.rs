@@ -47,8 +47,8 @@ pub fn sample(a: cli::SampleArgs) -> anyhow::Result<()> {
     if a.count == 0 || a.count > 1000 {
         return Err(usage(format!("--count {}: must be 1-1000", a.count)).into());
     }
-    let (beta, dec, model) = latent_setup(a.beta.as_deref(), a.decoder.as_deref())?;
-    let seqs = sample(&dec, beta, a.count, a.seed);
+    let (beta, dec, model) = latent_setup(a.beta.as_deref(), a.decoder.path.as_deref())?;
+    let seqs = sample(&dec, beta, a.count, a.seed.value);
     let dirs = write_sequences(&a.out, "sample", &seqs, &model)?;
     println!("{:<40} {:>12} {:>12}", "sample", "duration s", "speed m/s");
     for (d, s) in dirs.iter().zip(&seqs) {
@@ -65,7 +65,7 @@ pub fn sample(a: cli::SampleArgs) -> anyhow::Result<()> {
 pub fn interpolate(a: cli::InterpolateArgs) -> anyhow::Result<()> {
     use complete4d::decoder::latent::{interpolate, monotone, write_sequences};
     use complete4d::synth::motion_endpoint;
-    let (beta, dec, model) = latent_setup(a.beta.as_deref(), a.decoder.as_deref())?;
+    let (beta, dec, model) = latent_setup(a.beta.as_deref(), a.decoder.path.as_deref())?;
     let (ca, ba) = motion_endpoint(&a.a, &model, beta)?;
     let (cb, bb) = motion_endpoint(&a.b, &model, beta)?;
     let seqs = interpolate(&dec, (&ca, ba), (&cb, bb), a.steps).context("--steps")?;
@@ -126,7 +126,7 @@ pub fn dataset(cmd: DatasetCmd, quiet: bool) -> anyhow::Result<()> {
         } => {
             let opts = BuildOptions {
                 count,
-                seed,
+                seed: seed.value,
                 calibration_bvh: clips(calibration_bvh),
                 real_bvh: real_bvh.into_iter().map(BvhSource::File).collect(),
                 test_subjects,

@@ -5,7 +5,7 @@ pub mod eval;
 pub mod latent;
 pub mod load;
 pub mod model;
-pub mod pca;
+pub(crate) mod pca;
 pub mod train;
 mod train_config;
 mod train_job;

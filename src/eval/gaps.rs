@@ -108,7 +108,7 @@ pub fn run_trial(
     let (_, file, cap) = lay_out_trial(trial, work)?;
     let mut base = base.clone();
     base.selection.scans = false;
-    base.marker_set = trial.marker_set.clone();
+    base.markers.set = trial.marker_set.clone();
     let tracks = cap
         .markers
         .as_ref()

@@ -272,9 +272,9 @@ pub fn run_trial(
         .clone();
     let mut opts = base.clone();
     opts.selection.scans = false;
-    opts.marker_set = trial.marker_set.clone();
+    opts.markers.set = trial.marker_set.clone();
     // The calibration's own prior; the options' placement is that of the test cycle's fits.
-    opts.placement = Some(CALIBRATION_PLACEMENT);
+    opts.placement.weight = Some(CALIBRATION_PLACEMENT);
     let mut w = Warnings::new();
     let t0 = std::time::Instant::now();
     // (a) Calibration cycle: all markers, attachment, placement, in the calibration's passes.
@@ -309,8 +309,8 @@ pub fn run_trial(
     let test_opts = |path: &Path| {
         let mut o = base.clone();
         o.selection.scans = false;
-        o.marker_set = Some(path.display().to_string());
-        o.attach = false;
+        o.markers.set = Some(path.display().to_string());
+        o.markers.attach = false;
         o
     };
     let mut results = Vec::new();
@@ -322,10 +322,8 @@ pub fn run_trial(
             set.name, cal_seg.name
         );
         write_bytes_atomic(&path, set.to_toml(&header)?.as_bytes())?;
-        let o = FitOptions {
-            exclude_markers: held.clone(),
-            ..test_opts(&path)
-        };
+        let mut o = test_opts(&path);
+        o.markers.exclude = held.clone();
         let fit = fit_segment(&cap, &test_seg, &o, decoder, &model, &mut w)?;
         results.push(fitted_errors(&fit, &cap, &model, |l| {
             held.iter().any(|h| h == l)

@@ -7,14 +7,14 @@
 //! sample. A fill never changes a recorded sample and never fills from nothing: a gap that a rule
 //! cannot bridge stays a gap.
 
-pub mod blend;
-pub mod body;
-pub mod donor;
-pub mod filled_c3d;
-pub mod pca;
-pub mod rigid;
-pub mod spline;
-pub mod virtual_markers;
+pub(crate) mod blend;
+pub(crate) mod body;
+pub(crate) mod donor;
+pub(crate) mod filled_c3d;
+pub(crate) mod pca;
+pub(crate) mod rigid;
+pub(crate) mod spline;
+pub(crate) mod virtual_markers;
 
 use serde::Serialize;
 
@@ -118,11 +118,6 @@ impl Gap {
     /// Missing frames.
     pub fn len(&self) -> usize {
         self.end - self.start
-    }
-
-    /// Whether the gap holds no frame.
-    pub fn is_empty(&self) -> bool {
-        self.end == self.start
     }
 
     /// Whether a recorded sample bounds the gap on both sides.

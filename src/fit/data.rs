@@ -93,18 +93,19 @@ pub fn match_markers(
         return Ok(None);
     }
     let name = opts
-        .marker_set
+        .markers
+        .set
         .clone()
         .or_else(|| cap.calib.marker_set().map(str::to_string));
     let base = cap.calib.path.parent().unwrap_or(std::path::Path::new("."));
-    let set = match &opts.marker_set_given {
+    let set = match &opts.markers.given {
         Some(given) => Some(MarkerSet::clone(given)),
         None => name
             .map(|n| MarkerSet::resolve(&n, base, model.num_vertices()))
             .transpose()?,
     };
     let columns: Vec<usize> = (0..data.marker_labels.len())
-        .filter(|&j| !opts.exclude_markers.contains(&data.marker_labels[j]))
+        .filter(|&j| !opts.markers.exclude.contains(&data.marker_labels[j]))
         .collect();
     let labels: Vec<String> = columns
         .iter()
@@ -128,7 +129,7 @@ pub fn match_markers(
         );
     }
     let unknown: Vec<usize> = m.unknown.iter().map(|(i, _)| columns[*i]).collect();
-    let provisional = if opts.attach && m.markers.len() < clusters::MIN_KNOWN {
+    let provisional = if opts.markers.attach && m.markers.len() < clusters::MIN_KNOWN {
         provisional_clusters(&unknown, data, model)?
     } else {
         Vec::new()
@@ -144,7 +145,9 @@ pub fn match_markers(
             list.join(", ")
         );
     }
-    if !unknown.is_empty() && (!opts.attach || (m.markers.is_empty() && provisional.is_empty())) {
+    if !unknown.is_empty()
+        && (!opts.markers.attach || (m.markers.is_empty() && provisional.is_empty()))
+    {
         let names: Vec<&str> = unknown
             .iter()
             .map(|&j| data.marker_labels[j].as_str())
@@ -176,7 +179,11 @@ pub fn match_markers(
         },
         obs_index: m.index.iter().map(|&i| columns[i]).collect(),
         sources: m.sources,
-        unknown: if opts.attach { unknown } else { Vec::new() },
+        unknown: if opts.markers.attach {
+            unknown
+        } else {
+            Vec::new()
+        },
         absent: m.absent,
         provisional,
     }))

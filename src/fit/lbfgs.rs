@@ -56,18 +56,6 @@ type Pair = (Vec<f64>, Vec<f64>, f64);
 #[derive(Debug, Clone, Default)]
 pub struct Memory(VecDeque<Pair>);
 
-impl Memory {
-    /// Pairs held.
-    pub fn len(&self) -> usize {
-        self.0.len()
-    }
-
-    /// Whether it holds no pair.
-    pub fn is_empty(&self) -> bool {
-        self.0.is_empty()
-    }
-}
-
 /// L-BFGS with memory `m`.
 #[derive(Clone)]
 pub struct Lbfgs {
@@ -312,7 +300,7 @@ mod tests {
         };
         let (whole, _) = run(vec![0.0; n], Lbfgs::new(10, 0.0, 0.0), 30);
         let (x1, memory) = run(vec![0.0; n], Lbfgs::new(10, 0.0, 0.0), 15);
-        assert_eq!(memory.len(), 10);
+        assert_eq!(memory.0.len(), 10);
         let with = Lbfgs::new(10, 0.0, 0.0).with_memory(memory.clone());
         let (continued, _) = run(x1.clone(), with, 15);
         let (fresh, _) = run(x1, Lbfgs::new(10, 0.0, 0.0), 15);

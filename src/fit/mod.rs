@@ -17,30 +17,30 @@
 //! - [`result`]: the fitted segment and its rendering;
 //! - [`chamfer`]: nearest neighbours and the robust Chamfer.
 
-pub mod attach;
+pub(crate) mod attach;
 pub mod builder;
 pub mod chamfer;
 pub mod data;
-pub mod driver;
+pub(crate) mod driver;
 pub mod layout;
-pub mod lbfgs;
+pub(crate) mod lbfgs;
 mod loss_dense;
 mod loss_markers;
 mod loss_priors;
 mod loss_time;
 pub mod objective;
 mod objective_body;
-pub mod options;
-pub mod placement;
-pub mod problem;
+pub(crate) mod options;
+pub(crate) mod placement;
+pub(crate) mod problem;
 pub mod real_starts;
-pub mod refine;
+pub(crate) mod refine;
 mod residual;
-pub mod result;
+pub(crate) mod result;
 pub mod stages;
-pub mod stall;
+pub(crate) mod stall;
 pub mod start_library;
-pub mod starts;
+pub(crate) mod starts;
 mod steps;
 pub mod weights;
 

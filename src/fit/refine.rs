@@ -49,17 +49,17 @@ pub fn refine(
         p,
         stage.kind.dense(),
         builder.markers.is_some(),
-        opts.prior_z,
-        opts.prior_beta,
+        opts.priors.z,
+        opts.priors.beta,
     )?;
     w.prior_z = 0.0;
-    let free_layout = layout.refining(opts.refine_basis);
+    let free_layout = layout.refining(opts.refine.basis);
     let mut obj = builder.objective(stage, a, w, free_layout);
     obj.free = Some(FreeChi::new(
         chi,
-        opts.refine_basis,
-        opts.refine_smooth,
-        opts.refine_anchor,
+        opts.refine.basis,
+        opts.refine.smooth,
+        opts.refine.anchor,
         &obj.device,
     ));
     let obj = Arc::new(obj);
@@ -74,11 +74,11 @@ pub fn refine(
     let sparse = matches!(free_layout.motion, Motion::Residual(k) if k <= SPARSE_BASIS)
         || free_layout.placed_markers > 0;
     let cap = if dense {
-        opts.refine_iters_scans
+        opts.refine.iters_scans
     } else if sparse {
-        opts.refine_iters.min(SPARSE_ITERS)
+        opts.refine.iters.min(SPARSE_ITERS)
     } else {
-        opts.refine_iters
+        opts.refine.iters
     };
     let memory = if sparse {
         crate::fit::driver::LBFGS_MEMORY
@@ -90,7 +90,7 @@ pub fn refine(
     // than `refine_tol` of it.
     let stall = (!dense).then_some(Stall {
         window: REFINE_BLOCK,
-        rel: opts.refine_tol,
+        rel: opts.refine.tol,
     });
     let block = if dense { DENSE_BLOCK } else { cap };
     let mut log: Option<StageLog> = None;
@@ -102,7 +102,7 @@ pub fn refine(
         let plan = RunPlan {
             rounds: 1,
             iters,
-            robust: (opts.robust_m, opts.robust_m),
+            robust: (opts.stages.robust_m, opts.stages.robust_m),
             tol_cost: TOL_COST,
             stall,
             memory,
@@ -113,7 +113,7 @@ pub fn refine(
         let (before, after) = (run.start.total, run.end.total);
         let done = run.stop != Stop::MaxIterations
             || !(before.is_finite() && after.is_finite())
-            || before - after < opts.refine_tol * before.abs();
+            || before - after < opts.refine.tol * before.abs();
         log = Some(match log {
             None => run,
             Some(l) => join(l, run),

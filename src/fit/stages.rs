@@ -77,7 +77,7 @@ pub fn plan(
 ) -> Vec<Stage> {
     let n = model.num_vertices();
     let every = |k: usize| -> Vec<usize> { (0..n).step_by(k).collect() };
-    let r = opts.robust_m;
+    let r = opts.stages.robust_m;
     let mut stages = Vec::new();
     if markers {
         let coarse = every(COARSE_STRIDE);
@@ -87,7 +87,7 @@ pub fn plan(
             scans: Arc::new((0..NUM_SLOTS).map(|_| None).collect()),
             plan: RunPlan {
                 rounds: 1,
-                iters: opts.iters_markers,
+                iters: opts.stages.iters_markers,
                 robust: (r, r),
                 tol_cost: TOL_COST,
                 stall: None,
@@ -99,10 +99,10 @@ pub fn plan(
         stages.push(Stage {
             kind: StageKind::Init,
             body: BodyPoints::vertices(model, Some(&every(INIT_STRIDE))),
-            scans: Arc::new(scan_slots(data, Some(opts.init_points), opts.seed)),
+            scans: Arc::new(scan_slots(data, Some(opts.stages.init_points), opts.seed)),
             plan: RunPlan {
-                rounds: opts.outer_init,
-                iters: opts.iters_init,
+                rounds: opts.stages.outer_init,
+                iters: opts.stages.iters_init,
                 robust: (6.0 * r, 2.0 * r),
                 tol_cost: TOL_COST,
                 stall: None,
@@ -114,10 +114,10 @@ pub fn plan(
         stages.push(Stage {
             kind: StageKind::Coarse,
             body: BodyPoints::vertices(model, Some(&every(COARSE_STRIDE))),
-            scans: Arc::new(scan_slots(data, Some(opts.coarse_points), opts.seed)),
+            scans: Arc::new(scan_slots(data, Some(opts.stages.coarse_points), opts.seed)),
             plan: RunPlan {
-                rounds: opts.outer_coarse,
-                iters: opts.iters_coarse,
+                rounds: opts.stages.outer_coarse,
+                iters: opts.stages.iters_coarse,
                 robust: (2.0 * r, r),
                 tol_cost: TOL_COST,
                 stall: None,
@@ -127,10 +127,10 @@ pub fn plan(
         stages.push(Stage {
             kind: StageKind::Fine,
             body: BodyPoints::vertices(model, Some(&every(1))),
-            scans: Arc::new(scan_slots(data, Some(opts.fine_points), opts.seed)),
+            scans: Arc::new(scan_slots(data, Some(opts.stages.fine_points), opts.seed)),
             plan: RunPlan {
-                rounds: opts.outer_fine,
-                iters: opts.iters_fine,
+                rounds: opts.stages.outer_fine,
+                iters: opts.stages.iters_fine,
                 robust: (r, r),
                 tol_cost: TOL_COST,
                 stall: None,

@@ -74,7 +74,7 @@ pub fn start_codes(
     let latent = decoder.config.latent;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ 0x2A);
     let mut zs: Vec<Vec<f64>> = vec![vec![0.0; latent]];
-    if opts.library_starts {
+    if opts.starts.library {
         let library = crate::fit::start_library::shipped()?;
         let real_starts: &[Vec<f32>] = if real {
             crate::fit::real_starts::shipped()?
@@ -91,7 +91,7 @@ pub fn start_codes(
             zs.push(z.iter().map(|x| *x as f64).collect());
         }
     }
-    for _ in 0..opts.z_samples {
+    for _ in 0..opts.starts.z_samples {
         zs.push(
             (0..latent)
                 .map(|_| {

@@ -102,10 +102,11 @@ fn subject_options<'a>(
     matched: Option<&MatchedMarkers>,
 ) -> Cow<'a, FitOptions> {
     match matched.and_then(|m| m.set.beta) {
-        Some(_) => Cow::Owned(FitOptions {
-            prior_beta: opts.prior_beta * SUBJECT_BETA_FACTOR,
-            ..opts.clone()
-        }),
+        Some(_) => {
+            let mut o = opts.clone();
+            o.priors.beta *= SUBJECT_BETA_FACTOR;
+            Cow::Owned(o)
+        }
         None => Cow::Borrowed(opts),
     }
 }
@@ -132,11 +133,11 @@ fn prepare<'a>(
         times_s: data.times_s.clone(),
         scan_blend: data.scan_blend(),
         up,
-        robust_m: opts.robust_m,
-        placement_ratio: opts.placement.filter(|r| *r > 0.0),
-        placement_scale_m: opts.placement_scale_m,
+        robust_m: opts.stages.robust_m,
+        placement_ratio: opts.placement.weight.filter(|r| *r > 0.0),
+        placement_scale_m: opts.placement.scale_m,
         placement_weights: matched
-            .map(|m| placement::marker_weights(&m.set, &opts.relaxed_markers))
+            .map(|m| placement::marker_weights(&m.set, &opts.placement.relaxed))
             .unwrap_or_default(),
         beta_mean: subject_beta.map_or([0.0; NUM_BETAS], |b| b.map(f64::from)),
     };
@@ -178,8 +179,8 @@ fn best_start(
         &p_zero,
         first.kind.dense(),
         first.kind == StageKind::Markers,
-        opts.prior_z,
-        opts.prior_beta,
+        opts.priors.z,
+        opts.priors.beta,
     )?;
     let t_rank = Instant::now();
     let starts = rank_starts(builder, first, aligns, &codes, weights, plain)?;
@@ -219,8 +220,14 @@ fn place(
     if !placing {
         return Ok((layout, p));
     }
-    let (q, log) =
-        placement::estimate_placement(builder, first, a, &p, cx.opts.prior_z, cx.opts.prior_beta)?;
+    let (q, log) = placement::estimate_placement(
+        builder,
+        first,
+        a,
+        &p,
+        cx.opts.priors.z,
+        cx.opts.priors.beta,
+    )?;
     logs.push(log);
     Ok((layout, q))
 }
@@ -237,23 +244,23 @@ fn refine_stage<'a>(cx: &'a FitContext) -> Option<&'a Stage> {
 /// is logged.
 fn refining(cx: &FitContext) -> bool {
     let opts = cx.opts;
-    if opts.refine_iters > 0 && cx.filled_slots < opts.refine_min_slots {
+    if opts.refine.iters > 0 && cx.filled_slots < opts.refine.min_slots {
         tracing::info!(
             "{}: refinement skipped: {} slots carry data (fewer than {})",
             cx.seg.name,
             cx.filled_slots,
-            opts.refine_min_slots
+            opts.refine.min_slots
         );
     }
     let Some(stage) = refine_stage(cx) else {
         return false;
     };
     let cap = if stage.kind.dense() {
-        opts.refine_iters_scans
+        opts.refine.iters_scans
     } else {
-        opts.refine_iters
+        opts.refine.iters
     };
-    opts.refine_iters > 0 && cap > 0 && cx.filled_slots >= opts.refine_min_slots
+    opts.refine.iters > 0 && cap > 0 && cx.filled_slots >= opts.refine.min_slots
 }
 
 /// The prior's stages after the first. With markers and a refinement they end after the markers
@@ -279,8 +286,8 @@ fn run_stages(
             &p,
             stage.kind.dense(),
             have_markers,
-            cx.opts.prior_z,
-            cx.opts.prior_beta,
+            cx.opts.priors.z,
+            cx.opts.priors.beta,
         )?;
         let obj = Arc::new(cx.builder.objective(stage, a, w, layout));
         let (q, log) = run_stage(obj, p, stage.plan, stage.kind.name())?;
@@ -323,10 +330,8 @@ fn refine_slots(
     let Some(stage) = refine_stage(cx) else {
         return Ok(());
     };
-    let ropts = FitOptions {
-        refine_basis: refine::basis_for(cx.opts.refine_basis, cx.filled_slots),
-        ..cx.opts.clone()
-    };
+    let mut ropts = cx.opts.clone();
+    ropts.refine.basis = refine::basis_for(cx.opts.refine.basis, cx.filled_slots);
     if stage.kind.dense() && first.kind == StageKind::Markers {
         let (q, refined, free_layout, mut log) =
             refine::refine(&cx.builder, first, a, layout, &p, &fitted.chi, &ropts)?;

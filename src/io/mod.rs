@@ -4,10 +4,10 @@ pub mod atomic;
 pub mod bvh;
 pub mod c3d;
 pub mod c3d_write;
-pub mod params;
-pub mod plot;
+pub(crate) mod params;
+pub(crate) mod plot;
 pub mod ply;
-pub mod scans;
+pub(crate) mod scans;
 pub mod tensors;
 
 pub use atomic::write_atomic;

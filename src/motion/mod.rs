@@ -3,14 +3,14 @@
 
 pub mod bvh_check;
 mod bvh_find;
-pub mod bvh_frame;
+pub(crate) mod bvh_frame;
 pub mod bvh_map;
 mod bvh_names;
 pub mod chi;
-pub mod chi_pose;
+pub(crate) mod chi_pose;
 pub mod clip;
 pub mod dataset;
-pub mod dataset_build;
+pub(crate) mod dataset_build;
 mod dataset_stats;
 pub mod feet;
 pub mod gait;

@@ -7,7 +7,7 @@ pub mod inspect;
 pub mod inspect_bvh;
 mod inspect_text;
 pub mod markers_fitted;
-pub mod preview;
+pub(crate) mod preview;
 mod summaries;
 
 pub use inspect::{Inspection, inspect};

@@ -238,7 +238,7 @@ pub(super) fn combine(
     set.beta = Some(beta);
     set.calibration = Some(CalibrationRecord {
         segments,
-        placement: opts.placement.unwrap_or(0.0),
+        placement: opts.placement.weight.unwrap_or(0.0),
         passes: job.passes.max(1),
         residual_mm: residual
             .into_iter()
@@ -246,7 +246,7 @@ pub(super) fn combine(
             .collect(),
         not_used,
         moved_mm: BTreeMap::new(),
-        relaxed: opts.relaxed_markers.clone(),
+        relaxed: opts.placement.relaxed.clone(),
     });
     set
 }

@@ -138,8 +138,8 @@ pub fn calibrate(
     let mut opts = job.options.clone();
     opts.selection.scans = false;
     opts.selection.markers = true;
-    opts.placement = Some(job.placement).filter(|w| *w > 0.0);
-    opts.marker_set_given = None;
+    opts.placement.weight = Some(job.placement).filter(|w| *w > 0.0);
+    opts.markers.given = None;
     let work = load_work(job)?;
     if work.iter().all(|(_, _, s)| s.is_empty()) {
         return Err(Error::Usage("no segment to calibrate on".into()));
@@ -250,22 +250,20 @@ fn run_passes<T>(
                 placed.entry(m.label.clone()).or_insert_with(|| m.clone());
             }
         }
-        if let (true, true, Some(set)) = (first, opts.relaxed_markers.is_empty(), &out.set) {
+        if let (true, true, Some(set)) = (first, opts.placement.relaxed.is_empty(), &out.set) {
             let (relaxed, median) = outliers(set, |l| placed.get(l), model);
             if !relaxed.is_empty() {
                 say_relaxed(name, &relaxed, median);
-                opts.relaxed_markers = relaxed;
+                opts.placement.relaxed = relaxed;
                 // Again from the markers as the first pass placed them (its attachment kept).
-                opts.marker_set_given = out.again.take().map(Arc::new);
+                opts.markers.given = out.again.take().map(Arc::new);
                 continue;
             }
         }
         first = false;
         done += 1;
         match &out.set {
-            Some(set) if done < passes.max(1) => {
-                opts.marker_set_given = Some(Arc::new(set.clone()))
-            }
+            Some(set) if done < passes.max(1) => opts.markers.given = Some(Arc::new(set.clone())),
             _ => return Ok((out, placed)),
         }
     }

@@ -12,9 +12,9 @@
 
 mod files;
 mod mocap;
-pub mod placement;
-pub mod raster;
-pub mod rig;
+pub(crate) mod placement;
+pub(crate) mod raster;
+pub(crate) mod rig;
 mod scanner;
 mod source;
 

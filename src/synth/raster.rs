@@ -12,8 +12,6 @@ pub struct Seen {
     pub point: Point3,
     /// Unit direction from the camera to the point.
     pub ray: Vec3,
-    /// Triangle index.
-    pub triangle: u32,
 }
 
 /// All surface points a camera sees (one per covered pixel).
@@ -80,7 +78,6 @@ pub fn visible_points(cam: &Camera, verts: &[Point3], faces: &[[u32; 3]]) -> Vec
             Seen {
                 point: p,
                 ray: (p - cam.center).normalize(),
-                triangle: t,
             }
         })
         .collect()

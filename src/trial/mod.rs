@@ -20,7 +20,7 @@
 pub(crate) mod bvh_write;
 mod files;
 pub(crate) mod glb;
-pub mod stitch;
+pub(crate) mod stitch;
 
 use std::path::{Path, PathBuf};
 

@@ -21,7 +21,7 @@ mod signal;
 use serde::Serialize;
 
 use crate::io::c3d::C3dEvent;
-pub use markers::{EXTREMUM_WINDOW_S, MAX_GAP_S, MIN_WALK_SPEED, OFF_SPEED, STRIKE_SPEED, detect};
+pub use markers::{MIN_WALK_SPEED, detect};
 pub use scans::detect_from_scans;
 
 /// Which foot.
