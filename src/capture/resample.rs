@@ -210,6 +210,12 @@ pub fn resample_segment(
     Ok(data)
 }
 
+/// One slot's scan: its points, the frame's index and its time in the segment (s).
+type SlotScan = (Vec<[f32; 3]>, i64, f64);
+
+/// One slot's markers, in the used labels' order (`None`: not recorded there).
+type SlotMarkers = Vec<Option<[f32; 3]>>;
+
 /// A segment's slots on the capture clock, and the end of what may be observed.
 struct SlotClock<'a> {
     seg: &'a Segment,
@@ -255,7 +261,7 @@ fn scan_slots(
     slots: &SlotClock,
     sel: &DataSelection,
     allowed: &mut Vec<bool>,
-) -> Vec<(usize, (Vec<[f32; 3]>, i64, f64))> {
+) -> Vec<(usize, SlotScan)> {
     let SlotClock {
         seg,
         times,
@@ -346,7 +352,7 @@ fn marker_slots(
     seg: &Segment,
     times: &[f32],
     allowed: &[bool],
-) -> (Vec<Option<Vec<Option<[f32; 3]>>>>, Vec<String>) {
+) -> (Vec<Option<SlotMarkers>>, Vec<String>) {
     let mut markers = vec![None; NUM_SLOTS];
     let used: Vec<usize> = (0..m.labels.len()).filter(|&j| m.used[j]).collect();
     let marker_labels: Vec<String> = used.iter().map(|&j| m.labels[j].clone()).collect();

@@ -54,8 +54,8 @@ impl TrialFiles<'_> {
             .frames
             .par_iter()
             .map(|f| {
-                let skel = crate::body::model::forward_kinematics(&rest_j, &f.pose);
-                let v = crate::body::model::skin(&rest_v, &model.weights, &skel);
+                let skel = crate::body::model::forward_kinematics(rest_j, &f.pose);
+                let v = crate::body::model::skin(rest_v, &model.weights, &skel);
                 crate::io::ply::write_mesh(
                     &meshes.join(format!("frame_{:06}.ply", f.index)),
                     &v,
@@ -63,7 +63,7 @@ impl TrialFiles<'_> {
                 )
             })
             .collect::<Result<Vec<()>, _>>()?;
-        write_params(&tmp.join("params.npz"), &motion, &rest_j)?;
+        write_params(&tmp.join("params.npz"), motion, rest_j)?;
         let skin = top4(model);
         let times: Vec<f32> = motion
             .frames
@@ -71,14 +71,14 @@ impl TrialFiles<'_> {
             .map(|f| (f.time_s - t0) as f32)
             .collect();
         let glb = glb::encode_glb(&glb::SkinnedAnimation {
-            vertices: &rest_v,
+            vertices: rest_v,
             faces: &model.faces,
-            joints: &rest_j,
+            joints: rest_j,
             parents: &PARENTS,
             names: &JOINT_NAMES,
             skin: &skin,
             times_s: &times,
-            poses: &poses,
+            poses,
             to_gltf: up,
             extras: serde_json::json!({
                 "start_time_s": t0,
@@ -91,8 +91,8 @@ impl TrialFiles<'_> {
         let bvh = bvh_write::encode_bvh(&bvh_write::BvhMotion {
             names: &names,
             parents: &PARENTS,
-            joints: &rest_j,
-            poses: &bvh_poses,
+            joints: rest_j,
+            poses: bvh_poses,
             frame_time_s: dt,
             to_bvh: up,
         })
@@ -103,7 +103,7 @@ impl TrialFiles<'_> {
         }
         crate::report::preview::write_preview(
             &tmp.join("preview.png"),
-            &preview_frames(cap, &motion, model, &rest_v, &rest_j),
+            &preview_frames(cap, motion, model, rest_v, rest_j),
             up_axis(cap.calib.up),
         )?;
         let text = crate::error::to_json_pretty(&report, "trial.json")?;
