@@ -148,6 +148,7 @@ fn fit_writes_the_report_folders_and_the_run_is_deterministic() {
             .iter()
             .all(|s| s["iterations"].as_u64().is_some())
     );
+    assert!(report.get("floor").is_none(), "no scans, no floor");
     let again = tempfile::tempdir().unwrap();
     run(again.path());
     let a = std::fs::read(seg.join("params.npz")).unwrap();
@@ -426,4 +427,36 @@ fn eval_completion_reruns_one_test_segment_as_in_the_whole_run() {
     )
     .failure()
     .stderr(predicates::str::contains(format!("segment {train}")));
+}
+
+#[test]
+fn the_report_gives_the_floor_the_scans_show_and_the_body_above_it() {
+    // The simulated scanner puts floor clutter at z = 0 under the subject.
+    let out = tempfile::tempdir().unwrap();
+    bin()
+        .args(["-q", "fit"])
+        .arg(fixture("sample_capture"))
+        .args(["--refine", "50", "-o"])
+        .arg(out.path())
+        .assert()
+        .success();
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.path().join("cycle_01/report.json")).unwrap())
+            .unwrap();
+    let floor = &report["floor"];
+    let h = floor["height_m"].as_f64().unwrap();
+    assert!(h.abs() < 0.005, "floor at {h} m, the simulated one at 0");
+    assert!(floor["slots"].as_u64().unwrap() > 0);
+    let low: Vec<f64> = floor["lowest_vertex_mm"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(low[0] <= low[1] && low[1] <= low[2], "{low:?}");
+    // The fitted feet are near the floor in the median slot (the body is fitted to the scans).
+    assert!(
+        low[1].abs() < 60.0,
+        "lowest vertex {low:?} mm from the floor"
+    );
 }

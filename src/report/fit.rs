@@ -31,6 +31,7 @@ use crate::io::plot::{Panel, Series, line_charts};
 use crate::io::ply::write_mesh;
 use crate::math::{median, quantile};
 use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
+use crate::report::floor::{FloorReport, floor_report};
 use crate::report::markers_fitted::FittedMarkers;
 use crate::warnings::Warning;
 
@@ -67,6 +68,9 @@ pub struct SegmentReport<'a> {
     /// What `markers_filled.c3d` filled and left open, per label.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub markers_filled: Option<&'a FillReport>,
+    /// The floor the scans show and the fitted body's lowest vertex above it (with scans).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub floor: Option<FloorReport>,
     /// Warnings of this segment.
     pub warnings: Vec<Warning>,
 }
@@ -377,6 +381,7 @@ pub fn write_segment(
                 scan_residuals: scans.clone(),
                 marker_residuals_per_slot: slot_marker_residuals(fit, rendered),
                 markers_filled: filled.map(|f| &f.report),
+                floor: floor_report(fit, rendered),
                 warnings: warnings.to_vec(),
             };
             let text = crate::error::to_json_pretty(&report, "report.json")?;

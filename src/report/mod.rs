@@ -2,6 +2,7 @@
 
 pub mod capture_plot;
 pub mod fit;
+pub(crate) mod floor;
 pub mod gait;
 pub mod inspect;
 pub mod inspect_bvh;
