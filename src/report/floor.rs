@@ -70,8 +70,8 @@ fn floor_height(scans: &[Option<Vec<[f32; 3]>>], up: &[f64; 3]) -> Option<(f64, 
         .filter(|pts| !pts.is_empty())
         .map(|pts| {
             let mut h: Vec<f64> = pts.iter().map(|p| height(p, up)).collect();
-            h.sort_by(f64::total_cmp);
-            h[((h.len() - 1) as f64 * LOW_PERCENTILE).round() as usize]
+            let k = ((h.len() - 1) as f64 * LOW_PERCENTILE).round() as usize;
+            *h.select_nth_unstable_by(k, f64::total_cmp).1
         })
         .collect();
     let slots = lows.len();
