@@ -6,6 +6,7 @@
 //! pairs are computed once before timing, as within an L-BFGS run.
 
 use std::hint::black_box;
+use std::sync::Arc;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 
@@ -16,6 +17,7 @@ use complete4d::fit::FitOptions;
 use complete4d::fit::FreeChi;
 use complete4d::fit::builder::ObjectiveBuilder;
 use complete4d::fit::data::{MarkerObs, match_markers};
+use complete4d::fit::floor::Floor;
 use complete4d::fit::objective::EvalState;
 use complete4d::fit::stages::{StageKind, plan};
 use complete4d::fit::weights::Weights;
@@ -63,6 +65,7 @@ fn bench_objective(c: &mut Criterion) {
         times_s: data.times_s.clone(),
         scan_blend: data.scan_blend(),
         up: up_rotation(cap.calib.up),
+        floor: Floor::from_scans(&data.scans, &up_rotation(cap.calib.up)).map(Arc::new),
         robust_m: opts.stages.robust_m,
         placement_ratio: None,
         placement_scale_m: None,

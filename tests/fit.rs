@@ -454,9 +454,10 @@ fn the_report_gives_the_floor_the_scans_show_and_the_body_above_it() {
         .map(|v| v.as_f64().unwrap())
         .collect();
     assert!(low[0] <= low[1] && low[1] <= low[2], "{low:?}");
-    // The fitted feet are near the floor in the median slot (the body is fitted to the scans).
+    // The floor term keeps the body out of the floor: its lowest vertex within 30 mm of it in
+    // every slot (the sample's default fit without the term: 29 mm through it at worst).
     assert!(
-        low[1].abs() < 60.0,
+        low[0] > -30.0 && low[2] < 30.0,
         "lowest vertex {low:?} mm from the floor"
     );
 }

@@ -11,6 +11,7 @@ use complete4d::body::markers::MarkerSet;
 use complete4d::body::{BodyModel, BodyPoints, MarkerPoints, ShapeBasis};
 use complete4d::fit::chamfer::ScanSlot;
 use complete4d::fit::data::MarkerObs;
+use complete4d::fit::floor::Floor;
 use complete4d::fit::layout::Layout;
 use complete4d::fit::objective::{EvalState, Objective};
 use complete4d::fit::weights::Weights;
@@ -34,23 +35,25 @@ fn objective(layout: Layout, free: Option<FreeChi>) -> Objective {
     let markers = MarkerPoints::new(&set, &model);
     let m = markers.len();
     // Scans on a few slots: points in a body-sized box around the origin.
-    let scans: Vec<Option<ScanSlot>> = (0..NUM_SLOTS)
+    let points: Vec<Option<Vec<[f32; 3]>>> = (0..NUM_SLOTS)
         .map(|k| {
             (k % 20 == 3).then(|| {
-                ScanSlot::new(
-                    (0..150)
-                        .map(|_| {
-                            [
-                                rng.random_range(-0.3..0.3),
-                                rng.random_range(-0.3..0.3),
-                                rng.random_range(0.0..1.8),
-                            ]
-                        })
-                        .collect(),
-                )
+                (0..150)
+                    .map(|_| {
+                        [
+                            rng.random_range(-0.3..0.3),
+                            rng.random_range(-0.3..0.3),
+                            rng.random_range(0.0..1.8),
+                        ]
+                    })
+                    .collect()
             })
         })
         .collect();
+    // The floor they show (their lowest points, ≈ 5 cm up): the body's feet go through it, so
+    // the floor term is on.
+    let floor = Floor::from_scans(&points, &Mat3::identity()).map(Arc::new);
+    let scans: Vec<Option<ScanSlot>> = points.into_iter().map(|p| p.map(ScanSlot::new)).collect();
     let obs: Vec<[f32; 3]> = (0..NUM_SLOTS * m)
         .map(|_| {
             [
@@ -69,6 +72,7 @@ fn objective(layout: Layout, free: Option<FreeChi>) -> Objective {
         joints: ShapeBasis::joints(&model),
         markers: Some(markers),
         scans: Arc::new(scans),
+        floor,
         marker_obs: Some(MarkerObs::from_parts(obs, mask, m)),
         times_s: (0..NUM_SLOTS).map(|k| k as f32 * 1.1 / 99.0).collect(),
         // Scans taken between slots: at slot 3 its own time, the others towards a neighbour.
@@ -111,6 +115,7 @@ fn check(obj: &Objective, p0: &[f64], blocks: &[(&str, std::ops::Range<usize>, f
     assert!(c0.is_finite());
     for (name, v) in [
         ("dense", terms.dense),
+        ("floor", terms.floor),
         ("mocap", terms.mocap),
         ("time", terms.time),
         ("beta2", terms.beta2),

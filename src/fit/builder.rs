@@ -3,6 +3,8 @@
 //! stage, alignment, weighting and layout built from them.
 
 use crate::body::model::NUM_BETAS;
+use std::sync::Arc;
+
 use burn::tensor::Device;
 
 use crate::body::marker_points::MarkerPoints;
@@ -10,6 +12,7 @@ use crate::body::skin_grad::ShapeBasis;
 use crate::capture::align::Alignment;
 use crate::decoder::model::Cvae;
 use crate::fit::data::MarkerObs;
+use crate::fit::floor::Floor;
 use crate::fit::layout::Layout;
 use crate::fit::objective::Objective;
 use crate::fit::stages::Stage;
@@ -34,6 +37,8 @@ pub struct ObjectiveBuilder {
     pub scan_blend: Vec<Option<(usize, f32)>>,
     /// Capture up rotation.
     pub up: Mat3,
+    /// The floor the scans show (`None`: no floor term).
+    pub floor: Option<Arc<Floor>>,
     /// Robust Chamfer scale (m).
     pub robust_m: f32,
     /// Placement prior weight relative to the balanced marker weight, when estimated.
@@ -76,6 +81,7 @@ impl ObjectiveBuilder {
             joints: self.joints.clone(),
             markers: self.markers.clone(),
             scans: stage.scans.clone(),
+            floor: self.floor.clone(),
             marker_obs: self.marker_obs.clone(),
             times_s: self.times_s.clone(),
             scan_blend: self.scan_blend.clone(),

@@ -5,6 +5,9 @@
 //! search) and are recomputed between runs (an ICP-style outer loop), and goes back through the
 //! skinning analytically.
 //!
+//! The floor term ([`crate::fit::floor`]) rides on the same pass: it needs the slot's vertices
+//! too, and weighs with the dense term.
+//!
 //! A scan is compared with the model at its own time: a scanner frame lies up to half a scanner
 //! period from the slot it fills (10 ms at 50 fps, about a slot), so the slot's transforms are
 //! blended with its neighbour's at the frame's time ([`Objective::scan_blend`]) and the gradient
@@ -27,9 +30,9 @@ use crate::motion::chi::NUM_SLOTS;
 /// Scan slots per group of the fused pass.
 const GROUP: usize = 4;
 
-/// One slot's result: slot, Chamfer value, gradient of the transforms it was skinned with,
-/// refreshed pairs.
-type SlotOut = (usize, f64, [Affine; NUM_JOINTS], Option<Pairs>);
+/// One slot's result: slot, Chamfer value, floor term's value, gradient of the transforms it was
+/// skinned with, refreshed pairs.
+type SlotOut = (usize, f64, f64, [Affine; NUM_JOINTS], Option<Pairs>);
 
 /// The transforms at which slot `k`'s scan is compared: the slot's own, or blended linearly
 /// with its neighbour's at the scan's time (slots are ≈ 10 ms apart: the blend of two nearby
@@ -102,20 +105,26 @@ impl BodyTerm for Dense {
                     };
                     let (val, mut g) = chamfer_with_pairs(scan, &verts, pr, robust);
                     g.iter_mut().for_each(|x| *x = x.map(|c| c * scale));
+                    let on_floor = obj
+                        .floor
+                        .as_ref()
+                        .map_or(0.0, |f| f.add_slot(&verts, scale, &mut g));
                     let mut d_a = [[0.0f32; 12]; NUM_JOINTS];
                     skin_frame_backward(&rest, &obj.body.skin, a, 0..n, &g, &mut d_a, &mut d_rest);
-                    out.push((k, val, d_a, fresh));
+                    out.push((k, val, on_floor, d_a, fresh));
                 }
                 (out, d_rest)
             })
             .collect();
         let ns = scan_slots.len() as f64;
         let mut dense = 0.0f64;
+        let mut floor = 0.0f64;
         let mut done = 0;
         let mut d_rest = vec![[0.0f32; 3]; n];
         for (slots, dr) in groups {
-            for (k, val, d_a, fresh) in slots {
+            for (k, val, on_floor, d_a, fresh) in slots {
                 dense += val / ns;
+                floor += on_floor / ns;
                 // The blend's backward: (1 − α) of the gradient to the slot, α to its neighbour.
                 let (n, alpha) = obj.blend_of(k).unwrap_or((k, 0.0));
                 let shares = [(k, 1.0 - alpha), (n, alpha)];
@@ -141,7 +150,8 @@ impl BodyTerm for Dense {
         }
         st.dense_s += t_dense.elapsed().as_secs_f64();
         terms.dense = dense;
+        terms.floor = floor;
         obj.body.shape.backward(&d_rest, &mut grad.beta);
-        Ok(obj.weights.dense * dense)
+        Ok(obj.weights.dense * (dense + floor))
     }
 }

@@ -22,6 +22,7 @@ pub mod builder;
 pub mod chamfer;
 pub mod data;
 pub(crate) mod driver;
+pub mod floor;
 pub mod layout;
 pub(crate) mod lbfgs;
 mod loss_dense;

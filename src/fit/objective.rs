@@ -30,6 +30,7 @@ use crate::decoder::model::Cvae;
 use crate::fit::FitError;
 use crate::fit::chamfer::{Pairs, ScanSlot};
 use crate::fit::data::MarkerObs;
+use crate::fit::floor::Floor;
 use crate::fit::layout::{Layout, Motion};
 use crate::fit::loss_priors::{FreeChi, Priors, placement_prior};
 use crate::fit::loss_time::Time;
@@ -42,6 +43,9 @@ use crate::motion::chi::{CHI_DIM, NUM_SLOTS};
 pub struct Terms {
     /// Chamfer (m², robust), mean over scan slots.
     pub dense: f64,
+    /// The floor term (m², weighted as in [`crate::fit::floor`]), mean over scan slots; it
+    /// weighs with the dense term.
+    pub floor: f64,
     /// Marker mean squared distance (m²).
     pub mocap: f64,
     /// Timestamp mean squared error (s²).
@@ -74,6 +78,8 @@ pub struct Objective {
     pub markers: Option<MarkerPoints>,
     /// Scans per slot (possibly subsampled), `None` for empty slots.
     pub scans: Arc<Vec<Option<ScanSlot>>>,
+    /// The floor the scans show, for the floor term (`None`: off).
+    pub floor: Option<Arc<Floor>>,
     /// Observed markers (capture frame).
     pub marker_obs: Option<MarkerObs>,
     /// Slot times (s).
@@ -387,7 +393,7 @@ impl Objective {
         t_model: std::time::Instant,
         decoder_s: f64,
     ) -> Result<(f64, Vec<f64>, Terms), FitError> {
-        terms.total = self.weights.dense * terms.dense
+        terms.total = self.weights.dense * (terms.dense + terms.floor)
             + self.weights.mocap * terms.mocap
             + self.weights.time * terms.time
             + self.weights.prior_z * terms.z2

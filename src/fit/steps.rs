@@ -12,6 +12,7 @@ use burn::tensor::{Tensor, TensorData};
 use super::builder::ObjectiveBuilder;
 use super::data::{MarkerObs, MatchedMarkers};
 use super::driver::{StageLog, run_stage};
+use super::floor::Floor;
 use super::layout::Layout;
 use super::objective::values;
 use super::real_starts::REAL_STARTS_SLOTS;
@@ -133,6 +134,7 @@ fn prepare<'a>(
         times_s: data.times_s.clone(),
         scan_blend: data.scan_blend(),
         up,
+        floor: Floor::from_scans(&data.scans, &up).map(Arc::new),
         robust_m: opts.stages.robust_m,
         placement_ratio: opts.placement.weight.filter(|r| *r > 0.0),
         placement_scale_m: opts.placement.scale_m,
