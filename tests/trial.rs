@@ -347,3 +347,53 @@ fn frames_where_the_subject_is_out_of_view_are_left_out_of_the_plan_and_reported
     let e = plan(&cap).unwrap_err();
     assert!(e.contains("no frame of the C3D holds a used marker"), "{e}");
 }
+
+/// A scans-only capture of the sample's scans `frames` (10 Hz), without its markers.
+fn scans_only(dir: &Path, frames: std::ops::Range<usize>) {
+    std::fs::create_dir_all(dir.join("scans")).unwrap();
+    for i in frames {
+        let name = format!("scans/frame_{i:05}.ply");
+        std::fs::copy(fixture("sample_capture").join(&name), dir.join(&name)).unwrap();
+    }
+    std::fs::write(
+        dir.join("calib.toml"),
+        "[scanner]\nrate_hz = 10\nunits = \"m\"\nup_axis = \"+z\"\n",
+    )
+    .unwrap();
+}
+
+#[test]
+fn a_capture_shorter_than_a_segment_down_to_one_frame_is_fitted_and_its_frames_written() {
+    for (frames, n) in [(4..7, 3usize), (5..6, 1)] {
+        let dir = tempfile::tempdir().unwrap();
+        scans_only(dir.path(), frames);
+        let out = dir.path().join("out");
+        crate::common::bin()
+            .args(["-q", "fit"])
+            .arg(dir.path())
+            .args(["--refine", "50", "-o"])
+            .arg(&out)
+            .assert()
+            .success();
+        let trial: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("trial/trial.json")).unwrap()).unwrap();
+        assert_eq!(trial["frames"].as_u64(), Some(n as u64), "{n} frames");
+        let notes = trial["plan"]["notes"].to_string();
+        assert!(
+            notes.contains("less than the decoder's shortest segment"),
+            "{notes}"
+        );
+        let meshes = std::fs::read_dir(out.join("trial/meshes")).unwrap().count();
+        assert_eq!(meshes, n);
+        // The body follows the scans it was given.
+        let report: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("seg00_short/report.json")).unwrap())
+                .unwrap();
+        let res = report["scan_residuals"].as_array().unwrap();
+        assert_eq!(res.len(), n);
+        for r in res {
+            let median = r["median_mm"].as_f64().unwrap();
+            assert!(median < 25.0, "scan→mesh median {median} mm of {n} frames");
+        }
+    }
+}

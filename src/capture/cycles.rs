@@ -104,15 +104,7 @@ pub fn plan(cap: &Capture) -> Result<SegmentPlan, String> {
         .ok_or("the scans and the markers do not overlap in time")?;
     let (lo, hi, left_out) = span::in_view(cap, lo, hi)?;
     if hi - lo < MIN_DURATION_S as f64 {
-        return Err(format!(
-            "the data cover {:.3} s ({lo:.3}-{hi:.3} s{}), less than the decoder's shortest segment ({MIN_DURATION_S} s)",
-            (hi - lo).max(0.0),
-            if left_out.is_empty() {
-                ""
-            } else {
-                " with most markers in view"
-            }
-        ));
+        return Ok(short_plan(lo, hi, left_out));
     }
     let mut notes = Vec::new();
     let mut found: Option<(Vec<GaitEvent>, EventSource)> = None;
@@ -167,6 +159,38 @@ pub fn plan(cap: &Capture) -> Result<SegmentPlan, String> {
         notes,
         left_out,
     })
+}
+
+/// The plan of data shorter than the decoder's shortest segment (one frame included): one
+/// segment of that length centred on them; the slots outside the data are the prior's, and only
+/// the data's own frames are written for the trial.
+fn short_plan(lo: f64, hi: f64, left_out: Vec<LeftOut>) -> SegmentPlan {
+    let half = MIN_DURATION_S as f64 / 2.0;
+    let c = 0.5 * (lo + hi);
+    let note = format!(
+        "the data cover {:.3} s ({lo:.3}-{hi:.3} s{}), less than the decoder's shortest segment ({MIN_DURATION_S} s): one segment of {MIN_DURATION_S} s centred on them",
+        (hi - lo).max(0.0),
+        if left_out.is_empty() {
+            ""
+        } else {
+            " with most markers in view"
+        }
+    );
+    SegmentPlan {
+        range_s: [lo, hi],
+        source: None,
+        events: Vec::new(),
+        segments: vec![PlannedSegment {
+            segment: Segment {
+                name: "seg00_short".into(),
+                start_s: c - half,
+                end_s: c + half,
+            },
+            kind: SegmentKind::Other,
+        }],
+        notes: vec![note],
+        left_out,
+    }
 }
 
 fn strikes_of_one_foot(ev: &[GaitEvent]) -> usize {

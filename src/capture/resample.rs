@@ -392,11 +392,6 @@ fn check_data(
         };
         return Err(CaptureError::format(&cap.root, place, why).into());
     }
-    if data.filled().len() < 2 {
-        return Err(
-            CaptureError::format(&cap.root, place, "fewer than 2 time slots carry data").into(),
-        );
-    }
     Ok(())
 }
 
