@@ -678,7 +678,7 @@ fn a_plates_only_trial_is_fitted_with_every_plate_marker_attached() {
         d.push(e);
     }
     let rendered = fit.render(&model);
-    let (_, mean, _) = complete4d::report::fit::residuals(&fit, &rendered);
+    let (_, mean) = complete4d::report::fit::residuals(&fit, &rendered);
     let mean = mean.unwrap();
     let worst = d.iter().copied().fold(0.0, f32::max);
     let v = complete4d::eval::completion::errors_vs_truth(&fit, &rendered, &sim).0;

@@ -140,6 +140,54 @@ pub fn ray_hit(
     best.map(|(_, i, w)| point_of(verts, faces, i, w))
 }
 
+/// Vertices whose incident faces are searched for a point's closest surface point: the surface
+/// point nearest a point lies on a face of one of its nearest vertices on a mesh of even
+/// triangles.
+const SURFACE_NEIGHBOURS: usize = 8;
+
+/// Each point's distance to the surface of the mesh (`verts`, `faces`): the closest point on the
+/// faces incident to its [`SURFACE_NEIGHBOURS`] nearest vertices. Never more than the distance to
+/// the nearest vertex; empty for a mesh without vertices.
+pub fn surface_distances(points: &[[f32; 3]], verts: &[[f32; 3]], faces: &[[u32; 3]]) -> Vec<f32> {
+    use kiddo::{ImmutableKdTree, SquaredEuclidean};
+    if verts.is_empty() {
+        return Vec::new();
+    }
+    let Ok(tree) = ImmutableKdTree::<f32, 3>::new_from_slice(verts) else {
+        return Vec::new();
+    };
+    let mut incident: Vec<Vec<u32>> = vec![Vec::new(); verts.len()];
+    for (i, f) in faces.iter().enumerate() {
+        for &v in f {
+            if let Some(list) = incident.get_mut(v as usize) {
+                list.push(i as u32);
+            }
+        }
+    }
+    let k = std::num::NonZero::new(SURFACE_NEIGHBOURS.min(verts.len()))
+        .unwrap_or(std::num::NonZero::<usize>::MIN);
+    points
+        .iter()
+        .map(|p| {
+            let near = tree
+                .query(p)
+                .nearest_n::<SquaredEuclidean<f32>>(k)
+                .execute();
+            let q = Vec3::from(*p);
+            let mut best = near.first().map_or(f32::INFINITY, |n| n.distance);
+            for n in &near {
+                for &fi in &incident[n.item as usize] {
+                    let c = corners(verts, &faces[fi as usize]);
+                    let w = closest_on_triangle(&q, &c);
+                    let d = (c[0] * w[0] + c[1] * w[1] + c[2] * w[2] - q).norm_squared();
+                    best = best.min(d);
+                }
+            }
+            best.sqrt()
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -180,5 +228,24 @@ mod tests {
         assert!((h.normal - Vec3::x()).norm() < 1e-6);
         assert!(ray_hit(&v, &f, &Vec3::new(2.0, 0.5, 0.5), &Vec3::x()).is_none());
         assert!(closest_point(&v, &f, &Vec3::zeros(), |_| false).is_none());
+    }
+
+    #[test]
+    fn surface_distances_are_to_the_faces_not_the_vertices() {
+        let (v, f) = cube();
+        let pts = [
+            [0.5, 0.5, 1.2],
+            [1.5, 0.5, 1.5],
+            [0.5, 0.5, 0.9],
+            [2.0, 2.0, 2.0],
+        ];
+        let d = surface_distances(&pts, &v, &f);
+        // Above a face's middle: 0.2 (the nearest vertex is 0.81 away); past an edge: to the
+        // edge; inside, 0.1 below the top; beyond a corner: to the corner.
+        let want = [0.2, 0.5f32.hypot(0.5), 0.1, 3f32.sqrt()];
+        for (got, want) in d.iter().zip(want) {
+            assert!((got - want).abs() < 1e-5, "{d:?}");
+        }
+        assert!(surface_distances(&pts, &[], &f).is_empty());
     }
 }

@@ -190,22 +190,6 @@ pub fn chamfer_distance_m(a: &[[f32; 3]], b: &[[f32; 3]]) -> f64 {
     0.5 * (ab + ba)
 }
 
-/// Distances (m) from each scan point to the nearest model vertex.
-pub fn scan_to_model_distances(scan: &[[f32; 3]], verts: &[[f32; 3]]) -> Vec<f32> {
-    let Ok(tree) = ImmutableKdTree::new_from_slice(verts) else {
-        return Vec::new();
-    };
-    scan.iter()
-        .map(|p| {
-            tree.query(p)
-                .nearest_one::<SquaredEuclidean<f32>>()
-                .execute()
-                .distance
-                .sqrt()
-        })
-        .collect()
-}
-
 /// `n` nearest neighbours, exposed for callers that need more than one.
 pub fn nearest_n(scan: &ScanSlot, p: &[f32; 3], n: usize) -> Vec<usize> {
     let Some(n) = NonZero::new(n) else {

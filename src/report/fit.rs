@@ -20,9 +20,9 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::body::model::BodyModel;
+use crate::body::surface::surface_distances;
 use crate::error::{Error, WriteError};
 use crate::fill::filled_c3d::{FillReport, FilledC3d};
-use crate::fit::chamfer::scan_to_model_distances;
 use crate::fit::{Rendered, SegmentFit};
 use crate::io::atomic::{Replace, write_bytes_atomic, write_dir_atomic};
 use crate::io::c3d_write::{C3dMarkers, encode_c3d};
@@ -50,7 +50,14 @@ pub struct SlotResidual {
     pub median_mm: f64,
     /// 95th percentile (mm).
     pub p95_mm: f64,
+    /// Share of the points more than [`FAR_MM`] from the surface (clothing standing off the
+    /// body, clutter, or a part the body does not follow).
+    pub far_share: f64,
 }
+
+/// A scan point further than this from the fitted surface (mm) counts in
+/// [`SlotResidual::far_share`].
+pub const FAR_MM: f64 = 50.0;
 
 /// What `report.json` of a segment holds.
 #[derive(Debug, Clone, Serialize)]
@@ -61,7 +68,7 @@ pub struct SegmentReport<'a> {
     pub marker_residuals_mm: BTreeMap<String, f64>,
     /// Mean over all observed marker samples (mm).
     pub marker_residual_mean_mm: Option<f64>,
-    /// Scan-to-mesh distances per slot with a scan.
+    /// Distances from each slot's scan points to the fitted surface, per slot with a scan.
     pub scan_residuals: Vec<SlotResidual>,
     /// Marker residuals per slot with observed markers.
     pub marker_residuals_per_slot: Vec<SlotMarkerResidual>,
@@ -157,11 +164,8 @@ fn dist(a: &[f32; 3], b: &[f32; 3]) -> f64 {
     (((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)) as f64).sqrt()
 }
 
-/// Residuals of a fit: per-marker means (mm), the overall marker mean, per-slot scan distances.
-pub fn residuals(
-    fit: &SegmentFit,
-    rendered: &Rendered,
-) -> (BTreeMap<String, f64>, Option<f64>, Vec<SlotResidual>) {
+/// Marker residuals of a fit: per-marker means (mm) and the overall mean.
+pub fn residuals(fit: &SegmentFit, rendered: &Rendered) -> (BTreeMap<String, f64>, Option<f64>) {
     let mut per: BTreeMap<String, (f64, usize)> = BTreeMap::new();
     if let Some(set) = &fit.marker_set {
         for (_, i, d) in marker_samples(fit, rendered) {
@@ -176,24 +180,37 @@ pub fn residuals(
         .into_iter()
         .map(|(l, (s, n))| (l, s / n as f64))
         .collect();
-    let mut scans = Vec::new();
-    for k in 0..NUM_SLOTS {
-        if let (Some(s), Some(mesh)) = (&fit.data.scans[k], rendered.meshes.get(k)) {
-            let d: Vec<f64> = scan_to_model_distances(s, mesh)
+    (markers, mean)
+}
+
+/// Scan-to-surface distances per slot with a scan: each scan point to the fitted mesh's surface
+/// (`faces`), mm.
+pub fn scan_residuals(
+    fit: &SegmentFit,
+    rendered: &Rendered,
+    faces: &[[u32; 3]],
+) -> Vec<SlotResidual> {
+    use rayon::prelude::*;
+    (0..NUM_SLOTS)
+        .into_par_iter()
+        .filter_map(|k| {
+            let (s, mesh) = (fit.data.scans[k].as_ref()?, rendered.meshes.get(k)?);
+            let d: Vec<f64> = surface_distances(s, mesh, faces)
                 .iter()
                 .map(|x| *x as f64 * 1000.0)
                 .collect();
-            scans.push(SlotResidual {
+            Some(SlotResidual {
                 slot: k,
                 frame: fit.data.scan_frame_of_slot[k],
                 points: d.len(),
                 mean_mm: d.iter().sum::<f64>() / d.len().max(1) as f64,
                 median_mm: median(&d).unwrap_or(f64::NAN),
                 p95_mm: quantile(&d, 0.95).unwrap_or(f64::NAN),
-            });
-        }
-    }
-    (markers, mean, scans)
+                far_share: d.iter().filter(|x| **x > FAR_MM).count() as f64
+                    / d.len().max(1) as f64,
+            })
+        })
+        .collect()
 }
 
 /// Writes `markers_fitted.c3d` (no gaps).
@@ -368,7 +385,8 @@ pub fn write_segment(
                 )?;
             }
             write_params(&tmp.join("params.npz"), fit)?;
-            let (markers, mean, scans) = residuals(fit, rendered);
+            let (markers, mean) = residuals(fit, rendered);
+            let scans = scan_residuals(fit, rendered, &model.faces);
             let summary = Residuals {
                 marker_mean_mm: mean,
                 scan_mean_mm: (!scans.is_empty())
