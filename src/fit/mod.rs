@@ -18,6 +18,7 @@
 //! - [`chamfer`]: nearest neighbours and the robust Chamfer.
 
 pub(crate) mod attach;
+mod between;
 pub mod builder;
 pub mod chamfer;
 pub mod data;

@@ -32,6 +32,10 @@ pub struct SegmentFit {
     /// Decoded (and refined) χ.
     #[serde(skip)]
     pub chi: Vec<f32>,
+    /// Between the slots with data, the weight of the prior's own motion against the
+    /// interpolation of the fitted slots (`fit::between`; 1: the prior's, 0: interpolated;
+    /// `None`: not measured, χ as refined).
+    pub between_prior_weight: Option<f64>,
     /// Slot times (s from the segment start).
     pub times_s: Vec<f32>,
     /// Stages.

@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use burn::tensor::{Tensor, TensorData};
 
+use super::between::between_slots;
 use super::builder::ObjectiveBuilder;
 use super::data::{MarkerObs, MatchedMarkers};
 use super::driver::{StageLog, run_stage};
@@ -86,6 +87,7 @@ pub(super) fn fit_matched(
     let refining = refining(&cx);
     let p = run_stages(&cx, first, &a, layout, p, refining, &mut logs)?;
     let mut fitted = decode(&cx, layout, &p)?;
+    let prior = refining.then(|| fitted.chi.clone());
     if refining {
         refine_slots(&cx, first, &a, layout, p, &mut fitted, &mut logs)?;
     }
@@ -93,7 +95,11 @@ pub(super) fn fit_matched(
     let seconds = (seconds_prepare, t_opt.elapsed().as_secs_f64());
     let up = cx.up;
     drop(cx);
-    Ok(result(seg, up, a, fitted, logs, seconds, matched, data))
+    let mut fit = result(seg, up, a, fitted, logs, seconds, matched, data);
+    if let Some(prior) = prior {
+        fit.between_prior_weight = between_slots(&mut fit, &prior, model);
+    }
+    Ok(fit)
 }
 
 /// A subject's known shape: the start and the mean of a shape prior [`SUBJECT_BETA_FACTOR`]
@@ -377,6 +383,7 @@ fn result(
         up,
         initial: a,
         chi: fitted.chi,
+        between_prior_weight: None,
         times_s: data.times_s.clone(),
         stages: logs,
         seconds_prepare: seconds.0,

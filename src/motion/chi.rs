@@ -8,7 +8,7 @@
 //! plane at the first slot, and the root heading at the first slot is the identity (the body faces
 //! −Y). Slot k of a segment of duration T sits at τ_k = k·T/99.
 
-use crate::body::model::{BodyModel, NUM_JOINTS};
+use crate::body::model::{BodyModel, NUM_JOINTS, Pose};
 use crate::body::rotation::{matrix_from_6d, matrix_to_6d};
 use crate::math::{Mat3, Vec3};
 use crate::motion::clip::{Motion, rot_z};
@@ -125,25 +125,33 @@ pub fn decode(chi: &[f32]) -> Slots {
     let mut rotations = Vec::with_capacity(NUM_SLOTS);
     let mut translation = Vec::with_capacity(NUM_SLOTS);
     let mut times_s = Vec::with_capacity(NUM_SLOTS);
-    for k in 0..NUM_SLOTS {
-        let row = &chi[k * CHI_DIM..(k + 1) * CHI_DIM];
-        let mut r = [Mat3::identity(); NUM_JOINTS];
-        for (i, &j) in CHI_JOINTS.iter().enumerate() {
-            let six: [f32; 6] = std::array::from_fn(|c| row[i * 6 + c] + IDENTITY_6D[c]);
-            r[j] = matrix_from_6d(&six);
-        }
-        rotations.push(r);
-        translation.push(Vec3::new(
-            row[120] * TRANSLATION_SCALE_M[0],
-            row[121] * TRANSLATION_SCALE_M[1],
-            row[122] * TRANSLATION_SCALE_M[2],
-        ));
+    for row in chi.chunks_exact(CHI_DIM).take(NUM_SLOTS) {
+        let pose = decode_slot(row);
+        rotations.push(pose.rotations);
+        translation.push(pose.translation);
         times_s.push(row[123] * MAX_DURATION_S);
     }
     Slots {
         rotations,
         translation,
         times_s,
+    }
+}
+
+/// The pose of one slot's [`CHI_DIM`] values (toe joints at the identity).
+pub fn decode_slot(row: &[f32]) -> Pose {
+    let mut r = [Mat3::identity(); NUM_JOINTS];
+    for (i, &j) in CHI_JOINTS.iter().enumerate() {
+        let six: [f32; 6] = std::array::from_fn(|c| row[i * 6 + c] + IDENTITY_6D[c]);
+        r[j] = matrix_from_6d(&six);
+    }
+    Pose {
+        rotations: r,
+        translation: Vec3::new(
+            row[120] * TRANSLATION_SCALE_M[0],
+            row[121] * TRANSLATION_SCALE_M[1],
+            row[122] * TRANSLATION_SCALE_M[2],
+        ),
     }
 }
 

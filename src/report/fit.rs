@@ -206,8 +206,7 @@ pub fn scan_residuals(
                 mean_mm: d.iter().sum::<f64>() / d.len().max(1) as f64,
                 median_mm: median(&d).unwrap_or(f64::NAN),
                 p95_mm: quantile(&d, 0.95).unwrap_or(f64::NAN),
-                far_share: d.iter().filter(|x| **x > FAR_MM).count() as f64
-                    / d.len().max(1) as f64,
+                far_share: d.iter().filter(|x| **x > FAR_MM).count() as f64 / d.len().max(1) as f64,
             })
         })
         .collect()
