@@ -78,8 +78,11 @@ struct Rig<'a> {
     fit: &'a SegmentFit,
     model: &'a BodyModel,
     rest: (Vec<[f32; 3]>, Vec<[f32; 3]>),
-    markers: Option<(Vec<[f32; 3]>, SkinWeights, Vec<[f32; 3]>)>,
+    markers: Option<MarkerRig>,
 }
+
+/// Markers' rest positions, skin weights and the rest joints.
+type MarkerRig = (Vec<[f32; 3]>, SkinWeights, Vec<[f32; 3]>);
 
 impl<'a> Rig<'a> {
     fn new(fit: &'a SegmentFit, model: &'a BodyModel) -> Self {
