@@ -170,6 +170,41 @@ fn scan_points_lie_on_the_truth_surface_and_face_a_camera() {
 }
 
 #[test]
+fn a_skirt_hides_the_legs_from_the_scanner_and_the_truth_stays_the_body() {
+    let d = tempfile::tempdir().unwrap();
+    let mut j = job(d.path(), 0.0, false);
+    j.rig.clothing.skirt_length_m = 0.5;
+    j.rig.clothing.skirt_flare_m = 0.1;
+    run(&j).unwrap();
+    let truth = TruthModel::shipped().unwrap();
+    let (scan, _) = complete4d::io::ply::read_ply(&d.path().join("scans/frame_00010.ply")).unwrap();
+    let (mesh, _) =
+        complete4d::io::ply::read_ply(&d.path().join("truth/meshes/frame_00010.ply")).unwrap();
+    let ds = surface_distances(&scan.points, &mesh.points, &truth.faces);
+    let far: Vec<f32> = scan
+        .points
+        .iter()
+        .zip(&ds)
+        .filter(|(_, d)| d.0 > 0.04)
+        .map(|(p, _)| p[2])
+        .collect();
+    // The cloth stands off the body: a good share of the points, all between the knees and the
+    // waist (the truth body's pelvis is near 1 m up).
+    let share = far.len() as f32 / scan.points.len() as f32;
+    assert!(share > 0.15, "{share} of the points off the body");
+    assert!(far.iter().all(|z| (0.3..1.2).contains(z)), "{far:?}");
+    // The rest is the body as before, to the noiseless scanner's rounding.
+    let near = ds.iter().filter(|d| d.0 < 2e-4).count();
+    assert!(near + far.len() >= scan.points.len() * 95 / 100);
+    // Out of range: a clear error naming the field.
+    let bad = "[clothing]\nskirt_length_m = 3.0\n";
+    let path = d.path().join("rig.toml");
+    std::fs::write(&path, bad).unwrap();
+    let e = RigToml::load(&path).unwrap_err().to_string();
+    assert!(e.contains("clothing.skirt_length_m"), "{e}");
+}
+
+#[test]
 fn markers_are_truth_plus_offset_with_the_configured_gaps() {
     let d = tempfile::tempdir().unwrap();
     let j = job(d.path(), 2.0, true);

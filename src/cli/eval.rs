@@ -71,6 +71,10 @@ pub struct EvalCompletion {
     /// where the set puts it, standard deviation per tangent axis (mm; default 0: on the set).
     #[arg(long, default_value_t = 0.0)]
     pub placement_error: f32,
+    /// The simulated subjects wear a skirt this long from the waist (m; default 0: none), which
+    /// the scanner sees instead of their legs.
+    #[arg(long, default_value_t = 0.0, value_name = "M")]
+    pub skirt: f32,
     /// Only this test segment of the first `--count` (its dataset index, as the tables name
     /// it; repeatable): the same simulated capture and seed as in the whole run.
     #[arg(long = "segment", value_name = "INDEX")]

@@ -51,6 +51,7 @@ fn completion(a: EvalCompletion, quiet: bool) -> anyhow::Result<()> {
         seed,
         origin,
         placement_error,
+        skirt,
         segments,
         keep,
         json,
@@ -65,6 +66,9 @@ fn completion(a: EvalCompletion, quiet: bool) -> anyhow::Result<()> {
         ))
         .into());
     }
+    if !(0.0..=1.2).contains(&skirt) {
+        return Err(super::usage(format!("--skirt {skirt}: must be in [0, 1.2] m")).into());
+    }
     let (base, dec) = seeded(&tuning, seed, decoder.path.as_deref())?;
     let bar = Bar::new("fits", quiet);
     let set = TestSet {
@@ -72,6 +76,7 @@ fn completion(a: EvalCompletion, quiet: bool) -> anyhow::Result<()> {
         count,
         origin,
         placement_error_mm: placement_error,
+        skirt_m: skirt,
         only: &segments,
         keep,
     };

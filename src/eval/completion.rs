@@ -19,7 +19,11 @@ use crate::fit::chamfer::chamfer_distance_m;
 use crate::fit::{FitOptions, Rendered, SegmentFit, fit_segment};
 use crate::motion::chi::NUM_SLOTS;
 use crate::motion::dataset::Dataset;
+use crate::synth::clothing::ClothingSimToml;
 use crate::synth::rig::MocapSimToml;
+
+/// How much wider a simulated skirt's hem is than its waist (m).
+const SKIRT_FLARE_M: f32 = 0.1;
 use crate::synth::{MotionSource, RigToml, SynthBody, SynthJob, run_with_truth};
 use crate::warnings::Warnings;
 
@@ -240,6 +244,8 @@ pub struct TestSet<'a> {
     pub origin: crate::motion::dataset::Origin,
     /// The simulated subjects' own marker placement (mm per tangent axis; 0: on the set).
     pub placement_error_mm: f32,
+    /// Length of the simulated subjects' skirt (m; 0: none).
+    pub skirt_m: f32,
     /// Dataset indices to run of those (empty: all); each keeps its seed and subject.
     pub only: &'a [usize],
     /// Keep the simulated captures under the work folder.
@@ -296,6 +302,10 @@ pub fn run(
                 mocap: MocapSimToml {
                     placement_error_mm: set.placement_error_mm,
                     ..Default::default()
+                },
+                clothing: ClothingSimToml {
+                    skirt_length_m: set.skirt_m,
+                    skirt_flare_m: SKIRT_FLARE_M,
                 },
                 ..Default::default()
             },

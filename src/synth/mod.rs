@@ -10,6 +10,7 @@
 //! mocap rate on the mocap clock, with jitter and runs of missing samples, written in the mocap
 //! frame (`capture_from_mocap` goes into calib.toml as a real calibration would).
 
+pub(crate) mod clothing;
 mod files;
 mod mocap;
 pub(crate) mod placement;

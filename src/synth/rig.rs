@@ -8,6 +8,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::capture::calib::RigidToml;
+use crate::synth::clothing::ClothingSimToml;
 use crate::error::ConfigError;
 use crate::error::toml_msg;
 use crate::math::{Mat3, Point3, Vec3};
@@ -123,6 +124,8 @@ pub struct RigToml {
     pub scanner: ScannerSimToml,
     /// Mocap; `enabled = false` is written as no markers.
     pub mocap: MocapSimToml,
+    /// The subject's clothing (default: none).
+    pub clothing: ClothingSimToml,
 }
 
 /// A pinhole camera.
@@ -188,6 +191,13 @@ impl RigToml {
         }
         if !(c.fov_deg > 5.0 && c.fov_deg < 170.0) {
             return bad("cameras.fov_deg", "must be in (5, 170)");
+        }
+        let cl = &self.clothing;
+        if !(0.0..=1.2).contains(&cl.skirt_length_m) {
+            return bad("clothing.skirt_length_m", "must be in [0, 1.2]");
+        }
+        if !(0.0..=0.6).contains(&cl.skirt_flare_m) {
+            return bad("clothing.skirt_flare_m", "must be in [0, 0.6]");
         }
         let s = &self.scanner;
         if !(s.rate_hz > 0.0 && s.rate_hz <= 1000.0) {

@@ -5,6 +5,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
+use super::clothing::skirt;
 use super::{RigToml, SynthJob, raster, rig};
 use crate::body::model::{SkinWeights, forward_kinematics, skin};
 use crate::error::Error;
@@ -50,7 +51,13 @@ pub(super) fn write_scans(job: &SynthJob, body: &Body, frames: usize) -> Result<
                             let pose = motion.pose_at(f as f64 / rate);
                             let skel = forward_kinematics(rest_j, &pose);
                             let verts = skin(rest_v, skin_w, &skel);
-                            let (pts, views) = scan_frame(rig, cams, &verts, faces, job.seed, f);
+                            let (pts, views) = match skirt(&rig.clothing, &skel) {
+                                None => scan_frame(rig, cams, &verts, faces, job.seed, f),
+                                Some((sv, sf)) => {
+                                    let (all, all_f) = dressed(&verts, faces, &sv, &sf);
+                                    scan_frame(rig, cams, &all, &all_f, job.seed, f)
+                                }
+                            };
                             (pts, views, verts)
                         })
                         .collect::<Vec<_>>()
@@ -93,6 +100,21 @@ pub(super) fn write_scans(job: &SynthJob, body: &Body, frames: usize) -> Result<
         }
     }
     Ok(counts)
+}
+
+/// The body's mesh with a garment's appended (the scanner sees whichever is nearer).
+fn dressed(
+    verts: &[[f32; 3]],
+    faces: &[[u32; 3]],
+    cloth: &[Point3],
+    cloth_faces: &[[u32; 3]],
+) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
+    let n = verts.len() as u32;
+    let mut v = verts.to_vec();
+    v.extend(cloth.iter().map(|p| [p.x, p.y, p.z]));
+    let mut f = faces.to_vec();
+    f.extend(cloth_faces.iter().map(|t| t.map(|i| i + n)));
+    (v, f)
 }
 
 /// One scan frame: points (m, capture frame) and the camera of each point (the last index is used
