@@ -56,7 +56,9 @@ pub fn skirt(c: &ClothingSimToml, skel: &Skeleton) -> Option<(Vec<Point3>, Vec<[
         let r = top_r + t * (hem_r - top_r);
         for a in 0..AROUND {
             let th = std::f32::consts::TAU * a as f32 / AROUND as f32;
-            verts.push(Point3::from(centre + r * Vec3::new(th.cos(), th.sin(), 0.0)));
+            verts.push(Point3::from(
+                centre + r * Vec3::new(th.cos(), th.sin(), 0.0),
+            ));
         }
     }
     let at = |i: usize, a: usize| (i * AROUND + a % AROUND) as u32;
@@ -93,8 +95,12 @@ mod tests {
         let (v, f) = skirt(&c, &skel).unwrap();
         assert_eq!(v.len(), (RINGS + 1) * AROUND);
         let pelvis = skel.joints[PELVIS];
-        let (lo, hi) = v.iter().fold((f32::MAX, f32::MIN), |(a, b), p| (a.min(p.z), b.max(p.z)));
-        assert!((hi - pelvis.z - WAIST_ABOVE_PELVIS_M).abs() < 1e-4 && (hi - lo - 0.5).abs() < 1e-4);
+        let (lo, hi) = v
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(a, b), p| (a.min(p.z), b.max(p.z)));
+        assert!(
+            (hi - pelvis.z - WAIST_ABOVE_PELVIS_M).abs() < 1e-4 && (hi - lo - 0.5).abs() < 1e-4
+        );
         // Every face's normal points away from the axis (outward).
         for t in &f {
             let [a, b, cc] = t.map(|i| v[i as usize]);
@@ -105,7 +111,10 @@ mod tests {
         }
         // Wider than the hips: the legs are inside it.
         let hips = (skel.joints[LEFT_HIP] - skel.joints[RIGHT_HIP]).norm();
-        assert!(v.iter().all(|p| (p.x - pelvis.x).hypot(p.y - pelvis.y) > 0.5 * hips + 0.05));
+        assert!(
+            v.iter()
+                .all(|p| (p.x - pelvis.x).hypot(p.y - pelvis.y) > 0.5 * hips + 0.05)
+        );
         assert!(skirt(&ClothingSimToml::default(), &skel).is_none());
     }
 }

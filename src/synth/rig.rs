@@ -8,10 +8,10 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::capture::calib::RigidToml;
-use crate::synth::clothing::ClothingSimToml;
 use crate::error::ConfigError;
 use crate::error::toml_msg;
 use crate::math::{Mat3, Point3, Vec3};
+use crate::synth::clothing::ClothingSimToml;
 
 /// The cameras.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
