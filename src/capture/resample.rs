@@ -369,7 +369,7 @@ fn marker_slots(
     (markers, marker_labels)
 }
 
-/// Some data, on at least two slots.
+/// Some data in the segment (one slot is enough: a single frame is fitted).
 fn check_data(
     data: &SlotData,
     cap: &Capture,

@@ -21,11 +21,11 @@ use crate::motion::chi::NUM_SLOTS;
 use crate::motion::dataset::Dataset;
 use crate::synth::clothing::ClothingSimToml;
 use crate::synth::rig::MocapSimToml;
+use crate::synth::{MotionSource, RigToml, SynthBody, SynthJob, run_with_truth};
+use crate::warnings::Warnings;
 
 /// How much wider a simulated skirt's hem is than its waist (m).
 const SKIRT_FLARE_M: f32 = 0.1;
-use crate::synth::{MotionSource, RigToml, SynthBody, SynthJob, run_with_truth};
-use crate::warnings::Warnings;
 
 /// One grid cell.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]

@@ -72,29 +72,37 @@ fn fill(fitted: &[f32], prior: &[f32], kept: &[usize], at: &[usize], alpha: f64,
     }
 }
 
-/// The body of a fit, posed at one slot at a time: its rest mesh and joints, and its markers'
-/// rest positions, skin weights and joints.
-struct Rig<'a> {
+/// The body of a fit, posed at one slot at a time: its rest mesh and joints, its markers' rest
+/// positions, skin weights and joints, and each marker's column in the slot data.
+struct SlotBody<'a> {
     fit: &'a SegmentFit,
     model: &'a BodyModel,
     rest: (Vec<[f32; 3]>, Vec<[f32; 3]>),
     markers: Option<MarkerRig>,
+    columns: Vec<Option<usize>>,
 }
 
 /// Markers' rest positions, skin weights and the rest joints.
 type MarkerRig = (Vec<[f32; 3]>, SkinWeights, Vec<[f32; 3]>);
 
-impl<'a> Rig<'a> {
+impl<'a> SlotBody<'a> {
     fn new(fit: &'a SegmentFit, model: &'a BodyModel) -> Self {
         let markers = fit
             .marker_set
             .as_ref()
             .map(|set| fit.marker_rig(model, set, &fit.marker_offsets));
+        let columns = fit.marker_set.as_ref().map_or_else(Vec::new, |set| {
+            set.markers
+                .iter()
+                .map(|m| fit.data.marker_labels.iter().position(|l| l == &m.label))
+                .collect()
+        });
         Self {
             fit,
             model,
             rest: model.rest(&fit.beta),
             markers,
+            columns,
         }
     }
 
@@ -131,14 +139,10 @@ impl<'a> Rig<'a> {
                 err += crate::math::median(&d).unwrap_or(0.0);
             }
         }
-        let observed = fit.data.markers[k].as_ref();
-        if let (Some(set), Some(row), Some((rest, w, j))) =
-            (&fit.marker_set, observed, &self.markers)
-        {
+        if let (Some(row), Some((rest, w, j))) = (fit.data.markers[k].as_ref(), &self.markers) {
             let pts = skin(rest, w, &forward_kinematics(j, &pose));
             let (mut sum, mut n) = (0.0, 0usize);
-            for (m, p) in set.markers.iter().zip(&pts) {
-                let col = fit.data.marker_labels.iter().position(|l| l == &m.label);
+            for (col, p) in self.columns.iter().zip(&pts) {
                 if let Some(o) = col.and_then(|c| row.get(c).copied().flatten()) {
                     let q = to_capture(p);
                     sum += f64::from((0..3).map(|a| (q[a] - o[a]).powi(2)).sum::<f32>().sqrt());
@@ -164,28 +168,21 @@ fn choose_alpha(
     if interior < MIN_LEFT_OUT {
         return None;
     }
-    let rig = Rig::new(fit, model);
+    let body = SlotBody::new(fit, model);
     let count = interior.min(MAX_LEFT_OUT);
-    let left_out: Vec<usize> = (0..count).map(|i| 1 + i * interior / count).collect();
-    let mut best: Option<(f64, f64)> = None;
+    let mut totals = [0.0f64; ALPHAS.len()];
     let mut chi = fit.chi.clone();
-    for alpha in ALPHAS {
-        let mut total = 0.0;
-        for &i in &left_out {
-            let kept: Vec<usize> = filled
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != i)
-                .map(|(_, k)| *k)
-                .collect();
-            fill(&fit.chi, prior, &kept, &[filled[i]], alpha, &mut chi);
-            total += rig.slot_error(&chi, filled[i]);
-        }
-        if best.is_none_or(|(_, e)| total < e) {
-            best = Some((alpha, total));
+    for i in (0..count).map(|i| 1 + i * interior / count) {
+        let mut kept = filled.to_vec();
+        let out = kept.remove(i);
+        for (alpha, total) in ALPHAS.iter().zip(&mut totals) {
+            fill(&fit.chi, prior, &kept, &[out], *alpha, &mut chi);
+            *total += body.slot_error(&chi, out);
         }
     }
-    best.map(|(a, _)| a)
+    // The first α of the least total (ties: the smaller α).
+    let best = (0..ALPHAS.len()).fold(0, |b, a| if totals[a] < totals[b] { a } else { b });
+    Some(ALPHAS[best])
 }
 
 /// Replaces the refined χ of `fit` at the slots between its first and last slot with data

@@ -20,7 +20,7 @@ const SLOT_LOW_SHARE: f64 = 0.001;
 const FLOOR_QUANTILE: f64 = 0.1;
 /// Weight of the floor term relative to the dense term's mean squared distance: the mean over
 /// the body's vertices of their squared depth under the floor counts this many times.
-pub(crate) const FLOOR_WEIGHT: f32 = 50.0;
+const FLOOR_WEIGHT: f32 = 50.0;
 
 /// The capture's up axis of an up rotation given by rows (its third column).
 pub(crate) fn up_axis(up: &[[f32; 3]; 3]) -> [f64; 3] {
@@ -33,7 +33,7 @@ pub(crate) fn height(p: &[f32; 3], up: &[f64; 3]) -> f64 {
 }
 
 /// A slot's low height along `up` (see the module's comment); `None` for no points.
-pub(crate) fn slot_low(points: &[[f32; 3]], up: &[f64; 3]) -> Option<f64> {
+fn slot_low(points: &[[f32; 3]], up: &[f64; 3]) -> Option<f64> {
     if points.is_empty() {
         return None;
     }
