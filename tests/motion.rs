@@ -3,6 +3,7 @@
 use complete4d::body::BodyModel;
 use complete4d::io::bvh::read_bvh;
 use complete4d::motion::clip::SolePoints;
+use complete4d::motion::feet::{clean_contacts, lowest_vertex_heights};
 use complete4d::motion::gait::{
     Direction, GaitKind, GaitParams, GaitTemplate, generate, realized_speed, skate_mm_per_cycle,
 };
@@ -415,4 +416,35 @@ fn planting_a_retargeted_clips_feet_stops_most_of_their_sliding() {
             "skating {before:.1} -> {after:.1} mm per cycle"
         );
     }
+}
+
+#[test]
+fn the_contact_clean_up_stands_a_retargeted_walk_on_one_floor() {
+    // CMU 07_01 (Daz): the lowest vertex's height varies with a std of 26.5 mm as retargeted
+    // (the root bobs and drifts against the feet; the toes of a rolling foot sink) and 7.0 mm
+    // after the clean-up.
+    let model = BodyModel::shipped().unwrap();
+    let p = fixture("bvh/cmu_daz_07_01.bvh");
+    let r = retarget(&read_bvh(&p).unwrap(), &p, &model, &BvhImport::default()).unwrap();
+    let mut cleaned = r.motion.clone();
+    clean_contacts(&model, &mut cleaned, false);
+    let stats = |m| {
+        let h: Vec<f32> = lowest_vertex_heights(&model, m, 4);
+        let mean = h.iter().sum::<f32>() / h.len() as f32;
+        let std = (h.iter().map(|z| (z - mean).powi(2)).sum::<f32>() / h.len() as f32).sqrt();
+        let lowest = h.iter().copied().fold(f32::MAX, f32::min);
+        (1000.0 * std, 1000.0 * mean, 1000.0 * lowest)
+    };
+    let (raw_std, _, _) = stats(&r.motion);
+    let (std, mean, lowest) = stats(&cleaned);
+    assert!(raw_std > 15.0, "as retargeted: std {raw_std} mm");
+    assert!(
+        std < 10.0,
+        "cleaned: std {std} mm (as retargeted {raw_std})"
+    );
+    assert!(mean.abs() < 15.0, "cleaned: mean height {mean} mm");
+    assert!(lowest > -25.0, "cleaned: {lowest} mm through the floor");
+    // Only the height changes at the root: the path over the floor is the clip's.
+    let (a, b) = (r.motion.translation[100], cleaned.translation[100]);
+    assert!((a.x - b.x).abs() < 1e-6 && (a.y - b.y).abs() < 1e-6);
 }

@@ -15,7 +15,7 @@ pub fn table(rows: &[BvhRow]) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{:<42} {:<24} {:>4} {:>9} {:>6} {:>6} {:>7} {:>6} {:>13} {:>13} {:>5}",
+        "{:<42} {:<24} {:>4} {:>9} {:>6} {:>6} {:>7} {:>6} {:>13} {:>13} {:>11} {:>5}",
         "file",
         "convention",
         "ref",
@@ -26,12 +26,13 @@ pub fn table(rows: &[BvhRow]) -> String {
         "cycles",
         "speed legs/s",
         "stance mm",
+        "lowest std",
         "made"
     );
     let _ = writeln!(
         out,
-        "{:<42} {:<24} {:>4} {:>9} {:>6} {:>6} {:>7} {:>6} {:>13} {:>13} {:>5}",
-        "", "", "", "", "Hz", "s", "", "", "src → out", "src → out", "up"
+        "{:<42} {:<24} {:>4} {:>9} {:>6} {:>6} {:>7} {:>6} {:>13} {:>13} {:>11} {:>5}",
+        "", "", "", "", "Hz", "s", "", "", "src → out", "src → out", "mm → clean", "up"
     );
     let mut failed = 0;
     let mut doubted = 0;
@@ -46,7 +47,7 @@ pub fn table(rows: &[BvhRow]) -> String {
                 let made = s.mapping.iter().filter(|m| m.made_up).count();
                 let _ = writeln!(
                     out,
-                    "{:<42} {:<24} {:>4} {:>9.6} {:>6.1} {:>6} {:>7} {:>6} {:>6.2}→{:<6.2} {:>6.0}→{:<6.0} {:>5}{}",
+                    "{:<42} {:<24} {:>4} {:>9.6} {:>6.1} {:>6} {:>7} {:>6} {:>6.2}→{:<6.2} {:>6.0}→{:<6.0} {:>5.1}→{:<5.1} {:>5}{}",
                     name,
                     s.convention,
                     if s.reference_pose == "rest pose" {
@@ -63,6 +64,8 @@ pub fn table(rows: &[BvhRow]) -> String {
                     c.speed_legs_s,
                     c.source_skate_mm,
                     c.skate_mm,
+                    c.lowest_std_mm,
+                    c.cleaned_lowest_std_mm,
                     made,
                     if doubts.is_empty() { "" } else { "  (!)" }
                 );

@@ -7,7 +7,9 @@ use crate::body::model::BodyModel;
 use crate::io::bvh::Bvh;
 use crate::math::{Vec3, median};
 use crate::motion::clip::{Motion, leg_length, rest_leg_length};
+use crate::motion::feet::{clean_contacts, lowest_vertex_heights};
 use crate::motion::gait::realized_speed;
+use crate::motion::real_clips::gait_kind_of;
 use crate::motion::retarget::Retargeted;
 use crate::motion::segment::{SegmentOptions, find_cycles, hip_signals};
 
@@ -152,6 +154,10 @@ pub struct ClipCheck {
     pub source_skate_mm: f32,
     /// The same for the retargeted motion's ankle and toe joints.
     pub skate_mm: f32,
+    /// Standard deviation over the clip of the body's lowest vertex height (mm), as retargeted.
+    pub lowest_std_mm: f32,
+    /// The same after the contact clean-up the simulator applies ([`clean_contacts`]).
+    pub cleaned_lowest_std_mm: f32,
 }
 
 /// Horizontal travel of the lower foot's lowest point (m): at each step between two frames, the
@@ -177,6 +183,18 @@ fn stance_travel(feet: &[[Vec3; 4]]) -> f32 {
         total += ((w[1][k].x - w[0][k].x).powi(2) + (w[1][k].y - w[0][k].y).powi(2)).sqrt();
     }
     total
+}
+
+/// Standard deviation of the lowest vertex height (mm) over a motion, at about 30 Hz.
+fn lowest_std_mm(model: &BodyModel, m: &Motion) -> f32 {
+    let step = (m.rate_hz / 30.0).round().max(1.0) as usize;
+    let h: Vec<f64> = lowest_vertex_heights(model, m, step)
+        .iter()
+        .map(|&z| z as f64)
+        .collect();
+    let mean = h.iter().sum::<f64>() / h.len().max(1) as f64;
+    let var = h.iter().map(|z| (z - mean).powi(2)).sum::<f64>() / h.len().max(1) as f64;
+    (1000.0 * var.sqrt()) as f32
 }
 
 impl ClipCheck {
@@ -226,6 +244,12 @@ impl ClipCheck {
             speed_legs_s: speed / model_leg.max(1e-6),
             source_skate_mm: units(stance_travel(&source_feet)),
             skate_mm: units(stance_travel(&model_feet)),
+            lowest_std_mm: lowest_std_mm(model, m),
+            cleaned_lowest_std_mm: {
+                let mut cleaned = m.clone();
+                clean_contacts(model, &mut cleaned, gait_kind_of(m, model) == "run");
+                lowest_std_mm(model, &cleaned)
+            },
         }
     }
 }

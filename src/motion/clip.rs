@@ -260,23 +260,32 @@ impl SolePoints {
 
     /// Posed sole points of every frame: `[left heel, left ball, right heel, right ball]`.
     pub fn track(&self, model: &BodyModel, motion: &Motion) -> Vec<[Vec3; 4]> {
-        let (rest, j) = model.rest(&motion.beta);
-        let pts: Vec<[f32; 3]> = self.vertices.iter().map(|&i| rest[i]).collect();
-        let dense = model.weights.to_dense(model.num_vertices());
-        let w: Vec<f32> = self
-            .vertices
+        track_vertices(model, motion, &self.vertices)
             .iter()
-            .flat_map(|&i| dense[i * NUM_JOINTS..(i + 1) * NUM_JOINTS].to_vec())
-            .collect();
-        let weights = SkinWeights::Dense(w);
-        (0..motion.len())
-            .map(|f| {
-                let s = forward_kinematics(&j, &motion.pose(f));
-                let p = skin(&pts, &weights, &s);
-                std::array::from_fn(|k| Vec3::from(p[k]))
-            })
+            .map(|p| std::array::from_fn(|k| p[k]))
             .collect()
     }
+}
+
+/// Posed positions of some vertices at every frame of a motion.
+pub fn track_vertices(model: &BodyModel, motion: &Motion, vertices: &[usize]) -> Vec<Vec<Vec3>> {
+    let (rest, j) = model.rest(&motion.beta);
+    let pts: Vec<[f32; 3]> = vertices.iter().map(|&i| rest[i]).collect();
+    let dense = model.weights.to_dense(model.num_vertices());
+    let w: Vec<f32> = vertices
+        .iter()
+        .flat_map(|&i| dense[i * NUM_JOINTS..(i + 1) * NUM_JOINTS].to_vec())
+        .collect();
+    let weights = SkinWeights::Dense(w);
+    (0..motion.len())
+        .map(|f| {
+            let s = forward_kinematics(&j, &motion.pose(f));
+            skin(&pts, &weights, &s)
+                .into_iter()
+                .map(Vec3::from)
+                .collect()
+        })
+        .collect()
 }
 
 /// Sagittal joint angles (degrees) from a skeleton, in the pelvis heading frame, per side

@@ -18,7 +18,7 @@
 
 use crate::body::model::{BodyModel, NUM_JOINTS, PARENTS, Skeleton};
 use crate::body::rotation::rotation_between;
-use crate::math::{Mat3, Vec3};
+use crate::math::{Mat3, Vec3, na};
 use crate::motion::clip::{Motion, SolePoints};
 
 /// Hip, knee and ankle joints of the left and right legs.
@@ -48,6 +48,197 @@ pub fn plant_feet(model: &BodyModel, motion: &mut Motion, stance: &[[bool; 2]], 
             }
         }
     }
+}
+
+/// Plants the feet of captured (retargeted) motion: stance read from its own feet
+/// ([`stance_of`]), then [`plant_feet`] with a walk's or a run's swing clearance.
+pub fn plant_captured_feet(model: &BodyModel, motion: &mut Motion, run: bool) {
+    let stance = stance_of(model, motion);
+    plant_feet(model, motion, &stance, if run { 0.06 } else { 0.025 });
+}
+
+/// The contact clean-up of a captured (retargeted) clip: the root grounded on the resting feet
+/// ([`ground_to_contacts`]), the feet planted ([`plant_captured_feet`]), the toes bent up out of
+/// the floor ([`lift_toes`]).
+pub fn clean_contacts(model: &BodyModel, motion: &mut Motion, run: bool) {
+    ground_to_contacts(model, motion);
+    plant_captured_feet(model, motion, run);
+    lift_toes(model, motion);
+}
+
+/// Height (m) of the body's lowest vertex at every `step`-th frame.
+pub fn lowest_vertex_heights(model: &BodyModel, motion: &Motion, step: usize) -> Vec<f32> {
+    let (rest, j) = model.rest(&motion.beta);
+    (0..motion.len())
+        .step_by(step.max(1))
+        .map(|f| {
+            let skel = crate::body::model::forward_kinematics(&j, &motion.pose(f));
+            crate::body::model::skin(&rest, &model.weights, &skel)
+                .iter()
+                .map(|p| p[2])
+                .fold(f32::MAX, f32::min)
+        })
+        .collect()
+}
+
+/// Horizontal speed (m/s) under which a foot's lowest sole point counts as resting on the floor
+/// when a whole clip is grounded (a stance foot of a retargeted walk slides at a few tenths).
+const RESTING_SPEED_M_S: f32 = 0.5;
+
+/// Half-width (s) of the triangle that smooths the grounding correction.
+const GROUND_SMOOTH_S: f64 = 0.1;
+
+/// Moves the root vertically, frame by frame, so that the feet that rest (a foot's lowest sole
+/// point, heel or ball, slower than [`RESTING_SPEED_M_S`]) stand on the floor (z = 0) on average;
+/// frames where no foot rests (a run's flight) take the correction interpolated from their
+/// neighbours, and the correction is smoothed over ±[`GROUND_SMOOTH_S`]. A retargeted clip's
+/// root bobs and drifts against its feet (another skeleton's proportions, a floor that is not
+/// level in the source): grounded, the whole clip stands on one floor, not only its 10th
+/// percentile. [`plant_feet`] then lifts a resting foot still under the floor, and
+/// [`lift_toes`] the toes.
+pub fn ground_to_contacts(model: &BodyModel, motion: &mut Motion) {
+    let pts = SolePoints::of(model).track(model, motion);
+    let n = pts.len();
+    if n < 3 {
+        return;
+    }
+    let dt = 1.0 / motion.rate_hz.max(1e-6) as f32;
+    let raw: Vec<Option<f32>> = (0..n)
+        .map(|s| {
+            let resting: Vec<f32> = (0..2)
+                .filter_map(|f| {
+                    let k = if pts[s][2 * f].z <= pts[s][2 * f + 1].z {
+                        2 * f
+                    } else {
+                        2 * f + 1
+                    };
+                    let (a, b) = (pts[s.saturating_sub(1)][k], pts[(s + 1).min(n - 1)][k]);
+                    let span = ((s + 1).min(n - 1) - s.saturating_sub(1)).max(1) as f32 * dt;
+                    let speed = ((b.x - a.x).powi(2) + (b.y - a.y).powi(2)).sqrt() / span;
+                    (speed < RESTING_SPEED_M_S).then_some(pts[s][k].z)
+                })
+                .collect();
+            (!resting.is_empty()).then(|| -resting.iter().sum::<f32>() / resting.len() as f32)
+        })
+        .collect();
+    let Some(filled) = interpolate_missing(&raw) else {
+        return;
+    };
+    let half = (GROUND_SMOOTH_S * motion.rate_hz).round().max(1.0) as i64;
+    for (s, t) in motion.translation.iter_mut().enumerate() {
+        let (mut acc, mut wsum) = (0.0f32, 0.0f32);
+        for o in -half..=half {
+            let k = s as i64 + o;
+            if (0..n as i64).contains(&k) {
+                let w = (half + 1 - o.abs()) as f32;
+                acc += w * filled[k as usize];
+                wsum += w;
+            }
+        }
+        t.z += acc / wsum;
+    }
+}
+
+/// Largest toe bend (rad) [`lift_toes`] applies.
+const MAX_TOE_BEND: f32 = 1.0;
+
+/// Bends the toes up where they would go through the floor: a foot rolling over its toes bends
+/// them at the ball, but a retargeted toe joint often stays straight, so the toe tip of a rigid
+/// foot sinks as the heel rises. Per frame and foot, the smallest turn of the toe joint about
+/// the foot's lateral axis that brings its toe underside to z ≥ 0 (at most [`MAX_TOE_BEND`]).
+pub fn lift_toes(model: &BodyModel, motion: &mut Motion) {
+    let bottoms = foot_bottoms(model);
+    let (rest, j) = model.rest(&motion.beta);
+    let dense = model.weights.to_dense(model.num_vertices());
+    for (f, (ankle, toe)) in [(7usize, 10usize), (8, 11)].into_iter().enumerate() {
+        // The underside vertices the toe joint moves (weight over one half).
+        let toes: Vec<Vec3> = bottoms[f]
+            .iter()
+            .filter(|&&i| dense[i * NUM_JOINTS + toe] > 0.5)
+            .map(|&i| Vec3::from(rest[i]))
+            .collect();
+        if toes.is_empty() {
+            continue;
+        }
+        let rest_toe = Vec3::from(j[toe]);
+        for s in 0..motion.len() {
+            let skel = crate::body::model::forward_kinematics(&j, &motion.pose(s));
+            let wt = skel.world[toe];
+            let jt = skel.joints[toe];
+            let lowest = |a: f32, axis: &Vec3| {
+                let r =
+                    *na::Rotation3::from_axis_angle(&na::Unit::new_normalize(*axis), a).matrix();
+                toes.iter()
+                    .map(|p| (jt + r * wt * (p - rest_toe)).z)
+                    .fold(f32::MAX, f32::min)
+            };
+            let axis = skel.world[ankle] * Vec3::x();
+            if lowest(0.0, &axis) >= 0.0 {
+                continue;
+            }
+            // The sense that lifts the tip.
+            let sense = if lowest(0.1, &axis) > lowest(-0.1, &axis) {
+                1.0
+            } else {
+                -1.0
+            };
+            let (mut lo, mut hi) = (0.0f32, MAX_TOE_BEND);
+            if lowest(sense * hi, &axis) < 0.0 {
+                lo = hi;
+            } else {
+                for _ in 0..20 {
+                    let mid = 0.5 * (lo + hi);
+                    if lowest(sense * mid, &axis) < 0.0 {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                lo = hi;
+            }
+            let r = *na::Rotation3::from_axis_angle(&na::Unit::new_normalize(axis), sense * lo)
+                .matrix();
+            let parent = skel.world[PARENTS[toe].unwrap_or(ankle)];
+            motion.rotations[s][toe] = parent.transpose() * r * wt;
+        }
+    }
+}
+
+/// The vertices of each foot's underside `[left, right]`: within 2 cm of the rest mesh's lowest
+/// point (heel, sole and toes).
+fn foot_bottoms(model: &BodyModel) -> [Vec<usize>; 2] {
+    let v = &model.v_template;
+    let floor = v.iter().map(|p| p[2]).fold(f32::MAX, f32::min);
+    let side = |left: bool| -> Vec<usize> {
+        (0..v.len())
+            .filter(|&i| (v[i][0] > 0.0) == left && v[i][2] < floor + 0.02)
+            .collect()
+    };
+    [side(true), side(false)]
+}
+
+/// Missing values linearly interpolated between their neighbours and held at the ends; `None`
+/// when every value is missing.
+fn interpolate_missing(v: &[Option<f32>]) -> Option<Vec<f32>> {
+    let known: Vec<(usize, f32)> = v
+        .iter()
+        .enumerate()
+        .filter_map(|(i, x)| x.map(|x| (i, x)))
+        .collect();
+    let (&first, &last) = (known.first()?, known.last()?);
+    let mut out = vec![0.0; v.len()];
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = if i <= first.0 {
+            first.1
+        } else if i >= last.0 {
+            last.1
+        } else {
+            let j = known.partition_point(|k| k.0 <= i);
+            let ((i0, a), (i1, b)) = (known[j - 1], known[j]);
+            a + (b - a) * (i - i0) as f32 / (i1 - i0).max(1) as f32
+        };
+    }
+    Some(out)
 }
 
 /// Height (m) under which a real foot's lowest sole point may be in stance.

@@ -17,7 +17,7 @@ pub mod gait;
 mod gait_arms;
 mod gait_params;
 mod gait_template;
-mod real_clips;
+pub(crate) mod real_clips;
 pub mod retarget;
 pub mod segment;
 

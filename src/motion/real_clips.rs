@@ -14,7 +14,7 @@ use crate::io::bvh::{parse_bvh, read_bvh};
 use crate::motion::chi::{MAX_DURATION_S, MIN_DURATION_S, encode, resample_canonical};
 use crate::motion::clip::{Motion, rest_leg_length};
 use crate::motion::dataset::SegmentMeta;
-use crate::motion::feet::{plant_feet, stance_of};
+use crate::motion::feet::plant_captured_feet;
 use crate::motion::gait::{GaitTemplate, realized_speed, skate_mm_per_cycle};
 use crate::motion::retarget::{BvhImport, retarget};
 use crate::motion::segment::{Cycle, SegmentOptions, find_cycles};
@@ -246,9 +246,7 @@ pub fn real_segments(
                 let mut seg = cycle.on_body(model, body);
                 // Retargeted feet slide (another skeleton's proportions, the source's own
                 // slide): stance feet planted and swing feet lifted as for generated motion.
-                let stance = stance_of(model, &seg);
-                let clearance_m = if kind == "run" { 0.06 } else { 0.025 };
-                plant_feet(model, &mut seg, &stance, clearance_m);
+                plant_captured_feet(model, &mut seg, kind == "run");
                 let seg = if k % 2 == 1 { seg.mirrored(model) } else { seg };
                 let scale = if k < 2 {
                     1.0

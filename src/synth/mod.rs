@@ -103,6 +103,38 @@ fn place(motion: &Motion, model: &BodyModel, rng: &mut ChaCha8Rng, duration_s: f
     rotated.transformed(model, 0.0, Vec3::new(-mid.x, -mid.y, 0.0) + jitter)
 }
 
+/// The motion moved vertically so that the subject's own mesh stands on the floor: the 10th
+/// percentile over the capture's frames (at 50 Hz) of its lowest vertex at z = 0. The motion is
+/// made for the fitting model's body; a truth-model subject's feet sit higher or lower on it.
+fn on_floor(
+    mut motion: Motion,
+    rest_v: &[[f32; 3]],
+    rest_j: &[[f32; 3]],
+    weights: &crate::body::model::SkinWeights,
+    duration_s: f64,
+) -> Motion {
+    let n = (duration_s * 50.0).floor() as usize + 1;
+    let mut lows: Vec<f32> = (0..n)
+        .map(|k| {
+            let skel = forward_kinematics(rest_j, &motion.pose_at(k as f64 / 50.0));
+            skin(rest_v, weights, &skel)
+                .iter()
+                .map(|p| p[2])
+                .fold(f32::MAX, f32::min)
+        })
+        .filter(|z| z.is_finite())
+        .collect();
+    if lows.is_empty() {
+        return motion;
+    }
+    lows.sort_by(f32::total_cmp);
+    let floor = lows[lows.len() / 10];
+    for t in &mut motion.translation {
+        t.z -= floor;
+    }
+    motion
+}
+
 /// Runs the simulation.
 ///
 /// # Errors
@@ -177,6 +209,7 @@ pub fn run_with_truth(job: &SynthJob) -> Result<(SynthSummary, Warnings, SynthTr
             (v, j, model.weights.clone())
         }
     };
+    let motion = on_floor(motion, &rest_v, &rest_j, &skin_w, duration);
     let out = &job.out;
     std::fs::create_dir_all(out).map_err(|source| crate::error::WriteError {
         path: out.clone(),

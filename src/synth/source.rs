@@ -8,7 +8,9 @@ use crate::error::{ConfigError, Error};
 use crate::motion::chi::decode;
 use crate::motion::clip::Motion;
 use crate::motion::dataset::Dataset;
+use crate::motion::feet::clean_contacts;
 use crate::motion::gait::{ArmStyle, Direction, GaitKind, GaitParams, generate, shipped_template};
+use crate::motion::real_clips::gait_kind_of;
 use crate::motion::retarget::{BvhImport, retarget};
 
 /// Where the motion comes from.
@@ -236,6 +238,9 @@ pub fn source_motion(
                 tracing::warn!("{}: {w}", p.display());
             }
             r.motion.beta = beta;
+            // A captured clip's feet slide, float and sink on another skeleton.
+            let run = gait_kind_of(&r.motion, model) == "run";
+            clean_contacts(model, &mut r.motion, run);
             let cycles = crate::motion::segment::find_cycles(&r.motion, model, &Default::default())
                 .iter()
                 .map(|c| {
