@@ -131,6 +131,11 @@ impl BvhSummary {
             "  stance-foot travel {:.1} mm per stride (source {:.1})",
             c.skate_mm, c.source_skate_mm
         );
+        let _ = writeln!(
+            out,
+            "  lowest vertex height std {:.1} mm ({:.1} after the simulator's contact clean-up)",
+            c.lowest_std_mm, c.cleaned_lowest_std_mm
+        );
         for m in &self.mapping {
             let _ = writeln!(
                 out,
