@@ -26,6 +26,7 @@ pub(crate) mod driver;
 pub mod floor;
 pub mod layout;
 pub(crate) mod lbfgs;
+mod limbs;
 mod loss_dense;
 mod loss_markers;
 mod loss_priors;

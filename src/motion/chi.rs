@@ -155,6 +155,17 @@ pub fn decode_slot(row: &[f32]) -> Pose {
     }
 }
 
+/// Writes joint `joint`'s local rotation into one slot's χ row; a toe joint, which χ does not
+/// carry, is left out.
+pub(crate) fn set_slot_rotation(row: &mut [f32], joint: usize, r: &Mat3) {
+    if let Some(i) = CHI_JOINTS.iter().position(|&j| j == joint) {
+        let six = matrix_to_6d(r);
+        for c in 0..6 {
+            row[i * 6 + c] = six[c] - IDENTITY_6D[c];
+        }
+    }
+}
+
 /// The constants, for datasets and model cards.
 pub fn constants_json() -> serde_json::Value {
     serde_json::json!({
