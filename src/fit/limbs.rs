@@ -14,7 +14,6 @@ use crate::body::model::{
     BodyModel, NUM_JOINTS, PARENTS, Pose, SkinWeights, forward_kinematics, skin,
 };
 use crate::body::rotation::rotation_between;
-use crate::fit::SegmentFit;
 use crate::math::{Mat3, Vec3};
 use crate::motion::chi::{CHI_DIM, decode_slot, set_slot_rotation};
 
@@ -39,6 +38,8 @@ const KEPT: usize = 2;
 /// Fastest a limb's end may move against its upper joint between two slots (m/s): a new pose
 /// farther from the previous slot's is not taken.
 const MAX_SPEED_M_S: f32 = 6.0;
+/// How much a limb's new pose may raise the slot's median point distance (m).
+const MEDIAN_SLACK_M: f64 = 0.0005;
 /// The best candidate must lower the slot's cost by this share.
 const MIN_GAIN: f64 = 0.1;
 /// Scan points per slot scored, evenly spread.
@@ -289,6 +290,8 @@ fn search_limb(
         let c = score(&p);
         if c < best.0 {
             best = (c, p.clone());
+        }
+        if c.is_finite() {
             carried = Some((c, p));
         }
     }
@@ -322,11 +325,30 @@ fn search_limb(
     if !best.0.is_finite() {
         return None;
     }
-    match carried {
-        Some((c, p)) if best.0 >= c * (1.0 - MIN_GAIN) => Some(p),
+    let chosen = match carried.clone() {
+        Some((c, p)) if c < current && best.0 >= c * (1.0 - MIN_GAIN) => Some(p),
         _ if !current.is_finite() => Some(best.1),
         _ => (best.0 < current * (1.0 - MIN_GAIN)).then_some(best.1),
+    }?;
+    // Nor may it take the limb off the points the body already explains: the slot's median
+    // point distance must not rise (a body placed wrong as a whole has far points everywhere).
+    let median = |p: &Pose| {
+        let to_limb = limb_cost(scan, limb, &limb.all, rest_j, p, rest_of_body, scored).1;
+        let d: Vec<f64> = to_limb
+            .iter()
+            .zip(rest_of_body)
+            .map(|(a, b)| f64::from(a.min(*b)))
+            .collect();
+        crate::math::median(&d).unwrap_or(0.0)
+    };
+    let base = median(pose);
+    if median(&chosen) <= base + MEDIAN_SLACK_M {
+        return Some(chosen);
     }
+    // Where the fitted limb is too far from the previous slot's, the previous slot's limb
+    // carries on if it passes the same test.
+    let (_, p) = carried.filter(|_| !current.is_finite())?;
+    (median(&p) <= base + MEDIAN_SLACK_M).then_some(p)
 }
 
 /// One slot's pose with its limbs searched out of the scan `scan` (capture frame), and how many
@@ -410,45 +432,106 @@ fn search_slot(
     (pose, changed)
 }
 
-/// Searches the limbs at every slot with a scan, in time order; returns how many (slot, limb)
-/// pairs changed.
-pub(crate) fn search_limbs(fit: &mut SegmentFit, model: &BodyModel) -> usize {
-    let rest = model.rest(&fit.beta);
+/// Searches the limbs at every slot with a scan, in time order, in a segment's χ (`beta` its
+/// body, `rigid` its canonical → capture rotation and translation, `scans` and `times_s` per
+/// slot); returns how many (slot, limb) pairs changed.
+pub(crate) fn search_limbs(
+    chi: &mut [f32],
+    beta: &[f32; 8],
+    rigid: (Mat3, Vec3),
+    scans: &[Option<Vec<[f32; 3]>>],
+    times_s: &[f32],
+    model: &BodyModel,
+) -> usize {
+    let rest = model.rest(beta);
     let parts = parts(model, &rest.0);
-    let (r, t) = fit.rigid();
+    let (r, t) = rigid;
     let to_canonical = |p: &[f32; 3]| -> [f32; 3] {
         let q = r.transpose() * (Vec3::from(*p) - t);
         [q.x, q.y, q.z]
     };
-    let slots = fit.data.scans.len().min(fit.chi.len() / CHI_DIM);
-    let mut changed = 0;
-    let mut previous: Option<(Pose, f32)> = None;
+    let slots = scans.len().min(chi.len() / CHI_DIM).min(times_s.len());
+    // (slot, its fitted pose, its searched pose) at the slots with a scan, in time order.
+    let mut found: Vec<(usize, Pose, Pose)> = Vec::new();
     for k in 0..slots {
-        let Some(scan) = fit.data.scans[k].as_ref().filter(|s| !s.is_empty()) else {
+        let Some(scan) = scans[k].as_ref().filter(|s| !s.is_empty()) else {
             continue;
         };
-        let row = &mut fit.chi[k * CHI_DIM..(k + 1) * CHI_DIM];
-        let (pose, n) = search_slot(
-            &parts,
-            &rest,
-            row,
-            previous
-                .as_ref()
-                .map(|(p, at)| (p, (fit.times_s[k] - at).abs())),
-            scan,
-            &to_canonical,
-        );
-        if n > 0 {
-            for limb in &parts.limbs {
+        let row = &chi[k * CHI_DIM..(k + 1) * CHI_DIM];
+        let previous = found
+            .last()
+            .map(|(at, _, p)| (p, (times_s[k] - times_s[*at]).abs()));
+        let (pose, _) = search_slot(&parts, &rest, row, previous, scan, &to_canonical);
+        found.push((k, decode_slot(row), pose));
+    }
+    keep_limbs_in_time(&parts, &rest.1, times_s, &mut found);
+    let mut changed = 0;
+    for (k, fitted, pose) in &found {
+        let row = &mut chi[k * CHI_DIM..(k + 1) * CHI_DIM];
+        for limb in &parts.limbs {
+            if limb.joints[..2]
+                .iter()
+                .any(|&j| pose.rotations[j] != fitted.rotations[j])
+            {
                 for &j in &limb.joints[..2] {
                     set_slot_rotation(row, j, &pose.rotations[j]);
                 }
+                changed += 1;
             }
-            changed += n;
         }
-        previous = Some((pose, fit.times_s[k]));
     }
     changed
+}
+
+/// Undoes searched limb poses that move a limb's end faster than [`MAX_SPEED_M_S`] against its
+/// upper joint between two slots with scans where the fitted poses did not: the search adds no
+/// jump the prior's motion does not have.
+fn keep_limbs_in_time(
+    parts: &Parts,
+    rest_j: &[[f32; 3]],
+    times_s: &[f32],
+    found: &mut [(usize, Pose, Pose)],
+) {
+    let reach = |p: &Pose, limb: &Limb| {
+        let s = forward_kinematics(rest_j, p);
+        s.joints[limb.joints[2]] - s.joints[limb.joints[0]]
+    };
+    for limb in &parts.limbs {
+        let moved = |f: &(usize, Pose, Pose)| {
+            limb.joints[..2]
+                .iter()
+                .any(|&j| f.2.rotations[j] != f.1.rotations[j])
+        };
+        let undo = |f: &mut (usize, Pose, Pose)| {
+            for &j in &limb.joints[..2] {
+                f.2.rotations[j] = f.1.rotations[j];
+            }
+        };
+        // Each pass undoes at least one pose; at most one pass per slot.
+        for _ in 0..found.len() {
+            let mut undone = false;
+            for i in 1..found.len() {
+                let (a, b) = (&found[i - 1], &found[i]);
+                if !(moved(a) || moved(b)) {
+                    continue;
+                }
+                let max = MAX_SPEED_M_S * (times_s[b.0] - times_s[a.0]).abs();
+                let step = (reach(&b.2, limb) - reach(&a.2, limb)).norm();
+                let fitted_step = (reach(&b.1, limb) - reach(&a.1, limb)).norm();
+                if step > max && step > fitted_step {
+                    if moved(b) {
+                        undo(&mut found[i]);
+                    } else {
+                        undo(&mut found[i - 1]);
+                    }
+                    undone = true;
+                }
+            }
+            if !undone {
+                break;
+            }
+        }
+    }
 }
 
 #[cfg(test)]

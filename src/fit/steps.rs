@@ -96,7 +96,15 @@ pub(super) fn fit_matched(
     let up = cx.up;
     drop(cx);
     let mut fit = result(seg, up, a, fitted, logs, seconds, matched, data);
-    let limbs = super::limbs::search_limbs(&mut fit, model);
+    let rigid = fit.rigid();
+    let limbs = super::limbs::search_limbs(
+        &mut fit.chi,
+        &fit.beta,
+        rigid,
+        &fit.data.scans,
+        &fit.times_s,
+        model,
+    );
     tracing::debug!("{}: {limbs} limb poses searched out of the scans", seg.name);
     if let Some(prior) = prior {
         fit.between_prior_weight = between_slots(&mut fit, &prior, model);
