@@ -107,14 +107,7 @@ pub fn ground_to_contacts(model: &BodyModel, motion: &mut Motion) {
         .map(|s| {
             let resting: Vec<f32> = (0..2)
                 .filter_map(|f| {
-                    let k = if pts[s][2 * f].z <= pts[s][2 * f + 1].z {
-                        2 * f
-                    } else {
-                        2 * f + 1
-                    };
-                    let (a, b) = (pts[s.saturating_sub(1)][k], pts[(s + 1).min(n - 1)][k]);
-                    let span = ((s + 1).min(n - 1) - s.saturating_sub(1)).max(1) as f32 * dt;
-                    let speed = ((b.x - a.x).powi(2) + (b.y - a.y).powi(2)).sqrt() / span;
+                    let (k, speed) = lowest_sole(&pts, s, f, dt);
                     (speed < RESTING_SPEED_M_S).then_some(pts[s][k].z)
                 })
                 .collect();
@@ -258,18 +251,25 @@ pub fn stance_of(model: &BodyModel, motion: &Motion) -> Vec<[bool; 2]> {
     (0..n)
         .map(|s| {
             std::array::from_fn(|f| {
-                let k = if pts[s][2 * f].z <= pts[s][2 * f + 1].z {
-                    2 * f
-                } else {
-                    2 * f + 1
-                };
-                let (a, b) = (pts[s.saturating_sub(1)][k], pts[(s + 1).min(n - 1)][k]);
-                let span = ((s + 1).min(n - 1) - s.saturating_sub(1)).max(1) as f32 * dt;
-                let speed = ((b.x - a.x).powi(2) + (b.y - a.y).powi(2)).sqrt() / span;
+                let (k, speed) = lowest_sole(&pts, s, f, dt);
                 pts[s][k].z < CONTACT_M && speed < CONTACT_SPEED_M_S
             })
         })
         .collect()
+}
+
+/// Foot `f`'s lower sole point at frame `s` (its index in the frame's four) and that point's
+/// horizontal speed (m/s, central difference; `dt` the frame period).
+fn lowest_sole(pts: &[[Vec3; 4]], s: usize, f: usize, dt: f32) -> (usize, f32) {
+    let n = pts.len();
+    let k = if pts[s][2 * f].z <= pts[s][2 * f + 1].z {
+        2 * f
+    } else {
+        2 * f + 1
+    };
+    let (a, b) = (pts[s.saturating_sub(1)][k], pts[(s + 1).min(n - 1)][k]);
+    let span = ((s + 1).min(n - 1) - s.saturating_sub(1)).max(1) as f32 * dt;
+    (k, ((b.x - a.x).powi(2) + (b.y - a.y).powi(2)).sqrt() / span)
 }
 
 /// Per-frame ankle displacement for foot `f` (see the module text).
