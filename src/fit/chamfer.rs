@@ -59,6 +59,11 @@ impl ScanSlot {
             .execute();
         (r.item as usize, r.distance)
     }
+
+    /// Distance from `p` to the nearest point (m).
+    pub fn distance(&self, p: &[f32; 3]) -> f32 {
+        self.nearest(p).1.sqrt()
+    }
 }
 
 /// Robust kernel: value and derivative with respect to the squared distance.

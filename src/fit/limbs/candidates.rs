@@ -6,7 +6,8 @@ use crate::body::model::{Pose, forward_kinematics};
 use crate::body::rotation::rotation_between;
 use crate::math::{Mat3, Vec3};
 
-use super::parts::{Limb, SlotScan, Vertices, limb_cost};
+use super::parts::{Limb, Vertices, limb_cost};
+use crate::fit::chamfer::ScanSlot;
 
 /// Directions of a segment tried in a coarse round.
 const DIRECTIONS: usize = 64;
@@ -61,7 +62,7 @@ fn turned(pose: &Pose, rest_j: &[[f32; 3]], j: usize, child: usize, dir: Vec3) -
 
 /// What one limb's search at one slot reads.
 pub(super) struct LimbSearch<'a> {
-    pub(super) scan: &'a SlotScan,
+    pub(super) scan: &'a ScanSlot,
     pub(super) limb: &'a Limb,
     pub(super) rest_j: &'a [[f32; 3]],
     /// Each point's distance to the body without this limb.

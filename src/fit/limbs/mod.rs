@@ -15,8 +15,9 @@ use crate::body::model::{BodyModel, Pose, forward_kinematics, skin};
 use crate::math::{Mat3, Vec3};
 use crate::motion::chi::{CHI_DIM, decode_slot, set_slot_rotation};
 
+use crate::fit::chamfer::ScanSlot;
 use candidates::{LimbSearch, MAX_SPEED_M_S};
-use parts::{Limb, Parts, SlotScan, limb_cost, nearest, parts, tree_of};
+use parts::{Limb, Parts, limb_cost, parts};
 
 /// A scan point this far from the body (m) is unexplained.
 const FAR_M: f32 = 0.05;
@@ -38,28 +39,21 @@ fn search_slot(
     let rest_j = &rest.1;
     let step = scan.len().div_ceil(SCORED_POINTS).max(1);
     let points: Vec<[f32; 3]> = scan.iter().step_by(step).map(to_canonical).collect();
-    let slot = SlotScan {
-        tree: tree_of(&points),
-        points,
-    };
+    let slot = ScanSlot::new(points);
     let mut pose = decode_slot(row);
     let skel = forward_kinematics(rest_j, &pose);
     // Most slots' scans are explained: checked first against the whole body.
-    let body_tree = tree_of(&skin(&parts.body.rest, &parts.body.weights, &skel));
+    let body = ScanSlot::new(skin(&parts.body.rest, &parts.body.weights, &skel));
     let far = slot
         .points
         .iter()
-        .filter(|p| nearest(&body_tree, p) > FAR_M)
+        .filter(|p| body.distance(p) > FAR_M)
         .count();
     if (far as f64) < TRIGGER_SHARE * slot.points.len() as f64 {
         return (pose, 0);
     }
-    let others_tree = tree_of(&skin(&parts.others.rest, &parts.others.weights, &skel));
-    let to_others: Vec<f32> = slot
-        .points
-        .iter()
-        .map(|p| nearest(&others_tree, p))
-        .collect();
+    let others = ScanSlot::new(skin(&parts.others.rest, &parts.others.weights, &skel));
+    let to_others: Vec<f32> = slot.points.iter().map(|p| others.distance(p)).collect();
     let none = vec![f32::INFINITY; slot.points.len()];
     let mut dist: Vec<Vec<f32>> = parts
         .limbs

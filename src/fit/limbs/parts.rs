@@ -1,9 +1,8 @@
 //! What the limb search scores: the body's vertices split into limbs and the rest, and the
 //! truncated Chamfer cost of one limb's pose against a slot's scan.
 
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
-
 use crate::body::model::{BodyModel, NUM_JOINTS, Pose, SkinWeights, forward_kinematics, skin};
+use crate::fit::chamfer::ScanSlot;
 use crate::math::Vec3;
 
 /// The limbs searched (upper, lower, end joint; then the joints whose vertices move with them)
@@ -18,24 +17,6 @@ pub(super) const LIMBS: [([usize; 3], &[usize], f32); 4] = [
 pub(super) const TRUNCATE_M: f32 = 0.15;
 /// Every this-many vertex is scored.
 pub(super) const VERTEX_STEP: usize = 4;
-
-/// Nearest distance from `p` to the points of `tree` (m); infinite for no tree.
-pub(super) fn nearest(tree: &Option<ImmutableKdTree<f32, 3>>, p: &[f32; 3]) -> f32 {
-    tree.as_ref().map_or(f32::INFINITY, |t| {
-        t.query(p)
-            .nearest_one::<SquaredEuclidean<f32>>()
-            .execute()
-            .distance
-            .sqrt()
-    })
-}
-
-pub(super) fn tree_of(points: &[[f32; 3]]) -> Option<ImmutableKdTree<f32, 3>> {
-    if points.is_empty() {
-        return None;
-    }
-    ImmutableKdTree::new_from_slice(points).ok()
-}
 
 /// Some scored vertices: rest positions and skin weights.
 pub(super) struct Vertices {
@@ -115,17 +96,11 @@ pub(super) fn parts(model: &BodyModel, rest: &[[f32; 3]]) -> Parts {
     }
 }
 
-/// One slot's scan (canonical frame) and what the body explains of it.
-pub(super) struct SlotScan {
-    pub(super) points: Vec<[f32; 3]>,
-    pub(super) tree: Option<ImmutableKdTree<f32, 3>>,
-}
-
 /// How a candidate limb scores: the slot's cost with it (the mean truncated distance of the
 /// scan's points to the body plus the limb's share of the body's mean truncated distance to the
 /// scan: both halves of a Chamfer distance) and its distances to the points.
 pub(super) fn limb_cost(
-    scan: &SlotScan,
+    scan: &ScanSlot,
     limb: &Limb,
     part: &Vertices,
     rest_j: &[[f32; 3]],
@@ -135,7 +110,7 @@ pub(super) fn limb_cost(
 ) -> (f64, Vec<f32>) {
     let skel = forward_kinematics(rest_j, pose);
     let verts = skin(&part.rest, &part.weights, &skel);
-    let tree = tree_of(&verts);
+    let tree = ScanSlot::new(verts);
     let root = skel.joints[limb.joints[0]];
     let reach = limb.reach_m + TRUNCATE_M;
     let mut to_limb = vec![f32::INFINITY; scan.points.len()];
@@ -143,16 +118,17 @@ pub(super) fn limb_cost(
     for (i, p) in scan.points.iter().enumerate() {
         let base = rest_of_body[i];
         let d = if (Vec3::from(*p) - root).norm() < reach {
-            to_limb[i] = nearest(&tree, p);
+            to_limb[i] = tree.distance(p);
             base.min(to_limb[i])
         } else {
             base
         };
         sum += f64::from(d.min(TRUNCATE_M));
     }
-    let back: f64 = verts
+    let back: f64 = tree
+        .points
         .iter()
-        .map(|v| f64::from(nearest(&scan.tree, v).min(TRUNCATE_M)))
+        .map(|v| f64::from(scan.distance(v).min(TRUNCATE_M)))
         .sum();
     let n = scan.points.len().max(1) as f64;
     (sum / n + back / scored.max(1) as f64, to_limb)
